@@ -1,0 +1,42 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+from hypothesis import HealthCheck, settings
+
+from uam_torchrl.env import EnvConfig, UAMEnv
+
+settings.register_profile(
+    "uam", deadline=None, max_examples=12, suppress_health_check=[HealthCheck.too_slow], derandomize=True
+)
+settings.load_profile("uam")
+torch.set_num_threads(min(2, torch.get_num_threads()))
+
+DALLAS_SITES = {
+    "A": {"id": "A", "name": "DFW Airport", "latitude": 32.8998, "longitude": -97.0403},
+    "B": {"id": "B", "name": "Fort Worth", "latitude": 32.7555, "longitude": -97.3308},
+    "C": {"id": "C", "name": "Downtown Dallas", "latitude": 32.7767, "longitude": -96.7970},
+    "D": {"id": "D", "name": "Dallas Love Field", "latitude": 32.8471, "longitude": -96.8518},
+    "E": {"id": "E", "name": "Frisco", "latitude": 33.1507, "longitude": -96.8236},
+}
+
+
+def write_map(directory: Path, rates: dict[str, float], *, half_width_m: float = 32_000.0, name: str = "test") -> str:
+    """A map file holding the Dallas sites named in ``rates`` (id -> arrivals per hour)."""
+    sites = [dict(DALLAS_SITES[k], arrivals_per_h=float(r)) for k, r in rates.items()]
+    path = directory / f"{name}.yaml"
+    path.write_text(yaml.safe_dump({"name": name, "area_half_width_m": half_width_m, "vertiports": sites}))
+    return str(path)
+
+
+@pytest.fixture
+def dfw_love_map(tmp_path) -> str:
+    """DFW (busy) and Love Field (no demand): every passenger at DFW flies to Love Field."""
+    return write_map(tmp_path, {"A": 120.0, "D": 0.0}, name="dfw_love")
+
+
+def make_env(num_envs: int = 2, seed: int = 0, **overrides) -> UAMEnv:
+    return UAMEnv(EnvConfig(**overrides), num_envs=num_envs, seed=seed)

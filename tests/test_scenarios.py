@@ -1,0 +1,142 @@
+"""Scripted episodes with known outcomes."""
+
+import pytest
+import torch
+
+from uam_torchrl.env import Action, EnvConfig, RewardWeights, UAMEnv
+from uam_torchrl.env.actions import shortest_route
+
+from scripted import act, reward
+
+HOVER_STEP_KWH = 636.9 * 30 / 3600
+CRUISE_STEP_KWH = 261.6 * 30 / 3600
+
+
+def info(td, name):
+    return td["agents", "info", name][0]
+
+
+def test_scripted_flight_dfw_to_love_field(dfw_love_map):
+    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1), seed=3)
+    td = env.reset()
+    # At DFW, the aircraft boards the first four of the waiting passengers (all bound for Love Field).
+    waiting_before_boarding = td["info", "passengers_waiting"][0].item() + td["info", "passengers_aboard"][0].item()
+    assert waiting_before_boarding >= 4
+    assert td["info", "passengers_aboard"][0].item() == 4
+    obs = td["agents", "observation"][0, 0]
+    seats = obs[env.obs_layout["seat_destination"]].view(4, 2)
+    assert seats[:, 1].tolist() == [1.0, 1.0, 1.0, 1.0]  # every seat bound for vertiport 1 (Love Field)
+
+    vmap = env.vertiport_map
+    route = shortest_route(vmap.xy_m()[0], vmap.xy_m()[1], step_m=env.step_m,
+                           landing_radius_m=env.config.landing_radius_m, half_width_m=vmap.area_half_width_m)
+    assert route is not None and 5 <= len(route) <= 12  # 18.6 km at 2.2 km per step
+    td = act(env, td, [Action.TAKE_OFF])
+    assert td["agents", "info", "position_m"][0, 0, 2].item() == pytest.approx(600.0)
+    assert td["info", "passengers_aboard"][0].item() == 4
+    for move in route:
+        td = act(env, td, [move])
+    assert bool(td["agents", "action_mask"][0, 0, Action.LAND])
+    td = act(env, td, [Action.LAND])
+    assert info(td, "services").item() == 4
+    assert info(td, "landings").item() == 1
+    assert info(td, "vertiport_types").item() == 1
+    assert td["info", "passengers_served"][0].item() == 4
+    position = td["agents", "info", "position_m"][0, 0]
+    assert position.tolist() == pytest.approx([*vmap.xy_m()[1], 0.0], abs=1e-2)  # on Love Field's pad
+    expected_kwh = 150.0 - 2 * HOVER_STEP_KWH - len(route) * CRUISE_STEP_KWH
+    assert info(td, "energy_kwh").item() == pytest.approx(expected_kwh, abs=0.02)
+    # The landing step pays 4 services, a first visit and the common reward 4 / J.
+    w = RewardWeights()
+    expected_reward = w.service * 4 + w.vertiport_visit + w.energy * expected_kwh / 150.0 + w.common * 4
+    assert reward()[0].item() == pytest.approx(expected_reward, abs=1e-3)
+    # Love Field has no demand, so nobody boards; charging adds 3 kWh per step, 30 kWh in 5 minutes.
+    for _ in range(10):
+        td = act(env, td, [Action.HOLD])
+    assert info(td, "energy_kwh").item() == pytest.approx(min(150.0, expected_kwh + 30.0), abs=0.02)
+    assert td["info", "passengers_aboard"][0].item() == 0
+    arrived = td["info", "passengers_arrived"][0].item()
+    accounted = sum(td["info", k][0].item() for k in
+                    ("passengers_waiting", "passengers_aboard", "passengers_served", "passengers_lost"))
+    assert arrived == accounted
+
+
+def _three_aircraft_two_pads(dfw_love_map, **reward):
+    weights = RewardWeights(**reward)
+    # Round robin: aircraft 0 and 2 stand at DFW, aircraft 1 at Love Field.
+    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=3, reward=weights), seed=0)
+    return env, env.reset()
+
+
+def test_near_collision_zeroes_individual_reward(dfw_love_map):
+    env, td = _three_aircraft_two_pads(dfw_love_map, common=0.0, seat_distance=0.0)
+    td = act(env, td, [Action.TAKE_OFF, Action.HOLD, Action.TAKE_OFF])  # 0 and 2 climb to the same point
+    r = reward()
+    assert r[0].item() == 0.0 and r[2].item() == 0.0
+    assert r[1].item() > 0.9  # energy term of the aircraft on the ground
+    assert info(td, "collisions").tolist() == [1.0, 0.0, 1.0]
+    assert info(td, "separation_losses").tolist() == [1.0, 0.0, 1.0]
+    # One moves away east, the other west: 4.4 km apart, safe again.
+    td = act(env, td, [Action.EAST, Action.HOLD, Action.WEST])
+    r = reward()
+    assert r[0].item() > 0.5 and r[2].item() > 0.5
+    assert info(td, "collisions").tolist() == [1.0, 0.0, 1.0]  # cumulative counter unchanged
+
+
+def test_aircraft_parked_on_the_same_pad_do_not_collide(dfw_love_map):
+    env, td = _three_aircraft_two_pads(dfw_love_map, common=0.0, seat_distance=0.0)
+    td = act(env, td, [Action.HOLD, Action.HOLD, Action.HOLD])
+    r = reward()
+    assert (r > 0.9).all()
+    assert info(td, "collisions").tolist() == [0.0, 0.0, 0.0]
+    assert info(td, "separation_losses").tolist() == [0.0, 0.0, 0.0]
+
+
+def test_running_out_of_energy_airborne_loses_the_aircraft(dfw_love_map):
+    config = EnvConfig(map_file=dfw_love_map, num_agents=1)
+    env = UAMEnv(config, seed=0)
+    td = env.reset()
+    td = act(env, td, [Action.TAKE_OFF])
+    steps = 1
+    while info(td, "lost").item() == 0.0:
+        td = act(env, td, [Action.HOLD])  # hovering: 5.31 kWh per step
+        steps += 1
+        assert steps < 40
+    # 150 kWh last floor(150 / 5.307) = 28 hover steps; the 29th cannot be completed.
+    assert steps == 29
+    assert info(td, "energy_kwh").item() == 0.0
+    assert info(td, "energy_used_kwh").item() == pytest.approx(150.0, abs=1e-3)
+    assert reward()[0].item() == pytest.approx(-config.reward.lost_penalty)
+    mask = td["agents", "action_mask"][0, 0]
+    assert mask.tolist() == [True] + [False] * 10  # a lost aircraft can only hold
+    position = td["agents", "info", "position_m"].clone()
+    td = act(env, td, [Action.HOLD])
+    assert torch.equal(td["agents", "info", "position_m"], position)
+    assert reward()[0].item() == 0.0  # lost: no more individual reward, no second penalty
+    assert info(td, "lost").item() == 1.0
+    # The passengers aboard stay aboard, and are still accounted for.
+    assert td["info", "passengers_aboard"][0].item() == 4
+
+
+def test_take_off_is_masked_without_the_energy_to_reach_another_vertiport(dfw_love_map):
+    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1), seed=0)
+    needed = env.takeoff_reserve_kwh[0].item()
+    route = env.route_steps[0][1]
+    assert needed == pytest.approx(2 * HOVER_STEP_KWH + route * CRUISE_STEP_KWH, abs=0.01)
+    low = EnvConfig(map_file=dfw_love_map, num_agents=1)
+    low.battery.initial_soc = (needed - 1.0) / 150.0
+    env = UAMEnv(low, seed=0)
+    td = env.reset()
+    assert not bool(td["agents", "action_mask"][0, 0, Action.TAKE_OFF])
+    for _ in range(2):  # charging on the pad restores it
+        td = act(env, td, [Action.HOLD])
+    assert bool(td["agents", "action_mask"][0, 0, Action.TAKE_OFF])
+
+
+def test_invalid_action_is_executed_as_hold(dfw_love_map):
+    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1), seed=0)
+    td = env.reset()
+    position = td["agents", "info", "position_m"].clone()
+    td = act(env, td, [Action.EAST], check_valid=False)  # cannot fly east while on the pad
+    assert torch.equal(td["agents", "info", "position_m"], position)
+    assert info(td, "energy_used_kwh").item() == 0.0

@@ -1,0 +1,107 @@
+"""The primitive action set (paper Sec. IV-A-3) and route search on its move lattice."""
+
+from __future__ import annotations
+
+import heapq
+import math
+from enum import IntEnum
+
+import torch
+
+
+class Action(IntEnum):
+    HOLD = 0  # hover when airborne; stand (and charge) on a pad
+    EAST = 1
+    NORTH_EAST = 2
+    NORTH = 3
+    NORTH_WEST = 4
+    WEST = 5
+    SOUTH_WEST = 6
+    SOUTH = 7
+    SOUTH_EAST = 8
+    TAKE_OFF = 9  # climb from a pad to cruise altitude
+    LAND = 10  # descend onto the nearest pad within the landing radius
+
+
+NUM_ACTIONS = len(Action)
+MOVE_ACTIONS = tuple(Action(a) for a in range(Action.EAST, Action.SOUTH_EAST + 1))
+_DIAGONAL = 1 / math.sqrt(2)
+# Unit (east, north) vector of each horizontal move, in MOVE_ACTIONS order.
+MOVE_DIRECTIONS = (
+    (1.0, 0.0), (_DIAGONAL, _DIAGONAL), (0.0, 1.0), (-_DIAGONAL, _DIAGONAL),
+    (-1.0, 0.0), (-_DIAGONAL, -_DIAGONAL), (0.0, -1.0), (_DIAGONAL, -_DIAGONAL),
+)
+
+
+def move_table_m(step_m: float, dtype=torch.float32, device="cpu") -> torch.Tensor:
+    """(NUM_ACTIONS, 2) horizontal displacement of each action; zero for non-moves."""
+    table = torch.zeros(NUM_ACTIONS, 2, dtype=torch.float64)
+    for action, (dx, dy) in zip(MOVE_ACTIONS, MOVE_DIRECTIONS):
+        table[action] = torch.tensor([dx * step_m, dy * step_m], dtype=torch.float64)
+    return table.to(dtype=dtype, device=device)
+
+
+def shortest_route(
+    start_xy: tuple[float, float],
+    goal_xy: tuple[float, float],
+    *,
+    step_m: float,
+    landing_radius_m: float,
+    half_width_m: float,
+    max_expansions: int = 20_000,
+) -> list[Action] | None:
+    """Fewest horizontal moves from ``start_xy`` to within ``landing_radius_m`` of ``goal_xy``.
+
+    A* over the positions reachable by the eight moves, never leaving [-Γ, Γ]². Each move covers
+    exactly ``step_m``, so ceil((distance - radius) / step) is an admissible, consistent heuristic.
+    Returns the move list, or None if no route is found within ``max_expansions`` expanded positions.
+    """
+
+    def remaining_steps(x: float, y: float) -> int:
+        gap = math.hypot(goal_xy[0] - x, goal_xy[1] - y) - landing_radius_m
+        return max(0, math.ceil(gap / step_m - 1e-9))
+
+    def key(x: float, y: float) -> tuple[int, int]:
+        return round(x * 100), round(y * 100)  # centimetres: merges sums of the same moves in any order
+
+    start = (float(start_xy[0]), float(start_xy[1]))
+    frontier = [(remaining_steps(*start), remaining_steps(*start), 0, start)]
+    parents: dict[tuple[int, int], tuple[tuple[int, int] | None, Action | None]] = {key(*start): (None, None)}
+    best_cost = {key(*start): 0}
+    expansions = 0
+    while frontier and expansions < max_expansions:
+        _, h, cost, (x, y) = heapq.heappop(frontier)
+        node = key(x, y)
+        if cost > best_cost[node]:
+            continue
+        if h == 0 and math.hypot(goal_xy[0] - x, goal_xy[1] - y) <= landing_radius_m:
+            route: list[Action] = []
+            while parents[node][0] is not None:
+                node, action = parents[node]
+                route.append(action)
+            return route[::-1]
+        expansions += 1
+        for action, (dx, dy) in zip(MOVE_ACTIONS, MOVE_DIRECTIONS):
+            nx, ny = x + dx * step_m, y + dy * step_m
+            if abs(nx) > half_width_m or abs(ny) > half_width_m:
+                continue
+            child = key(nx, ny)
+            if cost + 1 < best_cost.get(child, math.inf):
+                best_cost[child] = cost + 1
+                parents[child] = (node, action)
+                nh = remaining_steps(nx, ny)
+                heapq.heappush(frontier, (cost + 1 + nh, nh, cost + 1, (nx, ny)))
+    return None
+
+
+def random_valid_action(action_mask: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+    """A uniformly random valid action per agent, from a (..., NUM_ACTIONS) bool mask.
+
+    Draws one uniform number per agent and picks the k-th valid action: cheaper than one number
+    per action. Every mask row must hold at least one True (the environment guarantees it).
+    """
+    valid_count = action_mask.sum(-1)
+    uniform = torch.rand(valid_count.shape, generator=generator, device=action_mask.device)
+    k = (uniform * valid_count).long().clamp_max(valid_count - 1)
+    # The k-th valid action is the first index whose running count of valid actions exceeds k.
+    return (action_mask.cumsum(-1) <= k[..., None]).sum(-1)

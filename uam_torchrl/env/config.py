@@ -1,0 +1,134 @@
+"""Every parameter of the simulator, with its default and a validation that names the bad value.
+
+Sources of the defaults are listed in docs/environment.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+from uam_torchrl.env.energy import AircraftParams, BatteryParams
+
+OBS_MODES = ("pomdp", "fomdp")
+INITIAL_PAD_MODES = ("round_robin", "random")
+
+
+def _check_number(where: str, value, *, low: float | None = None, strict: bool = True, high: float | None = None):
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    allowed = "a finite number"
+    if ok and low is not None:
+        ok = value > low if strict else value >= low
+        allowed += f" {'>' if strict else '>='} {low:g}"
+    if ok and high is not None:
+        ok = value <= high
+        allowed += f" <= {high:g}"
+    if not ok:
+        raise ValueError(f"{where} = {value!r} is not allowed; expected {allowed}")
+
+
+def _check_int(where: str, value, *, low: int):
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ValueError(f"{where} = {value!r} is not allowed; expected an integer >= {low}")
+
+
+@dataclass
+class DemandConfig:
+    """Passenger demand (SPEC §4: the paper gives no demand model)."""
+
+    # Poisson arrival rate per vertiport, in map order; None takes each site's `arrivals_per_h` from the map.
+    arrivals_per_h: Optional[List[float]] = None
+    demand_scale: float = 1.0  # multiplies every rate, for demand sweeps
+    gravity_exponent: float = 1.1  # P(j | i) ∝ m_j / d_ij^exponent
+    initial_queue_s: float = 600.0  # 10 minutes of arrivals waiting at t = 0
+    queue_capacity: int = 32  # per vertiport; arrivals to a full queue are turned away (counted lost)
+    patience_s: float = 1800.0  # a passenger waiting longer leaves (counted lost)
+
+    def validate(self, where: str = "EnvConfig.demand") -> None:
+        if self.arrivals_per_h is not None:
+            if not isinstance(self.arrivals_per_h, (list, tuple)):
+                raise ValueError(f"{where}.arrivals_per_h = {self.arrivals_per_h!r} is not allowed; "
+                                 "expected a list of rates (one per vertiport) or None")
+            for k, rate in enumerate(self.arrivals_per_h):
+                _check_number(f"{where}.arrivals_per_h[{k}]", rate, low=0.0, strict=False)
+        _check_number(f"{where}.demand_scale", self.demand_scale, low=0.0, strict=False)
+        _check_number(f"{where}.gravity_exponent", self.gravity_exponent, low=0.0, strict=False)
+        _check_number(f"{where}.initial_queue_s", self.initial_queue_s, low=0.0, strict=False)
+        _check_int(f"{where}.queue_capacity", self.queue_capacity, low=1)
+        _check_number(f"{where}.patience_s", self.patience_s, low=0.0)
+
+
+@dataclass
+class RewardWeights:
+    """Weights of the reward terms of SPEC §5 (paper Eq. 10-11); 1.0 everywhere is the paper's reward."""
+
+    service: float = 1.0  # per passenger delivered this step (Σ_ξ 1_j(ϱ_ξ))
+    vertiport_visit: float = 1.0  # per vertiport landed on for the first time this episode (Σ_n 1_j(ν_n))
+    landing: float = 0.0  # per landing of any kind (not in the paper; for ablations)
+    seat_distance: float = 1.0  # × −Σ_λ d'(u_j, target_λ) / (Γ/2) over occupied seats
+    energy: float = 1.0  # × e_j / e_max
+    common: float = 1.0  # × R_comm = Σ_j services_j / J, paid to every agent
+    lost_penalty: float = 10.0  # subtracted once, on the step an aircraft runs out of energy airborne
+
+    def validate(self, where: str = "EnvConfig.reward") -> None:
+        for name in ("service", "vertiport_visit", "landing", "seat_distance", "energy", "common", "lost_penalty"):
+            _check_number(f"{where}.{name}", getattr(self, name))
+
+
+@dataclass
+class EnvConfig:
+    map_file: str = "dallas"  # a packaged map name or a path to a map YAML
+    num_agents: int = 10  # J
+    aircraft: AircraftParams = field(default_factory=AircraftParams)
+    battery: BatteryParams = field(default_factory=BatteryParams)
+    demand: DemandConfig = field(default_factory=DemandConfig)
+    reward: RewardWeights = field(default_factory=RewardWeights)
+    dt_s: float = 30.0  # one climb to cruise altitude takes 30 s (Joby)
+    episode_length_s: float = 3600.0  # T = 60 min
+    obs_mode: str = "pomdp"
+    observation_range_m: float = 15_000.0  # D_th
+    collision_distance_m: float = 150.0  # C_th: a near mid-air collision
+    separation_distance_m: float = 555.0  # 0.3 NM: loss of separation, reported as a metric
+    landing_radius_m: float = 1_600.0  # a descent snaps to a pad within this horizontal distance
+    initial_pads: str = "round_robin"  # aircraft j starts on pad j mod N, or uniformly at random
+
+    def __post_init__(self) -> None:
+        # Hydra/OmegaConf may hand nested sections over as dicts.
+        for name, cls in (("aircraft", AircraftParams), ("battery", BatteryParams),
+                          ("demand", DemandConfig), ("reward", RewardWeights)):
+            value = getattr(self, name)
+            if isinstance(value, dict):
+                setattr(self, name, cls(**value))
+        self.validate()
+
+    @property
+    def num_steps(self) -> int:
+        return round(self.episode_length_s / self.dt_s)
+
+    def validate(self) -> None:
+        if not isinstance(self.map_file, str) or not self.map_file:
+            raise ValueError(f"EnvConfig.map_file = {self.map_file!r} is not allowed; expected a map name or path")
+        _check_int("EnvConfig.num_agents", self.num_agents, low=1)
+        self.aircraft.validate("EnvConfig.aircraft")
+        self.battery.validate("EnvConfig.battery")
+        self.demand.validate("EnvConfig.demand")
+        self.reward.validate("EnvConfig.reward")
+        _check_number("EnvConfig.dt_s", self.dt_s, low=0.0)
+        _check_number("EnvConfig.episode_length_s", self.episode_length_s, low=0.0)
+        steps = self.episode_length_s / self.dt_s
+        if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
+            raise ValueError(
+                f"EnvConfig.episode_length_s = {self.episode_length_s!r} is not allowed; expected a whole "
+                f"number (>= 1) of steps of dt_s = {self.dt_s!r}"
+            )
+        if self.obs_mode not in OBS_MODES:
+            raise ValueError(f"EnvConfig.obs_mode = {self.obs_mode!r} is not allowed; expected one of {OBS_MODES}")
+        if self.initial_pads not in INITIAL_PAD_MODES:
+            raise ValueError(
+                f"EnvConfig.initial_pads = {self.initial_pads!r} is not allowed; expected one of {INITIAL_PAD_MODES}"
+            )
+        _check_number("EnvConfig.observation_range_m", self.observation_range_m, low=0.0)
+        _check_number("EnvConfig.collision_distance_m", self.collision_distance_m, low=0.0, strict=False)
+        _check_number("EnvConfig.separation_distance_m", self.separation_distance_m, low=0.0, strict=False)
+        _check_number("EnvConfig.landing_radius_m", self.landing_radius_m, low=0.0)

@@ -1,0 +1,67 @@
+"""Named index ranges of the observation and state vectors, so no code (or doc) hard-codes an offset."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Field:
+    name: str
+    size: int
+    meaning: str
+
+
+class VectorLayout:
+    """An ordered list of fields laid end to end in one flat vector."""
+
+    def __init__(self, fields: list[Field]):
+        self.fields = tuple(fields)
+        self.slices: dict[str, slice] = {}
+        start = 0
+        for f in self.fields:
+            self.slices[f.name] = slice(start, start + f.size)
+            start += f.size
+        self.size = start
+
+    def __getitem__(self, name: str) -> slice:
+        return self.slices[name]
+
+    def table(self) -> list[tuple[str, str, str]]:
+        """(index range, name, meaning) rows, as in docs/environment.md."""
+        rows = []
+        for f in self.fields:
+            s = self.slices[f.name]
+            rng = f"{s.start}" if f.size == 1 else f"{s.start}–{s.stop - 1}"
+            rows.append((rng, f.name, f.meaning))
+        return rows
+
+
+def observation_layout(num_agents: int, num_vertiports: int, num_seats: int) -> VectorLayout:
+    return VectorLayout([
+        Field("position", 3, "own x/Γ, y/Γ, z/cruise altitude"),
+        Field("aircraft_distance", num_agents - 1,
+              "3-D distance/Γ to each other aircraft (agent order, self skipped); −1 beyond D_th in POMDP"),
+        Field("vertiport_distance", num_vertiports, "3-D distance/Γ to each vertiport pad; −1 beyond D_th in POMDP"),
+        Field("seat_destination", num_seats * num_vertiports,
+              "per seat, one-hot destination vertiport of its passenger; all zero when the seat is empty"),
+        Field("energy", 1, "battery energy / capacity"),
+        Field("airborne", 1, "1 in the air, 0 on a pad"),
+        Field("time_left", 1, "remaining fraction of the episode"),
+        Field("pad_queue", 1, "passengers waiting at the pad it stands on / queue capacity (0 airborne)"),
+    ])
+
+
+def state_layout(num_agents: int, num_vertiports: int, num_seats: int) -> VectorLayout:
+    return VectorLayout([
+        Field("services", num_agents, "passengers delivered so far by each aircraft / seats"),
+        Field("visited", num_agents * num_vertiports, "1 if aircraft j has landed at vertiport n this episode"),
+        Field("seat_distance", num_agents * num_seats,
+              "3-D distance/Γ from each aircraft to each seated passenger's destination; −1 for an empty seat"),
+        Field("position", num_agents * 3, "each aircraft's x/Γ, y/Γ, z/cruise altitude"),
+        Field("energy", num_agents, "each aircraft's battery energy / capacity"),
+        Field("airborne", num_agents, "1 if the aircraft is in the air"),
+        Field("lost", num_agents, "1 if the aircraft ran out of energy in the air"),
+        Field("queue_length", num_vertiports, "passengers waiting at each vertiport / queue capacity"),
+        Field("time_left", 1, "remaining fraction of the episode"),
+    ])

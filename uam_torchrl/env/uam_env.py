@@ -1,0 +1,428 @@
+"""The city-wide UAM simulator as a batched TorchRL environment.
+
+All state lives in tensors of shape (num_envs, J, ...) and every step is a fixed sequence of
+batched tensor operations: no Python loop runs over environments, agents, passengers or seats.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from uam_torchrl.env.actions import MOVE_DIRECTIONS, NUM_ACTIONS, Action, move_table_m, shortest_route
+from uam_torchrl.env.config import EnvConfig
+from uam_torchrl.env.energy import charge_step_kwh, cruise_power_w, energy_kwh, hover_power_w
+from uam_torchrl.env.layout import observation_layout, state_layout
+from uam_torchrl.env.map import VertiportMap, load_map
+from uam_torchrl.env.passengers import EMPTY_SEAT, PassengerQueues, gravity_probabilities
+
+GROUP = "agents"
+AGENT_COUNTERS = (
+    "services", "landings", "vertiport_types", "energy_kwh", "energy_used_kwh",
+    "separation_losses", "collisions", "lost",
+)
+EPISODE_COUNTERS = (
+    "passengers_arrived", "passengers_waiting", "passengers_aboard", "passengers_lost", "passengers_served",
+)
+
+
+@functools.lru_cache(maxsize=32)
+def _route_steps(vertiport_map: VertiportMap, step_m: float, landing_radius_m: float) -> tuple:
+    """Fewest moves between every ordered pair of vertiports (None where unreachable)."""
+    xy = vertiport_map.xy_m()
+    n = len(xy)
+    return tuple(
+        tuple(
+            0 if i == j else (lambda r: None if r is None else len(r))(shortest_route(
+                xy[i], xy[j], step_m=step_m, landing_radius_m=landing_radius_m,
+                half_width_m=vertiport_map.area_half_width_m))
+            for j in range(n)
+        )
+        for i in range(n)
+    )
+
+
+class UAMEnv(EnvBase):
+    """J electric air taxis serving Poisson passenger demand between the vertiports of a map.
+
+    Keys (B = num_envs, J agents): ("agents", "observation"|"action_mask"|"action"|"reward"),
+    ("agents", "info", counter), "state", ("info", counter), "done"/"terminated"/"truncated".
+    See docs/environment.md for every field.
+    """
+
+    batch_locked = True
+
+    def __init__(
+        self,
+        config: EnvConfig | None = None,
+        *,
+        num_envs: int = 1,
+        device: str | torch.device = "cpu",
+        seed: int | None = None,
+    ):
+        if config is None:
+            config = EnvConfig()
+        if not isinstance(config, EnvConfig):
+            raise TypeError(f"config must be an EnvConfig, got {type(config).__name__}")
+        config.validate()
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs = {num_envs!r} is not allowed; expected an integer >= 1")
+        super().__init__(device=torch.device(device), batch_size=torch.Size([num_envs]))
+        self.config = config
+        self.vertiport_map = load_map(config.map_file)
+        self.num_envs = num_envs
+        self.num_agents = config.num_agents
+        self.num_vertiports = self.vertiport_map.num_vertiports
+        self.num_seats = config.aircraft.seats
+        self.num_steps = config.num_steps
+        self.obs_layout = observation_layout(self.num_agents, self.num_vertiports, self.num_seats)
+        self.state_layout = state_layout(self.num_agents, self.num_vertiports, self.num_seats)
+        self._setup_constants()
+        self._make_specs()
+        self._allocate_state()
+        self._generator = torch.Generator(device=self.device)
+        self.set_seed(seed if seed is not None else int(torch.empty((), dtype=torch.int64).random_()))
+
+    # ------------------------------------------------------------------ set-up
+    def _setup_constants(self) -> None:
+        cfg, dev, vmap = self.config, self.device, self.vertiport_map
+        n = self.num_vertiports
+        self.step_m = cfg.aircraft.cruise_speed_m_s * cfg.dt_s
+        self.half_width_m = vmap.area_half_width_m
+        self.hover_step_kwh = energy_kwh(hover_power_w(cfg.aircraft), cfg.dt_s)
+        self.cruise_step_kwh = energy_kwh(cruise_power_w(cfg.aircraft), cfg.dt_s)
+
+        routes = _route_steps(vmap, self.step_m, cfg.landing_radius_m)
+        self.route_steps = routes
+        reserve = []
+        for i in range(n):
+            reachable = [routes[i][j] for j in range(n) if j != i and routes[i][j] is not None]
+            if not reachable:
+                raise ValueError(
+                    f"EnvConfig.landing_radius_m = {cfg.landing_radius_m!r} is not allowed for map "
+                    f"{vmap.source}: no other vertiport can be reached from {vmap.vertiports[i].id!r} "
+                    f"with moves of {self.step_m:.0f} m; use a larger radius"
+                )
+            # Take off, fly to the nearest reachable other vertiport, land: what leaving a pad needs.
+            reserve.append(2 * self.hover_step_kwh + min(reachable) * self.cruise_step_kwh)
+        self.takeoff_reserve_kwh = torch.tensor(reserve, dtype=torch.float32, device=dev)
+
+        rates = cfg.demand.arrivals_per_h
+        if rates is None:
+            rates = [v.arrivals_per_h for v in vmap.vertiports]
+        elif len(rates) != n:
+            raise ValueError(
+                f"EnvConfig.demand.arrivals_per_h = {list(rates)!r} is not allowed: map {vmap.source} has {n} "
+                f"vertiports {vmap.ids}, so give {n} rates or None"
+            )
+        rates = [float(r) * cfg.demand.demand_scale for r in rates]
+        self.arrivals_per_h = rates
+        self.destination_probs = gravity_probabilities(vmap.xy_m(), rates, cfg.demand.gravity_exponent)
+        self.initial_queue_steps = round(cfg.demand.initial_queue_s / cfg.dt_s)
+        self.queues = PassengerQueues(
+            self.num_envs,
+            torch.tensor(rates, dtype=torch.float32) * cfg.dt_s / 3600.0,
+            self.destination_probs,
+            cfg.demand.queue_capacity,
+            max(1, round(cfg.demand.patience_s / cfg.dt_s)),
+            dev,
+        )
+
+        self.vertiport_xy = torch.tensor(vmap.xy_m(), dtype=torch.float32, device=dev)
+        self.move_table = move_table_m(self.step_m, device=dev)
+        # Agent j's "other aircraft" in agent order, self skipped.
+        j = self.num_agents
+        self._others = torch.tensor([[k for k in range(j) if k != a] for a in range(j)], dtype=torch.long,
+                                    device=dev).reshape(j, max(j - 1, 0))
+        self._not_self = ~torch.eye(j, dtype=torch.bool, device=dev)
+        self._far_m = 1e3 * self.half_width_m  # farther than any two aircraft can be
+        self._vertiport_ids = torch.arange(n, device=dev)
+        self._position_scale = torch.tensor(
+            [self.half_width_m, self.half_width_m, cfg.aircraft.cruise_altitude_m], device=dev)
+
+    def _make_specs(self) -> None:
+        b, j, n, a = self.num_envs, self.num_agents, self.num_vertiports, NUM_ACTIONS
+        dev = self.device
+        agent_info = {name: Unbounded(shape=(b, j), device=dev) for name in AGENT_COUNTERS}
+        agent_info["position_m"] = Unbounded(shape=(b, j, 3), device=dev)
+        self.observation_spec = Composite(
+            {
+                GROUP: Composite(
+                    observation=Unbounded(shape=(b, j, self.obs_layout.size), device=dev),
+                    action_mask=Binary(n=a, shape=(b, j, a), dtype=torch.bool, device=dev),
+                    info=Composite(agent_info, shape=(b, j), device=dev),
+                    shape=(b, j), device=dev,
+                ),
+                "state": Unbounded(shape=(b, self.state_layout.size), device=dev),
+                "info": Composite({name: Unbounded(shape=(b,), device=dev) for name in EPISODE_COUNTERS},
+                                  shape=(b,), device=dev),
+            },
+            shape=(b,), device=dev,
+        )
+        self.action_spec = Composite(
+            {GROUP: Composite(action=Categorical(n=a, shape=(b, j), dtype=torch.long, device=dev),
+                              shape=(b, j), device=dev)},
+            shape=(b,), device=dev,
+        )
+        self.reward_spec = Composite(
+            {GROUP: Composite(reward=Unbounded(shape=(b, j, 1), device=dev), shape=(b, j), device=dev)},
+            shape=(b,), device=dev,
+        )
+        self.done_spec = Composite(
+            {key: Categorical(n=2, shape=(b, 1), dtype=torch.bool, device=dev)
+             for key in ("done", "terminated", "truncated")},
+            shape=(b,), device=dev,
+        )
+
+    def _allocate_state(self) -> None:
+        b, j, n, s, dev = self.num_envs, self.num_agents, self.num_vertiports, self.num_seats, self.device
+        f32 = dict(dtype=torch.float32, device=dev)
+        self.t = torch.zeros(b, dtype=torch.long, device=dev)
+        self.position_m = torch.zeros(b, j, 3, **f32)
+        self.pad = torch.zeros(b, j, dtype=torch.long, device=dev)  # vertiport index, -1 airborne
+        self.energy_kwh = torch.zeros(b, j, **f32)
+        self.seats = torch.full((b, j, s), EMPTY_SEAT, dtype=torch.long, device=dev)
+        self.lost = torch.zeros(b, j, dtype=torch.bool, device=dev)
+        self.visited = torch.zeros(b, j, n, dtype=torch.bool, device=dev)
+        derived = ("energy_kwh", "vertiport_types")
+        self.counters = {name: torch.zeros(b, j, **f32) for name in AGENT_COUNTERS if name not in derived}
+        self.episode = {name: torch.zeros(b, **f32) for name in EPISODE_COUNTERS}
+        self._mask = torch.zeros(b, j, NUM_ACTIONS, dtype=torch.bool, device=dev)
+
+    def _set_seed(self, seed: int | None) -> None:
+        if seed is None:
+            seed = int(torch.empty((), dtype=torch.int64).random_())
+        self._generator.manual_seed(int(seed) % (2**63))
+
+    # ------------------------------------------------------------------ reset
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        reset = None if tensordict is None else tensordict.get("_reset", None)
+        if reset is None:
+            mask = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+        else:
+            mask = reset.reshape(self.num_envs).to(self.device)
+        self._reset_state(mask)
+        return self._observe(None, self._geometry())
+
+    def _reset_state(self, mask: torch.Tensor) -> None:
+        # Out of place throughout: earlier tensordicts handed to the user share these tensors.
+        b, j, n = self.num_envs, self.num_agents, self.num_vertiports
+        m2 = mask[:, None]
+        self.t = torch.where(mask, 0, self.t)
+        if self.config.initial_pads == "round_robin":
+            pads = (torch.arange(j, device=self.device) % n).expand(b, j)
+        else:
+            pads = torch.randint(n, (b, j), generator=self._generator, device=self.device)
+        self.pad = torch.where(m2, pads, self.pad)
+        start = torch.nn.functional.pad(self.vertiport_xy[pads], (0, 1))
+        self.position_m = torch.where(m2[..., None], start, self.position_m)
+        full_kwh = self.config.battery.capacity_kwh * self.config.battery.initial_soc
+        self.energy_kwh = torch.where(m2, full_kwh, self.energy_kwh)
+        self.seats = torch.where(m2[..., None], EMPTY_SEAT, self.seats)
+        self.lost = self.lost & ~m2
+        self.visited = self.visited & ~m2[..., None]
+        self.counters = {k: v.masked_fill(m2, 0.0) for k, v in self.counters.items()}
+        self.episode = {k: v.masked_fill(mask, 0.0) for k, v in self.episode.items()}
+        self.queues.clear(mask)
+        # The initial queue is what `initial_queue_s` of ordinary arrivals before t = 0 leave behind.
+        for k in range(self.initial_queue_steps):
+            stamp = torch.full_like(self.t, k + 1 - self.initial_queue_steps)  # ... -1, 0: no gap before t = 1
+            arrived, turned_away = self.queues.arrive(stamp, self._generator, mask)
+            self.episode["passengers_arrived"] = self.episode["passengers_arrived"] + arrived
+            self.episode["passengers_lost"] = self.episode["passengers_lost"] + turned_away
+        self.seats, _ = self.queues.board(self.pad, self.seats, self._standing() & m2)
+
+    def _standing(self) -> torch.Tensor:
+        return (self.pad >= 0) & ~self.lost
+
+    # ------------------------------------------------------------------ step
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get((GROUP, "action"))
+        if action.shape != (self.num_envs, self.num_agents):
+            if action.shape == (self.num_envs, self.num_agents, NUM_ACTIONS):
+                action = action.argmax(-1)  # one-hot actions
+            else:
+                raise ValueError(
+                    f"('{GROUP}', 'action') has shape {tuple(action.shape)}; expected "
+                    f"({self.num_envs}, {self.num_agents}) action indices in [0, {NUM_ACTIONS})"
+                )
+        action = action.to(device=self.device, dtype=torch.long)
+        if bool(((action < 0) | (action >= NUM_ACTIONS)).any()):
+            bad = action[(action < 0) | (action >= NUM_ACTIONS)][0].item()
+            raise ValueError(f"('{GROUP}', 'action') holds {bad}; allowed action indices are 0..{NUM_ACTIONS - 1}")
+        # Masked, not punished: an invalid action is carried out as HOLD (index 0).
+        action = action * self._mask.gather(-1, action[..., None]).squeeze(-1)
+        # Selections below are written as arithmetic on 0/1 masks: on CPU, torch.where and
+        # masked_fill cost several times an elementwise multiply.
+        cfg = self.config
+        airborne = self.pad < 0
+        is_move = (action >= Action.EAST) & (action <= Action.SOUTH_EAST)
+        take_off = action == Action.TAKE_OFF
+        land = action == Action.LAND
+        hover = take_off | land | ((action == Action.HOLD) & airborne)
+        cost_kwh = (is_move * self.cruise_step_kwh + hover * self.hover_step_kwh) * ~self.lost
+        runs_out = cost_kwh > self.energy_kwh + 1e-6
+        acts = ~self.lost & ~runs_out
+        spent_kwh = cost_kwh + (self.energy_kwh - cost_kwh) * runs_out
+        self.energy_kwh = (self.energy_kwh - spent_kwh).clamp_min(0.0)
+        self.counters["energy_used_kwh"] = self.counters["energy_used_kwh"] + spent_kwh
+        self.lost = self.lost | runs_out
+
+        # Motion. Landing snaps to the nearest pad of the last observation (it does not move first).
+        landed = acts & land
+        took_off = acts & take_off
+        xy = self.position_m[..., :2] + self.move_table[action] * (acts & is_move)[..., None]
+        xy = xy + (self.vertiport_xy[self._nearest_pad] - xy) * landed[..., None]
+        self.pad = self.pad + (self._nearest_pad - self.pad) * landed - (self.pad + 1) * took_off
+        flying_after = self.pad < 0
+        self.position_m = torch.cat([xy, (flying_after * cfg.aircraft.cruise_altitude_m)[..., None]], -1)
+        charging = acts & (action == Action.HOLD) & ~airborne
+        self.energy_kwh = self.energy_kwh + charge_step_kwh(self.energy_kwh, cfg.battery, cfg.dt_s) * charging
+
+        # Passengers: alight, arrive, give up, board.
+        pad = self.pad.clamp_min(0)
+        alight = landed[..., None] & (self.seats == pad[..., None])
+        delivered = alight.sum(-1).float()
+        self.seats = self.seats - (self.seats - EMPTY_SEAT) * alight
+        landed_here = (pad[..., None] == self._vertiport_ids) & landed[..., None]
+        first_visit = (landed_here & ~self.visited).any(-1)
+        self.visited = self.visited | landed_here
+        self.t = self.t + 1
+        arrived, turned_away = self.queues.arrive(self.t, self._generator)
+        gave_up = self.queues.expire()
+        self.seats, _ = self.queues.board(self.pad, self.seats, self._standing())
+
+        # Safety: separation between airborne aircraft only (parked aircraft share a pad).
+        geometry = self._geometry()
+        flying = flying_after & ~self.lost
+        pair = flying[:, :, None] & flying[:, None, :] & self._not_self
+        nearest_flying_m = (geometry["aircraft_m"] + self._far_m * ~pair).amin(-1)
+        collision = nearest_flying_m < cfg.collision_distance_m
+        separation_loss = nearest_flying_m < cfg.separation_distance_m
+
+        c = self.counters
+        c["services"] = c["services"] + delivered
+        c["landings"] = c["landings"] + landed
+        c["separation_losses"] = c["separation_losses"] + separation_loss
+        c["collisions"] = c["collisions"] + collision
+        c["lost"] = self.lost.float()
+        e = self.episode
+        e["passengers_arrived"] = e["passengers_arrived"] + arrived
+        e["passengers_lost"] = e["passengers_lost"] + turned_away + gave_up
+        e["passengers_served"] = e["passengers_served"] + delivered.sum(-1)
+
+        # Reward (SPEC §5): R_indiv^j, zeroed by a near collision, plus the common R_comm.
+        w = cfg.reward
+        seat_distance = geometry["seat_m"].clamp_min(0.0).sum(-1)
+        individual = (
+            w.service * delivered + w.vertiport_visit * first_visit + w.landing * landed
+            - w.seat_distance * seat_distance / (self.half_width_m / 2)
+            + w.energy * self.energy_kwh / cfg.battery.capacity_kwh
+        )
+        individual = individual * (~collision & ~self.lost) - w.lost_penalty * runs_out
+        common = w.common * delivered.sum(-1, keepdim=True) / self.num_agents
+        reward = (individual + common)[..., None]
+        return self._observe(reward, geometry)
+
+    # ------------------------------------------------------------------ observation
+    def _geometry(self) -> dict[str, torch.Tensor]:
+        """Every distance a step needs, computed once per step from the current positions."""
+        x, y, z = self.position_m.unbind(-1)
+        horizontal_m = torch.hypot(x[..., None] - self.vertiport_xy[:, 0], y[..., None] - self.vertiport_xy[:, 1])
+        vertiport_m = torch.hypot(horizontal_m, z[..., None])  # 3-D distance to each pad, (B, J, N)
+        occupied = self.seats >= 0
+        seat_m = (vertiport_m.gather(-1, self.seats.clamp_min(0)) + 1.0) * occupied - 1.0
+        return {
+            "aircraft_m": torch.cdist(self.position_m, self.position_m),  # (B, J, J)
+            "vertiport_horizontal_m": horizontal_m,
+            "vertiport_m": vertiport_m,
+            "seat_m": seat_m,  # (B, J, Λ) to each seated passenger's destination, −1 for an empty seat
+        }
+
+    def _action_mask(self, vertiport_horizontal_m: torch.Tensor) -> torch.Tensor:
+        flying = (self.pad < 0) & ~self.lost
+        # A move is allowed if it stays in [-Γ, Γ]²; each axis has only five distinct offsets.
+        always = torch.ones_like(flying)
+        axis_ok: dict[tuple[int, float], torch.Tensor] = {}
+
+        def stays_inside(axis: int, unit: float) -> torch.Tensor:
+            if (axis, unit) not in axis_ok:
+                coordinate = self.position_m[..., axis] + unit * self.step_m
+                axis_ok[axis, unit] = (always if unit == 0 else coordinate <= self.half_width_m if unit > 0
+                                       else coordinate >= -self.half_width_m)
+            return axis_ok[axis, unit]
+
+        moves = [stays_inside(0, dx) & stays_inside(1, dy) & flying for dx, dy in MOVE_DIRECTIONS]
+        nearest_m, self._nearest_pad = vertiport_horizontal_m.min(-1)
+        can_land = (nearest_m <= self.config.landing_radius_m) & flying
+        on_pad = self._standing()
+        can_take_off = on_pad & (self.energy_kwh >= self.takeoff_reserve_kwh[self.pad.clamp_min(0)] - 1e-4)
+        return torch.stack([always, *moves, can_take_off, can_land], -1)
+
+    def _observe(self, reward: torch.Tensor | None, geometry: dict[str, torch.Tensor]) -> TensorDictBase:
+        cfg = self.config
+        b, j, n = self.num_envs, self.num_agents, self.num_vertiports
+        scale = self.half_width_m
+        flying = self.pad < 0
+        time_left = ((self.num_steps - self.t).float() / self.num_steps)[:, None]
+
+        aircraft_distance = geometry["aircraft_m"].gather(2, self._others.expand(b, j, j - 1))
+        vertiport_distance = geometry["vertiport_m"]
+        if cfg.obs_mode == "pomdp":  # beyond D_th reads −1
+            within = aircraft_distance <= cfg.observation_range_m
+            aircraft_seen = (aircraft_distance / scale + 1.0) * within - 1.0
+            within = vertiport_distance <= cfg.observation_range_m
+            vertiport_seen = (vertiport_distance / scale + 1.0) * within - 1.0
+        else:
+            aircraft_seen, vertiport_seen = aircraft_distance / scale, vertiport_distance / scale
+        seat_onehot = self.seats[..., None] == self._vertiport_ids  # empty seats match nothing
+        queue_share = self.queues.count.float() / self.queues.capacity  # (B, N)
+        pad_queue = queue_share.gather(1, self.pad.clamp_min(0)) * ~flying
+        energy_share = self.energy_kwh / cfg.battery.capacity_kwh
+        position = self.position_m / self._position_scale
+        observation = torch.cat(
+            [
+                position, aircraft_seen, vertiport_seen, seat_onehot.flatten(2).float(), energy_share[..., None],
+                flying[..., None].float(), time_left[:, None].expand(b, j, 1), pad_queue[..., None],
+            ],
+            -1,
+        )
+        seat_distance = geometry["seat_m"]
+        seat_distance = (seat_distance + 1.0) * (1.0 / scale) * (seat_distance >= 0) - 1.0
+        state = torch.cat(
+            [
+                self.counters["services"] / self.num_seats, self.visited.flatten(1).float(),
+                seat_distance.flatten(1), position.flatten(1), energy_share, flying.float(), self.lost.float(),
+                queue_share, time_left,
+            ],
+            -1,
+        )
+        self._mask = self._action_mask(geometry["vertiport_horizontal_m"])
+
+        agent_info = dict(self.counters)
+        agent_info["energy_kwh"] = self.energy_kwh
+        agent_info["vertiport_types"] = self.visited.sum(-1).float()
+        agent_info["position_m"] = self.position_m
+        self.episode["passengers_waiting"] = self.queues.count.sum(-1).float()
+        self.episode["passengers_aboard"] = (self.seats >= 0).sum((-1, -2)).float()
+        agents = {"observation": observation, "action_mask": self._mask,
+                  "info": TensorDict(agent_info, batch_size=(b, j), device=self.device)}
+        if reward is not None:
+            agents["reward"] = reward
+        done = (self.t >= self.num_steps)[:, None]
+        return TensorDict(
+            {
+                GROUP: TensorDict(agents, batch_size=(b, j), device=self.device),
+                "state": state,
+                "info": TensorDict(dict(self.episode), batch_size=(b,), device=self.device),
+                "done": done,
+                "terminated": done,
+                "truncated": torch.zeros_like(done),
+            },
+            batch_size=(b,),
+            device=self.device,
+        )
