@@ -2,8 +2,11 @@
 
     python bench/env_throughput.py [--num-envs 1 64 1024 4096] [--steps 120] [--repeats 3]
 
-Prints a table and writes bench/results/env_throughput.json. Each figure is the best of
-``--repeats`` timed runs of ``--steps`` steps (after a warm-up), since the machine is shared and noisy.
+Prints a table and writes bench/results/env_throughput.json. Two rates per row:
+- "env": time spent inside ``env.step_and_maybe_reset`` only (the environment alone);
+- "loop": the whole loop, including drawing the random valid actions from the mask.
+Each figure is the best of ``--repeats`` runs of ``--steps`` steps after a warm-up, since the
+machine is shared and noisy. Automatic resets (every 120 steps) are included.
 """
 
 from __future__ import annotations
@@ -33,32 +36,36 @@ def measure(num_envs: int, device: str, steps: int, repeats: int, seed: int = 0)
     action_key = env.action_key
     td = env.reset()
 
-    def run(n: int):
+    def run(n: int) -> float:
+        """Steps ``n`` times; returns the seconds spent inside the environment."""
         nonlocal td
+        inside = 0.0
         for _ in range(n):
             td.set(action_key, random_valid_action(td.get(("agents", "action_mask")), generator))
+            _sync(env.device)
+            start = time.perf_counter()
             _, td = env.step_and_maybe_reset(td)
+            _sync(env.device)
+            inside += time.perf_counter() - start
+        return inside
 
     run(10)  # warm-up: allocator, caches, first reset
-    _sync(env.device)
-    seconds = []
+    env_seconds, loop_seconds = [], []
     for _ in range(repeats):
         start = time.perf_counter()
-        run(steps)
-        _sync(env.device)
-        seconds.append(time.perf_counter() - start)
-    best = min(seconds)
+        env_seconds.append(run(steps))
+        loop_seconds.append(time.perf_counter() - start)
     agent_steps = steps * num_envs * env.num_agents
     return {
         "device": str(env.device),
         "num_envs": num_envs,
         "num_agents": env.num_agents,
         "steps": steps,
-        "best_seconds": best,
-        "all_seconds": seconds,
-        "agent_steps_per_s": agent_steps / best,
-        "env_steps_per_s": steps * num_envs / best,
-        "ms_per_step": 1e3 * best / steps,
+        "env_seconds": env_seconds,
+        "loop_seconds": loop_seconds,
+        "agent_steps_per_s": agent_steps / min(env_seconds),
+        "loop_agent_steps_per_s": agent_steps / min(loop_seconds),
+        "ms_per_step": 1e3 * min(env_seconds) / steps,
     }
 
 
@@ -73,13 +80,14 @@ def main() -> None:
     devices = args.devices or (["cpu", "cuda"] if torch.cuda.is_available() else ["cpu"])
 
     rows = [measure(n, d, args.steps, args.repeats) for d in devices for n in args.num_envs]
-    print(f"{'device':8s} {'num_envs':>9s} {'agent-steps/s':>15s} {'ms/step':>9s} {'vs 1 env':>9s}")
+    print(f"{'device':8s} {'num_envs':>9s} {'env agent-steps/s':>18s} {'env ms/step':>12s} "
+          f"{'vs 1 env':>9s} {'loop agent-steps/s':>19s}")
     for row in rows:
         base = next((r for r in rows if r["device"] == row["device"] and r["num_envs"] == 1), None)
         speedup = row["agent_steps_per_s"] / base["agent_steps_per_s"] if base else float("nan")
         row["speedup_vs_1_env"] = speedup
-        print(f"{row['device']:8s} {row['num_envs']:9d} {row['agent_steps_per_s']:15,.0f} "
-              f"{row['ms_per_step']:9.2f} {speedup:8.0f}x")
+        print(f"{row['device']:8s} {row['num_envs']:9d} {row['agent_steps_per_s']:18,.0f} "
+              f"{row['ms_per_step']:12.2f} {speedup:8.0f}x {row['loop_agent_steps_per_s']:19,.0f}")
     args.output.parent.mkdir(parents=True, exist_ok=True)
     report = {
         "benchmark": "env_throughput",

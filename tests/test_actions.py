@@ -53,7 +53,7 @@ def test_route_respects_the_area_boundary():
 
 def test_env_rejects_a_landing_radius_that_leaves_a_vertiport_unreachable(tmp_path):
     far = write_map(tmp_path, {"B": 1.0, "E": 1.0}, name="far")
-    with pytest.raises(ValueError, match="landing_radius_m = 1.*no other vertiport can be reached"):
+    with pytest.raises(ValueError, match=r"landing_radius_m = 1.0 .*no route was found for \[\('B', 'E'\)"):
         UAMEnv(EnvConfig(map_file=far, landing_radius_m=1.0), seed=0)
 
 

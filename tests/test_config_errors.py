@@ -21,7 +21,7 @@ from uam_torchrl.env.energy import AircraftParams, BatteryParams
         ({"observation_range_m": 0.0}, r"EnvConfig.observation_range_m = 0.0 .*> 0"),
         ({"collision_distance_m": -1.0}, r"EnvConfig.collision_distance_m = -1.0 .*>= 0"),
         ({"landing_radius_m": float("nan")}, r"EnvConfig.landing_radius_m = nan .*finite"),
-        ({"initial_pads": "anywhere"}, r"EnvConfig.initial_pads = 'anywhere' .*'round_robin', 'random'"),
+        ({"initial_pads": "anywhere"}, r"EnvConfig.initial_pads = 'anywhere' .*'random', 'round_robin'"),
         ({"map_file": ""}, r"EnvConfig.map_file = '' "),
         ({"aircraft": AircraftParams(seats=0)}, r"EnvConfig.aircraft.seats = 0 .*integer >= 1"),
         ({"aircraft": AircraftParams(cruise_speed_m_s=-1.0)}, r"EnvConfig.aircraft.cruise_speed_m_s = -1.0"),

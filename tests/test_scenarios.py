@@ -17,7 +17,7 @@ def info(td, name):
 
 
 def test_scripted_flight_dfw_to_love_field(dfw_love_map):
-    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1), seed=3)
+    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin"), seed=3)
     td = env.reset()
     # At DFW, the aircraft boards the first four of the waiting passengers (all bound for Love Field).
     waiting_before_boarding = td["info", "passengers_waiting"][0].item() + td["info", "passengers_aboard"][0].item()
@@ -64,7 +64,7 @@ def test_scripted_flight_dfw_to_love_field(dfw_love_map):
 def _three_aircraft_two_pads(dfw_love_map, **reward):
     weights = RewardWeights(**reward)
     # Round robin: aircraft 0 and 2 stand at DFW, aircraft 1 at Love Field.
-    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=3, reward=weights), seed=0)
+    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=3, reward=weights, initial_pads="round_robin"), seed=0)
     return env, env.reset()
 
 
@@ -93,7 +93,7 @@ def test_aircraft_parked_on_the_same_pad_do_not_collide(dfw_love_map):
 
 
 def test_running_out_of_energy_airborne_loses_the_aircraft(dfw_love_map):
-    config = EnvConfig(map_file=dfw_love_map, num_agents=1)
+    config = EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin")
     env = UAMEnv(config, seed=0)
     td = env.reset()
     td = act(env, td, [Action.TAKE_OFF])
@@ -114,16 +114,17 @@ def test_running_out_of_energy_airborne_loses_the_aircraft(dfw_love_map):
     assert torch.equal(td["agents", "info", "position_m"], position)
     assert reward()[0].item() == 0.0  # lost: no more individual reward, no second penalty
     assert info(td, "lost").item() == 1.0
-    # The passengers aboard stay aboard, and are still accounted for.
-    assert td["info", "passengers_aboard"][0].item() == 4
+    # The passengers aboard will never be served: they count as lost.
+    assert td["info", "passengers_aboard"][0].item() == 0
+    assert td["info", "passengers_lost"][0].item() >= 4
 
 
 def test_take_off_is_masked_without_the_energy_to_reach_another_vertiport(dfw_love_map):
-    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1), seed=0)
+    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin"), seed=0)
     needed = env.takeoff_reserve_kwh[0].item()
     route = env.route_steps[0][1]
     assert needed == pytest.approx(2 * HOVER_STEP_KWH + route * CRUISE_STEP_KWH, abs=0.01)
-    low = EnvConfig(map_file=dfw_love_map, num_agents=1)
+    low = EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin")
     low.battery.initial_soc = (needed - 1.0) / 150.0
     env = UAMEnv(low, seed=0)
     td = env.reset()
@@ -134,7 +135,7 @@ def test_take_off_is_masked_without_the_energy_to_reach_another_vertiport(dfw_lo
 
 
 def test_invalid_action_is_executed_as_hold(dfw_love_map):
-    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1), seed=0)
+    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin"), seed=0)
     td = env.reset()
     position = td["agents", "info", "position_m"].clone()
     td = act(env, td, [Action.EAST], check_valid=False)  # cannot fly east while on the pad

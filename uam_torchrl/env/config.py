@@ -12,7 +12,7 @@ from typing import List, Optional
 from uam_torchrl.env.energy import AircraftParams, BatteryParams
 
 OBS_MODES = ("pomdp", "fomdp")
-INITIAL_PAD_MODES = ("round_robin", "random")
+INITIAL_PAD_MODES = ("random", "round_robin")
 
 
 def _check_number(where: str, value, *, low: float | None = None, strict: bool = True, high: float | None = None):
@@ -61,7 +61,7 @@ class DemandConfig:
 
 @dataclass
 class RewardWeights:
-    """Weights of the reward terms of SPEC §5 (paper Eq. 10-11); 1.0 everywhere is the paper's reward."""
+    """Weights of the reward terms of SPEC §5 (paper Sec. IV-A-4); 1.0 everywhere is the paper's reward."""
 
     service: float = 1.0  # per passenger delivered this step (Σ_ξ 1_j(ϱ_ξ))
     vertiport_visit: float = 1.0  # per vertiport landed on for the first time this episode (Σ_n 1_j(ν_n))
@@ -91,7 +91,7 @@ class EnvConfig:
     collision_distance_m: float = 150.0  # C_th: a near mid-air collision
     separation_distance_m: float = 555.0  # 0.3 NM: loss of separation, reported as a metric
     landing_radius_m: float = 1_600.0  # a descent snaps to a pad within this horizontal distance
-    initial_pads: str = "round_robin"  # aircraft j starts on pad j mod N, or uniformly at random
+    initial_pads: str = "random"  # uniformly random pads, as the paper (Sec. V-A); or "round_robin": j mod N
 
     def __post_init__(self) -> None:
         # Hydra/OmegaConf may hand nested sections over as dicts.
@@ -132,3 +132,20 @@ class EnvConfig:
         _check_number("EnvConfig.collision_distance_m", self.collision_distance_m, low=0.0, strict=False)
         _check_number("EnvConfig.separation_distance_m", self.separation_distance_m, low=0.0, strict=False)
         _check_number("EnvConfig.landing_radius_m", self.landing_radius_m, low=0.0)
+
+
+def env_config_from_mapping(mapping) -> EnvConfig:
+    """An EnvConfig from a dict or OmegaConf node (a Hydra `env` group), checked key by key.
+
+    Unknown or mistyped keys raise a ValueError that names the key; values are validated as usual.
+    """
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    schema = OmegaConf.structured(EnvConfig)
+    try:
+        merged = OmegaConf.merge(schema, mapping)
+        return OmegaConf.to_object(merged)
+    except OmegaConfBaseException as err:
+        reason = str(err).splitlines()[0]
+        raise ValueError(f"invalid environment config at '{err.full_key}': {reason}") from None

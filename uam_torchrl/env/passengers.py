@@ -57,9 +57,10 @@ class PassengerQueues:
         self.rate = arrivals_per_step.to(device=device, dtype=torch.float32).expand(num_envs, -1).contiguous()
         self.destination_cdf = destination_probs.cumsum(-1).to(device=device, dtype=torch.float32)
         shape = (num_envs, self.num_vertiports, capacity)
-        self.destination = torch.full(shape, EMPTY_SEAT, dtype=torch.long, device=device)
+        # int8 destinations and a step-major ring keep these buffers small and their reads contiguous.
+        self.destination = torch.full(shape, EMPTY_SEAT, dtype=torch.int8, device=device)
         # Accepted arrivals per step, ring-indexed by step mod patience, and their rolling sum.
-        self.recent_arrivals = torch.zeros(num_envs, self.num_vertiports, patience_steps, dtype=torch.long,
+        self.recent_arrivals = torch.zeros(patience_steps, num_envs, self.num_vertiports, dtype=torch.long,
                                            device=device)
         self.recent_total = torch.zeros(num_envs, self.num_vertiports, dtype=torch.long, device=device)
         self.head = torch.zeros(num_envs, self.num_vertiports, dtype=torch.long, device=device)
@@ -70,7 +71,7 @@ class PassengerQueues:
     def clear(self, env_mask: torch.Tensor) -> None:
         self.head.masked_fill_(env_mask[:, None], 0)
         self.count.masked_fill_(env_mask[:, None], 0)
-        self.recent_arrivals.masked_fill_(env_mask[:, None, None], 0)
+        self.recent_arrivals.masked_fill_(env_mask[:, None], 0)
         self.recent_total.masked_fill_(env_mask[:, None], 0)
 
     def arrive(self, step: torch.Tensor, generator: torch.Generator, env_mask: torch.Tensor | None = None):
@@ -106,14 +107,14 @@ class PassengerQueues:
             keep = rank < room.flatten()[cell]
             cell, rank, destination = cell[keep], rank[keep], destination[keep]
             slot = (self.head.flatten()[cell] + self.count.flatten()[cell] + rank) % self.capacity
-            self.destination.view(-1, self.capacity)[cell, slot] = destination
+            self.destination.view(-1, self.capacity)[cell, slot] = destination.to(self.destination.dtype)
         self.count += accepted
-        ring = (step % self.patience_steps)[:, None, None].expand(-1, self.num_vertiports, 1)
-        forgotten = self.recent_arrivals.gather(2, ring).squeeze(-1)
+        ring = (step % self.patience_steps)[None, :, None].expand(1, -1, self.num_vertiports)
+        forgotten = self.recent_arrivals.gather(0, ring)[0]
         if env_mask is not None:
             accepted = torch.where(env_mask[:, None], accepted, forgotten)
         self.recent_total += accepted - forgotten
-        self.recent_arrivals.scatter_(2, ring, accepted[..., None])
+        self.recent_arrivals.scatter_(0, ring, accepted[None])
         return (new - torch.minimum(new, room)).sum(-1)
 
     def expire(self) -> torch.Tensor:
@@ -142,7 +143,7 @@ class PassengerQueues:
         boards = empty & (queue_position < waiting_here[..., None])
         slot = (self.head.gather(1, pad)[..., None] + queue_position) % q
         dest = self.destination.view(self.num_envs, n * q).gather(1, (pad[..., None] * q + slot).flatten(1))
-        seats = torch.where(boards, dest.view_as(seats), seats)
+        seats = torch.where(boards, dest.view_as(seats).long(), seats)
         taken = torch.minimum(free_at_pad.sum(1), self.count)
         self.head = (self.head + taken) % q
         self.count -= taken

@@ -98,17 +98,17 @@ class UAMEnv(EnvBase):
 
         routes = _route_steps(vmap, self.step_m, cfg.landing_radius_m)
         self.route_steps = routes
-        reserve = []
-        for i in range(n):
-            reachable = [routes[i][j] for j in range(n) if j != i and routes[i][j] is not None]
-            if not reachable:
-                raise ValueError(
-                    f"EnvConfig.landing_radius_m = {cfg.landing_radius_m!r} is not allowed for map "
-                    f"{vmap.source}: no other vertiport can be reached from {vmap.vertiports[i].id!r} "
-                    f"with moves of {self.step_m:.0f} m; use a larger radius"
-                )
-            # Take off, fly to the nearest reachable other vertiport, land: what leaving a pad needs.
-            reserve.append(2 * self.hover_step_kwh + min(reachable) * self.cruise_step_kwh)
+        unreachable = [(vmap.ids[i], vmap.ids[j]) for i in range(n) for j in range(n) if routes[i][j] is None]
+        if unreachable:
+            raise ValueError(
+                f"EnvConfig.landing_radius_m = {cfg.landing_radius_m!r} is not allowed for map {vmap.source}: "
+                f"with moves of {self.step_m:.0f} m no route was found for {unreachable[:3]}"
+                f"{' and more' if len(unreachable) > 3 else ''}; every vertiport must reach every other, "
+                "so use a larger radius"
+            )
+        # Take off, fly to the nearest other vertiport, land: what leaving a pad needs.
+        reserve = [2 * self.hover_step_kwh + min(routes[i][j] for j in range(n) if j != i) * self.cruise_step_kwh
+                   for i in range(n)]
         self.takeoff_reserve_kwh = torch.tensor(reserve, dtype=torch.float32, device=dev)
 
         rates = cfg.demand.arrivals_per_h
@@ -271,6 +271,9 @@ class UAMEnv(EnvBase):
         self.energy_kwh = (self.energy_kwh - spent_kwh).clamp_min(0.0)
         self.counters["energy_used_kwh"] = self.counters["energy_used_kwh"] + spent_kwh
         self.lost = self.lost | runs_out
+        # Passengers aboard an aircraft that goes down will never be served: they count as lost.
+        stranded = ((self.seats >= 0) & runs_out[..., None]).sum((-1, -2))
+        self.seats = self.seats - (self.seats - EMPTY_SEAT) * runs_out[..., None]
 
         # Motion. Landing snaps to the nearest pad of the last observation (it does not move first).
         landed = acts & land
@@ -312,7 +315,7 @@ class UAMEnv(EnvBase):
         c["lost"] = self.lost.float()
         e = self.episode
         e["passengers_arrived"] = e["passengers_arrived"] + arrived
-        e["passengers_lost"] = e["passengers_lost"] + turned_away + gave_up
+        e["passengers_lost"] = e["passengers_lost"] + turned_away + gave_up + stranded
         e["passengers_served"] = e["passengers_served"] + delivered.sum(-1)
 
         # Reward (SPEC §5): R_indiv^j, zeroed by a near collision, plus the common R_comm.
@@ -379,18 +382,22 @@ class UAMEnv(EnvBase):
             vertiport_seen = (vertiport_distance / scale + 1.0) * within - 1.0
         else:
             aircraft_seen, vertiport_seen = aircraft_distance / scale, vertiport_distance / scale
-        seat_onehot = self.seats[..., None] == self._vertiport_ids  # empty seats match nothing
         queue_share = self.queues.count.float() / self.queues.capacity  # (B, N)
         pad_queue = queue_share.gather(1, self.pad.clamp_min(0)) * ~flying
         energy_share = self.energy_kwh / cfg.battery.capacity_kwh
         position = self.position_m / self._position_scale
-        observation = torch.cat(
-            [
-                position, aircraft_seen, vertiport_seen, seat_onehot.flatten(2).float(), energy_share[..., None],
-                flying[..., None].float(), time_left[:, None].expand(b, j, 1), pad_queue[..., None],
-            ],
-            -1,
-        )
+        # Written field by field into one new tensor: cheaper than concatenating narrow pieces.
+        layout = self.obs_layout
+        observation = torch.empty(b, j, layout.size, device=self.device)
+        observation[..., layout["position"]] = position
+        observation[..., layout["aircraft_distance"]] = aircraft_seen
+        observation[..., layout["vertiport_distance"]] = vertiport_seen
+        seat_onehot = observation[..., layout["seat_destination"]].view(b, j, self.num_seats, n)
+        seat_onehot.zero_().scatter_(-1, self.seats.clamp_min(0)[..., None], (self.seats >= 0)[..., None].float())
+        observation[..., layout["energy"]] = energy_share[..., None]
+        observation[..., layout["airborne"]] = flying[..., None]
+        observation[..., layout["time_left"]] = time_left[:, None]
+        observation[..., layout["pad_queue"]] = pad_queue[..., None]
         seat_distance = geometry["seat_m"]
         seat_distance = (seat_distance + 1.0) * (1.0 / scale) * (seat_distance >= 0) - 1.0
         state = torch.cat(

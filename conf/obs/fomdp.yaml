@@ -1,0 +1,3 @@
+# @package env
+# Full observability: every distance is given.
+obs_mode: fomdp
