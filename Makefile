@@ -22,6 +22,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python bench/env_throughput.py
+	$(BIN)/python bench/profile_env.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis
