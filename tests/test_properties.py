@@ -7,6 +7,8 @@ from hypothesis import strategies as st
 from uam_torchrl.env import NUM_ACTIONS, EnvConfig, UAMEnv
 from uam_torchrl.env.config import DemandConfig
 
+from policies import toward_destination
+
 MONOTONE_AGENT = ("services", "landings", "vertiport_types", "energy_used_kwh", "separation_losses",
                   "collisions", "lost")
 MONOTONE_EPISODE = ("passengers_arrived", "passengers_lost", "passengers_served")
@@ -43,8 +45,10 @@ def check_pomdp_distances(env, td):
     demand_scale=st.sampled_from([0.0, 1.0, 8.0]),
     preference=st.lists(st.floats(0.05, 1.0), min_size=NUM_ACTIONS, max_size=NUM_ACTIONS),
     obs_mode=st.sampled_from(["pomdp", "fomdp"]),
+    purposeful=st.sampled_from([0.0, 0.5, 0.9]),
 )
-def test_invariants_over_random_valid_rollouts(seed, policy_seed, demand_scale, preference, obs_mode):
+def test_invariants_over_random_valid_rollouts(seed, policy_seed, demand_scale, preference, obs_mode, purposeful):
+    """``purposeful`` is the share of agents flying passengers home each step; the rest act at random."""
     config = EnvConfig(obs_mode=obs_mode, demand=DemandConfig(demand_scale=demand_scale, queue_capacity=16),
                        episode_length_s=1800.0)
     env = UAMEnv(config, num_envs=3, seed=seed)
@@ -54,6 +58,7 @@ def test_invariants_over_random_valid_rollouts(seed, policy_seed, demand_scale, 
     capacity = config.battery.capacity_kwh
     half = env.half_width_m
     previous = None
+    served = 0.0
     for _ in range(70):  # crosses one automatic reset (60 steps per episode)
         mask = td["agents", "action_mask"]
         assert mask.any(-1).all(), "an agent has no valid action"
@@ -78,6 +83,11 @@ def test_invariants_over_random_valid_rollouts(seed, policy_seed, demand_scale, 
             for name in MONOTONE_EPISODE:
                 assert (td["info", name][same] >= previous["info", name][same]).all(), name
         previous = td
+        served = served + td["info", "passengers_served"].sum()
         td = td.clone()
-        td["agents", "action"] = biased_valid_action(mask, weights, generator)
+        action = biased_valid_action(mask, weights, generator)
+        chosen = torch.rand(action.shape, generator=generator) < purposeful
+        td["agents", "action"] = torch.where(chosen, toward_destination(env, td), action)
         _, td = env.step_and_maybe_reset(td)
+    if purposeful > 0 and demand_scale > 0:
+        assert served > 0, "the rollout delivered nobody: alighting went untested"

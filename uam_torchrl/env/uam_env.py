@@ -32,18 +32,16 @@ EPISODE_COUNTERS = (
 
 @functools.lru_cache(maxsize=32)
 def _route_steps(vertiport_map: VertiportMap, step_m: float, landing_radius_m: float) -> tuple:
-    """Fewest moves between every ordered pair of vertiports (None where unreachable)."""
+    """Fewest moves between every ordered pair of vertiports (None where no route was found)."""
     xy = vertiport_map.xy_m()
-    n = len(xy)
-    return tuple(
-        tuple(
-            0 if i == j else (lambda r: None if r is None else len(r))(shortest_route(
-                xy[i], xy[j], step_m=step_m, landing_radius_m=landing_radius_m,
-                half_width_m=vertiport_map.area_half_width_m))
-            for j in range(n)
-        )
-        for i in range(n)
-    )
+    steps = [[0] * len(xy) for _ in xy]
+    for i, start in enumerate(xy):
+        for j, goal in enumerate(xy):
+            if i != j:
+                route = shortest_route(start, goal, step_m=step_m, landing_radius_m=landing_radius_m,
+                                       half_width_m=vertiport_map.area_half_width_m)
+                steps[i][j] = None if route is None else len(route)
+    return tuple(map(tuple, steps))
 
 
 class UAMEnv(EnvBase):
@@ -96,8 +94,8 @@ class UAMEnv(EnvBase):
         self.hover_step_kwh = energy_kwh(hover_power_w(cfg.aircraft), cfg.dt_s)
         self.cruise_step_kwh = energy_kwh(cruise_power_w(cfg.aircraft), cfg.dt_s)
 
-        routes = _route_steps(vmap, self.step_m, cfg.landing_radius_m)
-        self.route_steps = routes
+        # route_steps[i][j]: fewest moves from pad i to within the landing radius of pad j.
+        self.route_steps = routes = _route_steps(vmap, self.step_m, cfg.landing_radius_m)
         unreachable = [(vmap.ids[i], vmap.ids[j]) for i in range(n) for j in range(n) if routes[i][j] is None]
         if unreachable:
             raise ValueError(
