@@ -1,0 +1,38 @@
+"""Masked stochastic policies over the environment's agent group, and the plain MLP actor."""
+
+from __future__ import annotations
+
+from torch import nn
+from tensordict.nn import TensorDictModule
+from torchrl.modules import MaskedCategorical, MultiAgentMLP, ProbabilisticActor
+
+GROUP = "agents"
+OBSERVATION_KEY = (GROUP, "observation")
+MASK_KEY = (GROUP, "action_mask")
+LOGITS_KEY = (GROUP, "logits")
+POSITION_KEY = (GROUP, "info", "position_m")
+
+
+def mlp_actor_net(*, obs_dim: int, n_actions: int, n_agents: int, hidden: int = 64, comm_steps: int = 2,
+                  activation_class: type[nn.Module] = nn.ReLU, device=None) -> MultiAgentMLP:
+    """The DNN baseline: CommNet's depth (encoder, ``comm_steps`` layers, decoder) without talking."""
+    return MultiAgentMLP(n_agent_inputs=obs_dim, n_agent_outputs=n_actions, n_agents=n_agents, centralized=False,
+                         share_params=True, depth=comm_steps + 1, num_cells=hidden,
+                         activation_class=activation_class, device=device)
+
+
+def masked_policy(net: nn.Module, action_key, *, uses_position: bool = False) -> ProbabilisticActor:
+    """Wrap a logits network into a policy that samples only valid actions (MaskedCategorical).
+
+    Writes ``action_key`` and its log-probability ("agents", "action_log_prob"). With
+    ``uses_position`` the network also reads each agent's position (range-limited CommNet).
+    """
+    in_keys = [OBSERVATION_KEY, POSITION_KEY] if uses_position else [OBSERVATION_KEY]
+    logits = TensorDictModule(net, in_keys=in_keys, out_keys=[LOGITS_KEY])
+    return ProbabilisticActor(
+        logits,
+        in_keys={"logits": LOGITS_KEY, "mask": MASK_KEY},
+        out_keys=[action_key],
+        distribution_class=MaskedCategorical,
+        return_log_prob=True,
+    )
