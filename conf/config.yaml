@@ -1,0 +1,24 @@
+# python run.py [group=choice ...] [key=value ...]; the schema is uam_torchrl.config.RunConfig.
+defaults:
+  - run_schema
+  - env: dallas
+  - obs: pomdp
+  - algo: commnet_ctde
+  - train: paper
+  - logger: csv
+  - _self_
+
+seed: 0
+device: cpu
+resume: null
+eval:
+  episodes: 100
+  seed: 2023
+  num_envs: 100
+
+hydra:
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}_${algo.name}_${env.obs_mode}_seed${seed}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}
+    subdir: ${hydra.job.num}_${algo.name}_${env.obs_mode}_seed${seed}

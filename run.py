@@ -1,0 +1,49 @@
+"""Train and evaluate one configuration:
+
+    python run.py algo=commnet_ctde obs=pomdp            # the paper's proposed setting
+    python run.py algo=dnn obs=fomdp train=smoke seed=1  # any group choice, any key override
+    python run.py -m algo=commnet_ctde,dnn seed=0,1,2    # a Hydra multirun sweep
+    python run.py resume=outputs/<date>/<run>            # continue a killed run where it stopped
+
+Outputs (in the Hydra run directory): metrics.json, eval_episodes.csv, train_log.csv,
+checkpoints/, and the logger backends' files.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from uam_torchrl.checkpoint import load_checkpoint
+from uam_torchrl.config import register_configs, to_run_config
+from uam_torchrl.train import CHECKPOINTS, train
+
+register_configs()
+
+
+@hydra.main(version_base=None, config_path="conf", config_name="config")
+def main(cfg: DictConfig) -> float:
+    run = to_run_config(cfg)
+    if run.resume is not None:
+        run_dir = Path(run.resume)
+        run = to_run_config(load_checkpoint(run_dir)["config"])  # the run continues with its own config
+        print(f"resuming {run.algo.name} ({run.env.obs_mode}) in {run_dir}")
+        metrics = train(run, run_dir, resume=True)
+    else:
+        run_dir = Path(HydraConfig.get().runtime.output_dir)
+        for earlier in (CHECKPOINTS, "metrics.json", "train_log.csv"):
+            if (run_dir / earlier).exists():
+                raise FileExistsError(f"{run_dir} already holds another run's {earlier}; it is never overwritten "
+                                      f"(use resume={run_dir} to continue it)")
+        (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(run)))
+        metrics = train(run, run_dir)
+    print(f"{run.algo.name} ({run.env.obs_mode}, seed {run.seed}): {metrics['services_per_episode']:.2f} "
+          f"services per episode over {metrics['episodes']} evaluation episodes -> {run_dir / 'metrics.json'}")
+    return metrics["services_per_episode"]
+
+
+if __name__ == "__main__":
+    main()

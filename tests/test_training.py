@@ -1,0 +1,193 @@
+"""Training, evaluation, checkpoints and the Hydra entry point, on tiny presets."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from tensordict import TensorDict
+
+from uam_torchrl.algorithms import ALGORITHMS, build_algorithm
+from uam_torchrl.checkpoint import load_checkpoint, save_checkpoint
+from uam_torchrl.config import AlgoConfig, register_configs, to_run_config
+from uam_torchrl.env import EnvConfig, UAMEnv
+from uam_torchrl.evaluate import run_episodes
+from uam_torchrl.train import train
+
+ROOT = Path(__file__).resolve().parents[1]
+register_configs()
+METRIC_KEYS = {"algo", "obs", "seed", "episodes", "services_per_episode", "reward_per_episode", "per_agent",
+               "per_agent_variance", "services_per_episode_std", "reward_per_episode_std"}
+
+
+def compose_run(*overrides: str):
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
+        cfg = compose("config", overrides=["train=smoke", "eval.episodes=2", "eval.num_envs=2", *overrides])
+    return to_run_config(cfg)
+
+
+def check_metrics(path: Path, algo: str, obs: str, episodes: int = 2):
+    metrics = json.loads(path.read_text())
+    assert METRIC_KEYS <= metrics.keys()
+    assert (metrics["algo"], metrics["obs"], metrics["episodes"]) == (algo, obs, episodes)
+    for name in ("services", "landings", "vertiport_types"):
+        assert len(metrics["per_agent"][name]) == 10
+    assert metrics["services_per_episode"] >= 0
+    return metrics
+
+
+@pytest.mark.parametrize("algo,obs", [(a, "pomdp") for a in ALGORITHMS] + [("commnet_ctde", "fomdp")])
+def test_every_algorithm_trains_and_evaluates(tmp_path, algo, obs):
+    run = compose_run(f"algo={algo}", f"obs={obs}")
+    metrics = train(run, tmp_path)
+    check_metrics(tmp_path / "metrics.json", algo, obs)
+    assert (tmp_path / "checkpoints" / "latest.pt").is_file()
+    assert (tmp_path / "eval_episodes.csv").read_text().count("\n") == 1 + 2 * 10
+    if algo != "monte_carlo":
+        log = (tmp_path / "train_log.csv").read_text().splitlines()
+        assert len(log) == 1 + 2  # header + 2 iterations (4 episodes, 2 in parallel)
+        for column in ("episode_reward", "services", "landings", "vertiport_types", "loss_actor", "loss_critic",
+                       "grad_norm_actor", "agent_frames_per_s"):
+            assert column in log[0].split(",")
+    assert metrics["algo"] == algo
+
+
+def test_run_py_end_to_end_and_config_errors(tmp_path):
+    def run(*args):
+        return subprocess.run([sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={tmp_path / 'run'}"],
+                              capture_output=True, text=True, cwd=tmp_path)
+
+    done = run("algo=commnet_ctde", "obs=pomdp", "train=smoke", "eval.episodes=2", "eval.num_envs=2")
+    assert done.returncode == 0, done.stderr[-2000:]
+    check_metrics(tmp_path / "run" / "metrics.json", "commnet_ctde", "pomdp")
+    again = run("train=smoke", "eval.episodes=2")  # same directory: refused, nothing overwritten
+    assert again.returncode != 0 and "is never overwritten" in again.stderr
+    unknown = run("algo=ppo_magic")
+    assert unknown.returncode != 0 and "Could not find 'algo/ppo_magic'" in unknown.stderr
+    assert "commnet_ctde" in unknown.stderr  # the allowed choices are listed
+    typo = run("algo.lr_actr=0.1")
+    assert typo.returncode != 0 and "lr_actr" in typo.stderr
+    bad = run("train=smoke", "algo.gamma=1.5", f"hydra.run.dir={tmp_path / 'bad'}")
+    assert bad.returncode != 0 and "algo.gamma = 1.5 is not allowed" in bad.stderr
+
+
+def test_config_errors_in_process():
+    with pytest.raises(ValueError, match="algo.actor = 'transformer' is not allowed"):
+        compose_run("algo.actor=transformer")
+    with pytest.raises(ValueError, match="algo.actor = 'mlp' contradicts algo.name = 'commnet_ctde'"):
+        build_algorithm(AlgoConfig(name="commnet_ctde", actor="mlp"), UAMEnv(num_envs=1, seed=0))
+    with pytest.raises(ValueError, match="train.num_envs = 0 is not allowed"):
+        compose_run("train.num_envs=0")
+
+
+def handmade_batch(env, reward, terminated, action):
+    b, j = 3, env.num_agents
+    td = env.reset()
+    batch = TensorDict({
+        "agents": {"observation": td["agents", "observation"], "action_mask": td["agents", "action_mask"],
+                   "action": torch.full((b, j), action)},
+        "state": td["state"],
+        "next": {"state": td["state"], "agents": {"reward": torch.full((b, j, 1), reward),
+                                                 "observation": td["agents", "observation"]},
+                 "done": torch.full((b, 1), terminated), "terminated": torch.full((b, 1), terminated)},
+    }, batch_size=[b])
+    return batch[:, None]  # (num_envs, T=1)
+
+
+def test_td_actor_critic_update_has_the_right_target_and_sign():
+    env = UAMEnv(EnvConfig(num_agents=2), num_envs=3, seed=0)
+    config = AlgoConfig(name="dnn", actor="mlp", critic="centralized", lr_actor=1e-3, lr_critic=1e-2, gamma=0.98)
+    algo = build_algorithm(config, env)
+    value_c = 0.5
+    with torch.no_grad():  # V(s) = 0.5 for every state
+        for p in algo.critic.parameters():
+            p.zero_()
+        algo.critic.module.net[-1].bias.fill_(value_c)
+    batch = handmade_batch(env, reward=1.0, terminated=False, action=0)  # HOLD: valid on a pad
+    with torch.no_grad():
+        before = algo.policy(batch.reshape(-1).clone())
+    log_prob_before = before["agents", "action_log_prob"].clone()
+    policy_log_prob = algo.policy.get_dist(batch.reshape(-1).clone()).log_prob(batch["agents", "action"].reshape(-1, 2))
+    batch.set(("agents", "action_log_prob"), policy_log_prob.detach().reshape(3, 1, 2))
+    logs = algo.update(batch)
+    expected = 1.0 + 0.98 * value_c - value_c  # δ = r + γ V(s') − V(s)
+    assert logs["td_error_mean"] == pytest.approx(expected, abs=1e-5)
+    assert logs["loss_critic"] == pytest.approx(expected**2, rel=1e-4)
+    # δ > 0: the taken action became more likely, and V(s) moved up toward its target.
+    with torch.no_grad():
+        after = algo.policy.get_dist(batch.reshape(-1).clone()).log_prob(batch["agents", "action"].reshape(-1, 2))
+        value_after = algo.critic(batch.reshape(-1).clone())["agents", "state_value"]
+    assert (after > policy_log_prob.detach()).all()
+    assert (value_after > value_c).all()
+    assert log_prob_before.shape == (3, 2)
+    # At the end of an episode there is no bootstrap: δ = r − V(s).
+    algo = build_algorithm(config, env)
+    with torch.no_grad():
+        for p in algo.critic.parameters():
+            p.zero_()
+        algo.critic.module.net[-1].bias.fill_(value_c)
+    terminal = handmade_batch(env, reward=1.0, terminated=True, action=0)
+    terminal.set(("agents", "action_log_prob"), torch.zeros(3, 1, 2))
+    assert algo.update(terminal)["td_error_mean"] == pytest.approx(1.0 - value_c, abs=1e-5)
+
+
+def test_checkpoint_round_trip_and_resume(tmp_path):
+    run = compose_run("algo=commnet_ctde", "train.episodes=4", "train.checkpoint_every=1")
+    first = train(run, tmp_path)
+    state = load_checkpoint(tmp_path)
+    assert state["iteration"] == 2 and state["episodes"] == 4
+    env = UAMEnv(run.env, num_envs=1, seed=0)
+    algo = build_algorithm(run.algo, env)
+    algo.load_state_dict(state["algo"])
+    reloaded = algo.state_dict()
+    for part in ("actor", "critic"):
+        for key, value in state["algo"][part].items():
+            assert torch.equal(reloaded[part][key], value), key
+    assert reloaded["actor_optimizer"]["state"].keys() == state["algo"]["actor_optimizer"]["state"].keys()
+    for k, v in state["algo"]["actor_optimizer"]["state"][0].items():
+        assert torch.equal(reloaded["actor_optimizer"]["state"][0][k], v)
+    # Evaluation of a checkpoint is deterministic for a fixed seed.
+    a = run_episodes(algo.policy, run.env, run.eval)
+    b = run_episodes(algo.policy, run.env, run.eval)
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    # A finished run cannot be resumed; a longer one continues the frame count and appends its log.
+    with pytest.raises(ValueError, match="finished run"):
+        train(run, tmp_path, resume=True)
+    (tmp_path / "metrics.json").rename(tmp_path / "metrics_first.json")
+    longer = compose_run("algo=commnet_ctde", "train.episodes=8", "train.checkpoint_every=1")
+    train(longer, tmp_path, resume=True)
+    state = load_checkpoint(tmp_path)
+    assert state["iteration"] == 4 and state["episodes"] == 8
+    rows = (tmp_path / "train_log.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == ["1", "2", "3", "4"]
+    assert first["algo"] == "commnet_ctde"
+
+
+def test_checkpoints_are_written_atomically(tmp_path, monkeypatch):
+    save_checkpoint(tmp_path, {"value": 1}, 1)
+
+    def crash(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(torch, "save", crash)
+    with pytest.raises(OSError, match="disk full"):
+        save_checkpoint(tmp_path, {"value": 2}, 2)
+    assert load_checkpoint(tmp_path)["value"] == 1  # the previous checkpoint survives intact
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["iter_000001.pt", "latest.pt"]  # no temp files left
+
+
+def test_evaluate_cli_writes_metrics_next_to_the_run(tmp_path):
+    run = compose_run("algo=dnn")
+    train(run, tmp_path)
+    cmd = [sys.executable, "-m", "uam_torchrl.evaluate", f"checkpoint={tmp_path}", "eval.episodes=3",
+           "eval.num_envs=3"]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    out = tmp_path / "evaluations" / "iter000002_seed2023_episodes3" / "metrics.json"
+    metrics = check_metrics(out, "dnn", "pomdp", episodes=3)
+    again = subprocess.run(cmd, capture_output=True, text=True)
+    assert again.returncode != 0 and "never overwritten" in again.stderr
+    assert json.loads(out.read_text()) == metrics

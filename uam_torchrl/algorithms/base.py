@@ -1,0 +1,59 @@
+"""What every algorithm offers the training loop, the evaluator and the checkpoints."""
+
+from __future__ import annotations
+
+import abc
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+
+from uam_torchrl.config import AlgoConfig
+from uam_torchrl.env import GROUP, UAMEnv
+
+
+class Algorithm(abc.ABC):
+    """``policy`` acts in the collector (stochastic); evaluation runs it with deterministic
+    exploration (the mode of the masked distribution). ``update`` learns from one collected batch."""
+
+    trainable: bool = True
+
+    def __init__(self, config: AlgoConfig, env: UAMEnv):
+        self.config = config
+        self.action_key = env.action_key
+        self.reward_key = env.reward_key
+
+    @property
+    @abc.abstractmethod
+    def policy(self) -> TensorDictModuleBase: ...
+
+    @abc.abstractmethod
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """One learning step on a batch of shape (num_envs, T); returns scalars to log."""
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        if state:
+            raise ValueError(f"{type(self).__name__} has no state to load, got keys {sorted(state)}")
+
+
+def with_agent_done(batch: TensorDictBase, reward_key) -> TensorDictBase:
+    """Copy the root done flags to the agent group, shaped like the reward (TorchRL's multi-agent convention)."""
+    shape = batch.get(("next", *reward_key)).shape
+    for key in ("done", "terminated"):
+        batch.set(("next", GROUP, key), batch.get(("next", key)).unsqueeze(-1).expand(shape))
+    return batch
+
+
+def as_team_reward(batch: TensorDictBase, reward_key) -> TensorDictBase:
+    """Every agent learns from the mean of the agents' rewards (one shared TD error under a team critic)."""
+    reward = batch.get(("next", *reward_key))
+    batch.set(("next", *reward_key), reward.mean(-2, keepdim=True).expand_as(reward))
+    return batch
+
+
+def grad_norm(parameters) -> float:
+    norms = [p.grad.detach().norm() for p in parameters if p.grad is not None]
+    return float(torch.stack(norms).norm()) if norms else 0.0

@@ -1,0 +1,43 @@
+"""Checkpoints written atomically: a crash mid-write never leaves a truncated file behind."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import torch
+
+LATEST = "latest.pt"
+
+
+def save_checkpoint(directory: str | Path, state: dict, iteration: int) -> Path:
+    """Write ``state`` to ``directory/iter_XXXXXX.pt`` and point ``latest.pt`` at the same content."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    target = directory / f"iter_{iteration:06d}.pt"
+    _atomic_save(state, target)
+    _atomic_save(state, directory / LATEST)
+    return target
+
+
+def _atomic_save(state: dict, target: Path) -> None:
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(state, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, target)  # atomic on POSIX: readers see the old file or the new one
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    """Load a checkpoint file, or the latest one of a run directory or checkpoints directory."""
+    path = Path(path)
+    for candidate in (path, path / LATEST, path / "checkpoints" / LATEST):
+        if candidate.is_file():
+            return torch.load(candidate, map_location="cpu", weights_only=False)
+    raise FileNotFoundError(f"no checkpoint at {path} (looked for the file, {LATEST} and checkpoints/{LATEST})")

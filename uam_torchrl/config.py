@@ -1,0 +1,143 @@
+"""Typed schemas of the Hydra experiment (`run.py`), registered in Hydra's ConfigStore.
+
+Each group of `conf/` (env, obs, algo, train, logger) is merged onto its dataclass here, so a
+mistyped key fails at start with the key's name, and impossible values fail with the field's name.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, DictConfig, OmegaConf
+
+from uam_torchrl.env.config import EnvConfig
+
+ACTORS = ("commnet", "hybrid", "mlp", "random")
+CRITICS = ("centralized", "independent", "none")
+REWARD_MODES = ("team", "individual")
+
+
+def _positive(where: str, value, *, integer: bool = False, zero_ok: bool = False) -> None:
+    kind = int if integer else (int, float)
+    ok = isinstance(value, kind) and not isinstance(value, bool) and math.isfinite(value)
+    ok = ok and (value >= 0 if zero_ok else value > 0)
+    if not ok:
+        allowed = ("an integer" if integer else "a finite number") + (" >= 0" if zero_ok else " > 0")
+        raise ValueError(f"{where} = {value!r} is not allowed; expected {allowed}")
+
+
+def _choice(where: str, value, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ValueError(f"{where} = {value!r} is not allowed; expected one of {allowed}")
+
+
+@dataclass
+class AlgoConfig:
+    """One algorithm: which actor, which critic, and the TD actor-critic hyper-parameters (Table IV)."""
+
+    name: str = MISSING
+    actor: str = "commnet"  # commnet | hybrid | mlp | random
+    critic: str = "centralized"  # centralized V(s) | independent V_j(o_j) | none
+    reward: str = "team"  # team: every agent learns from the mean of the agents' rewards; individual: its own
+    gamma: float = 0.98
+    lr_actor: float = 1e-2
+    lr_critic: float = 2.5e-3
+    entropy_coeff: float = 0.0
+    critic_coeff: float = 1.0
+    max_grad_norm: float = 10.0
+    hidden: int = 64
+    critic_hidden: int = 256
+    comm_steps: int = 2
+    comm_range_m: Optional[float] = None  # None: everyone talks to everyone, as the paper
+    # The paper's Algorithm 1 draws mini-batches from a replay buffer; off by default (see docs).
+    replay: bool = False
+    replay_size: int = 50_000
+    replay_batch_size: int = 32
+    updates_per_batch: int = 1
+
+    def validate(self) -> None:
+        _choice("algo.actor", self.actor, ACTORS)
+        _choice("algo.critic", self.critic, CRITICS)
+        _choice("algo.reward", self.reward, REWARD_MODES)
+        if not 0 <= self.gamma <= 1:
+            raise ValueError(f"algo.gamma = {self.gamma!r} is not allowed; expected a number in [0, 1]")
+        for name in ("lr_actor", "lr_critic", "max_grad_norm"):
+            _positive(f"algo.{name}", getattr(self, name))
+        for name in ("entropy_coeff", "critic_coeff"):
+            _positive(f"algo.{name}", getattr(self, name), zero_ok=True)
+        for name in ("hidden", "critic_hidden", "replay_size", "replay_batch_size", "updates_per_batch"):
+            _positive(f"algo.{name}", getattr(self, name), integer=True)
+        _positive("algo.comm_steps", self.comm_steps, integer=True, zero_ok=True)
+        if self.comm_range_m is not None:
+            _positive("algo.comm_range_m", self.comm_range_m)
+        if self.actor != "random" and self.critic == "none":
+            raise ValueError(f"algo.critic = 'none' is not allowed with algo.actor = {self.actor!r}: "
+                             "a learning actor needs a critic")
+
+
+@dataclass
+class TrainConfig:
+    episodes: int = 5_500  # the paper's training epochs, one episode each
+    num_envs: int = 64  # episodes collected in parallel per iteration
+    checkpoint_every: int = 10  # iterations between checkpoints (and one at the end)
+
+    def validate(self) -> None:
+        _positive("train.episodes", self.episodes, integer=True, zero_ok=True)
+        _positive("train.num_envs", self.num_envs, integer=True)
+        _positive("train.checkpoint_every", self.checkpoint_every, integer=True)
+
+
+@dataclass
+class LoggerConfig:
+    """CSV is always written (dashboards are rebuilt from it); the others are optional."""
+
+    tensorboard: bool = False
+    wandb: bool = False
+    wandb_mode: str = "offline"
+    project: str = "uam_torchrl"
+
+
+@dataclass
+class EvalConfig:
+    episodes: int = 100
+    seed: int = 2023  # evaluation episodes use their own seeds, apart from training's
+    num_envs: int = 100  # evaluation episodes run in parallel (at most `episodes`)
+
+    def validate(self) -> None:
+        _positive("eval.episodes", self.episodes, integer=True)
+        _positive("eval.num_envs", self.num_envs, integer=True)
+
+
+@dataclass
+class RunConfig:
+    env: EnvConfig = field(default_factory=EnvConfig)
+    algo: AlgoConfig = field(default_factory=AlgoConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    seed: int = 0
+    device: str = "cpu"
+    resume: Optional[str] = None  # a run directory to continue
+
+    def validate(self) -> None:
+        self.env.validate()
+        self.algo.validate()
+        self.train.validate()
+        self.eval.validate()
+
+
+def register_configs() -> None:
+    cs = ConfigStore.instance()
+    cs.store(name="run_schema", node=RunConfig)
+
+
+def to_run_config(cfg: DictConfig | dict) -> RunConfig:
+    """Typed, validated RunConfig from a Hydra/OmegaConf config."""
+    schema = OmegaConf.structured(RunConfig)
+    merged = OmegaConf.merge(schema, cfg)
+    run = OmegaConf.to_object(merged)
+    run.validate()
+    return run

@@ -1,0 +1,108 @@
+"""The training loop: collect whole episodes with TorchRL's Collector, update, log, checkpoint.
+
+Each iteration collects one episode in each of ``train.num_envs`` environments (frames_per_batch =
+num_envs × T), so iterations end on episode boundaries and a resumed run starts fresh episodes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+from torchrl.collectors import Collector
+from tqdm import tqdm
+
+from uam_torchrl.algorithms import Algorithm, build_algorithm
+from uam_torchrl.checkpoint import load_checkpoint, save_checkpoint
+from uam_torchrl.config import RunConfig
+from uam_torchrl.env import GROUP, UAMEnv
+from uam_torchrl.evaluate import evaluate_to
+from uam_torchrl.loggers import RunLogger
+
+CHECKPOINTS = "checkpoints"
+
+
+def episode_stats(batch) -> dict[str, float]:
+    """Means over the batch's episodes (one per environment) of what the paper reports."""
+    last = batch["next"][:, -1]
+    info = last[GROUP, "info"]
+    return {
+        "episode_reward": batch["next", GROUP, "reward"].sum(1).mean().item(),  # per agent
+        "services": info["services"].sum(-1).mean().item(),  # all agents, per episode
+        "landings": info["landings"].mean().item(),  # per agent
+        "vertiport_types": info["vertiport_types"].mean().item(),  # per agent
+        "aircraft_lost": info["lost"].sum(-1).mean().item(),
+        "passengers_served": last["info", "passengers_served"].mean().item(),
+        "passengers_lost": last["info", "passengers_lost"].mean().item(),
+    }
+
+
+def _checkpoint_state(run: RunConfig, algo: Algorithm, env: UAMEnv, iteration: int, episodes: int) -> dict:
+    return {
+        "config": OmegaConf.to_container(OmegaConf.structured(run)),
+        "algo": algo.state_dict(),
+        "iteration": iteration,
+        "episodes": episodes,
+        "env_frames": episodes * env.num_steps,
+        "rng": {"torch": torch.get_rng_state(), "env": env._generator.get_state()},
+    }
+
+
+def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False) -> dict:
+    """Train, checkpoint and evaluate into ``run_dir``; returns the evaluation metrics."""
+    run_dir = Path(run_dir)
+    torch.manual_seed(run.seed)
+    env = UAMEnv(run.env, num_envs=run.train.num_envs, device=run.device, seed=run.seed)
+    algo = build_algorithm(run.algo, env)
+    start_iteration, episodes_done = 0, 0
+    if resume:
+        state = load_checkpoint(run_dir)
+        algo.load_state_dict(state["algo"])
+        start_iteration, episodes_done = state["iteration"], state["episodes"]
+        torch.set_rng_state(state["rng"]["torch"])
+        env._generator.set_state(state["rng"]["env"])
+
+    iterations = math.ceil(run.train.episodes / run.train.num_envs) if algo.trainable else 0
+    remaining = max(0, iterations - start_iteration)
+    if resume and not remaining and (run_dir / "metrics.json").exists():
+        raise ValueError(f"{run_dir} is a finished run ({start_iteration} of {iterations} iterations, metrics.json "
+                         "written): nothing to resume")
+    logger = RunLogger(run_dir, run.logger, experiment_name=run_dir.name,
+                       hparams=OmegaConf.to_container(OmegaConf.structured(run)))
+    if remaining:
+        frames_per_batch = run.train.num_envs * env.num_steps
+        collector = Collector(env, algo.policy, frames_per_batch=frames_per_batch,
+                              total_frames=remaining * frames_per_batch, device=run.device,
+                              auto_register_policy_transforms=False)
+        progress = tqdm(total=iterations, initial=start_iteration, desc=f"{run.algo.name} ({run.env.obs_mode})",
+                        unit="iter", dynamic_ncols=True)
+        started = time.perf_counter()
+        for iteration, batch in enumerate(collector, start=start_iteration + 1):
+            if not batch["next", "done"][:, -1].all():
+                raise RuntimeError("a collected batch does not end on episode boundaries")
+            collected = time.perf_counter()
+            row = {"iteration": iteration, **episode_stats(batch), **algo.update(batch)}
+            collector.update_policy_weights_()
+            episodes_done += run.train.num_envs
+            now = time.perf_counter()
+            agent_frames = batch.numel() * env.num_agents
+            row.update(episodes=episodes_done, env_frames=episodes_done * env.num_steps,
+                       agent_frames_per_s=agent_frames / (now - started),
+                       collect_s=collected - started, update_s=now - collected)
+            logger.log(iteration, row)
+            progress.update(1)
+            progress.set_postfix(reward=f"{row['episode_reward']:.1f}", services=f"{row['services']:.1f}",
+                                 fps=f"{row['agent_frames_per_s']:.0f}")
+            if iteration % run.train.checkpoint_every == 0 or iteration == iterations:
+                save_checkpoint(run_dir / CHECKPOINTS, _checkpoint_state(run, algo, env, iteration, episodes_done),
+                                iteration)
+            started = time.perf_counter()
+        progress.close()
+        collector.shutdown()
+    if not algo.trainable or not remaining:
+        save_checkpoint(run_dir / CHECKPOINTS, _checkpoint_state(run, algo, env, start_iteration, episodes_done),
+                        start_iteration)
+    return evaluate_to(run_dir, algo.policy, run)
