@@ -7,7 +7,8 @@ from hypothesis import strategies as st
 from uam_torchrl.env import NUM_ACTIONS, EnvConfig, UAMEnv
 from uam_torchrl.env.config import DemandConfig
 
-from policies import toward_destination
+from uam_torchrl.algorithms import build_algorithm
+from uam_torchrl.config import AlgoConfig
 
 MONOTONE_AGENT = ("services", "landings", "vertiport_types", "energy_used_kwh", "separation_losses",
                   "collisions", "lost")
@@ -48,12 +49,13 @@ def check_pomdp_distances(env, td):
     purposeful=st.sampled_from([0.0, 0.5, 0.9]),
 )
 def test_invariants_over_random_valid_rollouts(seed, policy_seed, demand_scale, preference, obs_mode, purposeful):
-    """``purposeful`` is the share of agents flying passengers home each step; the rest act at random."""
+    """``purposeful`` is the share of agents following the greedy dispatcher each step; the rest act at random."""
     config = EnvConfig(obs_mode=obs_mode, demand=DemandConfig(demand_scale=demand_scale, queue_capacity=16),
                        episode_length_s=1800.0)
     env = UAMEnv(config, num_envs=3, seed=seed)
     generator = torch.Generator().manual_seed(policy_seed)
     weights = torch.tensor(preference)
+    dispatcher = build_algorithm(AlgoConfig(name="greedy", actor="greedy", critic="none"), env).policy
     td = env.reset()
     capacity = config.battery.capacity_kwh
     half = env.half_width_m
@@ -87,7 +89,7 @@ def test_invariants_over_random_valid_rollouts(seed, policy_seed, demand_scale, 
         td = td.clone()
         action = biased_valid_action(mask, weights, generator)
         chosen = torch.rand(action.shape, generator=generator) < purposeful
-        td["agents", "action"] = torch.where(chosen, toward_destination(env, td), action)
+        td["agents", "action"] = torch.where(chosen, dispatcher(td.clone())["agents", "action"], action)
         _, td = env.step_and_maybe_reset(td)
     if purposeful > 0 and demand_scale > 0:
         assert served > 0, "the rollout delivered nobody: alighting went untested"

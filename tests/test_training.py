@@ -46,11 +46,14 @@ def test_every_algorithm_trains_and_evaluates(tmp_path, algo, obs):
     check_metrics(tmp_path / "metrics.json", algo, obs)
     assert (tmp_path / "checkpoints" / "latest.pt").is_file()
     assert (tmp_path / "eval_episodes.csv").read_text().count("\n") == 1 + 2 * 10
-    if algo != "monte_carlo":
+    learned = {"dqn": ("loss_q", "grad_norm_q", "epsilon"), "monte_carlo": None, "greedy": None}.get(
+        algo, ("loss_actor", "loss_critic", "grad_norm_actor", "grad_norm_critic"))
+    if learned is None:
+        assert not (tmp_path / "train_log.csv").exists()  # nothing to train
+    else:
         log = (tmp_path / "train_log.csv").read_text().splitlines()
         assert len(log) == 1 + 2  # header + 2 iterations (4 episodes, 2 in parallel)
-        for column in ("episode_reward", "services", "landings", "vertiport_types", "loss_actor", "loss_critic",
-                       "grad_norm_actor", "agent_frames_per_s"):
+        for column in ("episode_reward", "services", "landings", "vertiport_types", "agent_frames_per_s", *learned):
             assert column in log[0].split(",")
     assert metrics["algo"] == algo
 

@@ -15,7 +15,7 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 
 from uam_torchrl.env.config import EnvConfig
 
-ACTORS = ("commnet", "hybrid", "mlp", "random")
+ACTORS = ("commnet", "hybrid", "mlp", "random", "greedy", "q_network")
 CRITICS = ("centralized", "independent", "none")
 REWARD_MODES = ("team", "individual")
 
@@ -39,7 +39,7 @@ class AlgoConfig:
     """One algorithm: which actor, which critic, and the TD actor-critic hyper-parameters (Table IV)."""
 
     name: str = MISSING
-    actor: str = "commnet"  # commnet | hybrid | mlp | random
+    actor: str = "commnet"  # commnet | hybrid | mlp | random | greedy | q_network
     critic: str = "centralized"  # centralized V(s) | independent V_j(o_j) | none
     reward: str = "team"  # team: every agent learns from the mean of the agents' rewards; individual: its own
     gamma: float = 0.98
@@ -57,6 +57,16 @@ class AlgoConfig:
     replay_size: int = 50_000
     replay_batch_size: int = 32
     updates_per_batch: int = 1
+    # DQN (Table IV): ε from 0.275 to 0.01, falling 5e-5 per update step; soft target updates.
+    epsilon_init: float = 0.275
+    epsilon_end: float = 0.01
+    epsilon_decay: float = 5e-5
+    target_tau: float = 0.005
+    # PPO (commnet_mappo): clipped surrogate over GAE advantages.
+    clip_epsilon: float = 0.2
+    gae_lambda: float = 0.95
+    ppo_epochs: int = 4
+    minibatches: int = 4
 
     def validate(self) -> None:
         _choice("algo.actor", self.actor, ACTORS)
@@ -73,7 +83,16 @@ class AlgoConfig:
         _positive("algo.comm_steps", self.comm_steps, integer=True, zero_ok=True)
         if self.comm_range_m is not None:
             _positive("algo.comm_range_m", self.comm_range_m)
-        if self.actor != "random" and self.critic == "none":
+        if not 0 <= self.epsilon_end <= self.epsilon_init <= 1:
+            raise ValueError(f"algo.epsilon_init = {self.epsilon_init!r}, algo.epsilon_end = {self.epsilon_end!r} "
+                             "are not allowed; expected 0 <= epsilon_end <= epsilon_init <= 1")
+        for name in ("epsilon_decay", "target_tau", "clip_epsilon"):
+            _positive(f"algo.{name}", getattr(self, name))
+        if not 0 <= self.gae_lambda <= 1:
+            raise ValueError(f"algo.gae_lambda = {self.gae_lambda!r} is not allowed; expected a number in [0, 1]")
+        for name in ("ppo_epochs", "minibatches"):
+            _positive(f"algo.{name}", getattr(self, name), integer=True)
+        if self.actor not in ("random", "greedy", "q_network") and self.critic == "none":
             raise ValueError(f"algo.critic = 'none' is not allowed with algo.actor = {self.actor!r}: "
                              "a learning actor needs a critic")
 

@@ -8,7 +8,7 @@ from uam_torchrl.algorithms.base import Algorithm
 from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import UAMEnv
 
-ALGORITHMS = ("commnet_ctde", "hybrid", "dnn", "iac", "monte_carlo")
+ALGORITHMS = ("commnet_ctde", "hybrid", "dnn", "iac", "dqn", "monte_carlo", "greedy", "commnet_mappo")
 
 
 def algorithm_module(name: str):

@@ -1,0 +1,37 @@
+import pytest
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from uam_torchrl.algorithms import build_algorithm
+from uam_torchrl.config import AlgoConfig, EvalConfig
+from uam_torchrl.env import EnvConfig, UAMEnv
+from uam_torchrl.evaluate import run_episodes, summarize
+
+
+def test_greedy_dispatcher_serves_passengers_and_keeps_the_fleet():
+    env = UAMEnv(num_envs=1, seed=0)
+    results = {}
+    for name, actor in (("greedy", "greedy"), ("monte_carlo", "random")):
+        policy = build_algorithm(AlgoConfig(name=name, actor=actor, critic="none"), env).policy
+        raw = run_episodes(policy, EnvConfig(), EvalConfig(episodes=8, num_envs=8))
+        results[name] = summarize(raw, algo=name, obs="pomdp", seed=0)
+    assert results["greedy"]["services_per_episode"] > 10 * max(1.0, results["monte_carlo"]["services_per_episode"])
+    assert results["greedy"]["aircraft_lost_per_episode"] == 0
+    assert results["monte_carlo"]["aircraft_lost_per_episode"] > 5  # random flying drains the batteries
+
+
+def test_dqn_explores_only_valid_actions_and_anneals_epsilon():
+    env = UAMEnv(num_envs=4, seed=0)
+    config = AlgoConfig(name="dqn", actor="q_network", critic="none", reward="individual", epsilon_init=0.9,
+                        epsilon_end=0.1, epsilon_decay=0.1, updates_per_batch=3, replay_batch_size=8)
+    algo = build_algorithm(config, env)
+    with set_exploration_type(ExplorationType.RANDOM):
+        rollout = env.rollout(60, policy=algo.policy, break_when_any_done=False)
+    mask, action = rollout["agents", "action_mask"], rollout["agents", "action"]
+    assert mask.gather(-1, action[..., None]).all()
+    logs = algo.update(rollout)
+    assert logs["epsilon"] == pytest.approx(0.9 - 3 * 0.1, abs=1e-6)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):  # greedy: the masked argmax of Q
+        td = algo.policy(env.reset())
+    q = td["agents", "action_value"].masked_fill(~td["agents", "action_mask"], -torch.inf)
+    assert torch.equal(td["agents", "action"], q.argmax(-1))

@@ -1,0 +1,80 @@
+"""Independent DQN baseline (paper Sec. V-B): per-agent Q-networks on local observations, ε-greedy
+exploration over valid actions, replay (5·10⁴) with mini-batches of 32 and a target network, on
+TorchRL's DQNLoss, QValueModule, EGreedyModule and TensorDictReplayBuffer."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.data import Categorical, LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.modules import EGreedyModule, QValueModule
+from torchrl.objectives import DQNLoss, SoftUpdate, ValueEstimators
+
+from uam_torchrl.algorithms.base import Algorithm, with_agent_done
+from uam_torchrl.config import AlgoConfig
+from uam_torchrl.env import GROUP, UAMEnv
+from uam_torchrl.models import q_network
+
+DEFAULTS = {"actor": "q_network", "critic": "none", "reward": "individual"}
+ACTION_VALUE = (GROUP, "action_value")
+MASK = (GROUP, "action_mask")
+
+
+class IndependentDQN(Algorithm):
+    def __init__(self, config: AlgoConfig, env: UAMEnv):
+        super().__init__(config, env)
+        action_spec = env.full_action_spec_unbatched[env.action_key]
+        net = q_network(obs_dim=env.obs_layout.size, n_actions=action_spec.space.n, n_agents=env.num_agents,
+                        hidden=config.hidden, depth=config.comm_steps + 1, device=env.device)
+        values = TensorDictModule(net, in_keys=[(GROUP, "observation")], out_keys=[ACTION_VALUE])
+        # Masked argmax: invalid actions are never the greedy choice.
+        one_agent = Categorical(n=action_spec.space.n, device=env.device)
+        greedy = QValueModule(action_value_key=ACTION_VALUE, action_mask_key=MASK, spec=one_agent,
+                              out_keys=[env.action_key, ACTION_VALUE, (GROUP, "chosen_action_value")])
+        self.qnet = TensorDictSequential(values, greedy)
+        # ε falls linearly by epsilon_decay per update step (Table IV: 0.275 -> 0.01 by 5e-5).
+        anneal_steps = max(1, round((config.epsilon_init - config.epsilon_end) / config.epsilon_decay))
+        self.exploration = EGreedyModule(action_spec, eps_init=config.epsilon_init, eps_end=config.epsilon_end,
+                                         annealing_num_steps=anneal_steps, action_key=env.action_key,
+                                         action_mask_key=MASK, device=env.device)
+        self._policy = TensorDictSequential(self.qnet, self.exploration)
+        self.loss = DQNLoss(self.qnet, delay_value=True, loss_function="l2", action_space=one_agent)
+        self.loss.set_keys(action_value=ACTION_VALUE, action=env.action_key, value=(GROUP, "chosen_action_value"),
+                           reward=env.reward_key, done=(GROUP, "done"), terminated=(GROUP, "terminated"))
+        self.loss.make_value_estimator(ValueEstimators.TD0, gamma=config.gamma)
+        self.target_update = SoftUpdate(self.loss, tau=config.target_tau)
+        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=config.lr_actor)
+        self.replay = TensorDictReplayBuffer(storage=LazyTensorStorage(config.replay_size, device=env.device),
+                                             batch_size=config.replay_batch_size)
+
+    @property
+    def policy(self):
+        return self._policy
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        self.replay.extend(with_agent_done(batch, self.reward_key).reshape(-1))
+        total = 0.0
+        for _ in range(self.config.updates_per_batch):
+            losses = self.loss(self.replay.sample())
+            self.optimizer.zero_grad(set_to_none=True)
+            losses["loss"].backward()
+            norm = torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.max_grad_norm)
+            self.optimizer.step()
+            self.target_update.step()
+            self.exploration.step()
+            total += losses["loss"].item()
+        return {"loss_q": total / self.config.updates_per_batch, "grad_norm_q": norm.item(),
+                "epsilon": self.exploration.eps.item()}
+
+    def state_dict(self) -> dict:
+        return {"loss": self.loss.state_dict(), "optimizer": self.optimizer.state_dict(),
+                "exploration": self.exploration.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.loss.load_state_dict(state["loss"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.exploration.load_state_dict(state["exploration"])
+
+
+build = IndependentDQN

@@ -1,0 +1,99 @@
+"""A rule-based dispatcher (beyond the paper): a strong non-learned reference.
+
+Each aircraft, every step, vectorized over environments and agents:
+- loaded: fly to the destination most of its passengers share, land there;
+- empty: wait where passengers are waiting (they board on the pad), otherwise fly to the nearest
+  vertiport with waiting passengers (queue lengths come from the global state);
+- charge on the pad while below ``soc_threshold``, and never take off without the energy to reach
+  the target; low on energy in the air, land at the nearest pad.
+It reads the global state, so it is a centralized reference, not a decentralized policy.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
+
+from uam_torchrl.algorithms.base import Algorithm
+from uam_torchrl.config import AlgoConfig
+from uam_torchrl.env import GROUP, Action, UAMEnv
+
+DEFAULTS = {"actor": "greedy", "critic": "none"}
+MOVES = slice(Action.EAST, Action.SOUTH_EAST + 1)
+
+
+class GreedyDispatcher(torch.nn.Module):
+    def __init__(self, env: UAMEnv, soc_threshold: float = 0.5):
+        super().__init__()
+        self.obs_layout, self.state_layout = env.obs_layout, env.state_layout
+        self.num_seats, self.num_vertiports = env.num_seats, env.num_vertiports
+        self.register_buffer("vertiport_xy", env.vertiport_xy.clone())
+        self.register_buffer("moves_m", env.move_table[MOVES].clone())
+        self.landing_radius_m = env.config.landing_radius_m
+        self.capacity_kwh = env.config.battery.capacity_kwh
+        self.soc_threshold = soc_threshold
+        self.hover_kwh, self.cruise_kwh, self.step_m = env.hover_step_kwh, env.cruise_step_kwh, env.step_m
+
+    def _trip_kwh(self, distance_m: torch.Tensor) -> torch.Tensor:
+        """Energy to climb, cover ``distance_m`` (with a lattice detour margin) and land."""
+        moves = (distance_m - self.landing_radius_m).clamp_min(0) / self.step_m * 1.2 + 1
+        return 2 * self.hover_kwh + moves * self.cruise_kwh
+
+    def forward(self, observation, state, mask, position_m):
+        seats = observation[..., self.obs_layout["seat_destination"]].unflatten(-1, (self.num_seats, self.num_vertiports))
+        aboard_by_destination = seats.sum(-2)  # (B, J, N)
+        loaded = aboard_by_destination.sum(-1) > 0
+        energy_kwh = observation[..., self.obs_layout["energy"]][..., 0] * self.capacity_kwh
+        airborne = observation[..., self.obs_layout["airborne"]][..., 0] > 0
+        xy = position_m[..., :2]
+        distance_m = (xy[..., None, :] - self.vertiport_xy).norm(dim=-1)  # (B, J, N)
+        queue = state[..., self.state_layout["queue_length"]][:, None, :].expand_as(distance_m)  # (B, J, N)
+        # Targets: where the passengers aboard go; else the nearest pad with a queue; else the nearest pad.
+        far = 1e12
+        nearest = distance_m.argmin(-1)
+        nearest_queue = (distance_m + far * (queue <= 0)).argmin(-1)
+        any_queue = (queue > 0).any(-1)
+        empty_target = torch.where(any_queue, nearest_queue, nearest)
+        target = torch.where(loaded, aboard_by_destination.argmax(-1), empty_target)
+        target_m = distance_m.gather(-1, target[..., None])[..., 0]
+        low = energy_kwh < self._trip_kwh(target_m)
+        target = torch.where(airborne & low, nearest, target)  # low in the air: land at the nearest pad
+        goal = self.vertiport_xy[target]
+
+        after = xy[..., None, :] + self.moves_m  # (B, J, 8, 2)
+        move_distance = (after - goal[..., None, :]).norm(dim=-1) + far * ~mask[..., MOVES]
+        action = move_distance.argmin(-1) + Action.EAST
+        at_goal = (xy - goal).norm(dim=-1) <= self.landing_radius_m
+        action = torch.where(at_goal & mask[..., Action.LAND], Action.LAND, action)
+        action = torch.where(mask[..., MOVES].any(-1) | (at_goal & mask[..., Action.LAND]), action, Action.HOLD)
+
+        # On a pad: wait while passengers board here or the battery is low; else leave for the target.
+        here_queue = observation[..., self.obs_layout["pad_queue"]][..., 0] > 0
+        full = aboard_by_destination.sum(-1) >= self.num_seats
+        charge = energy_kwh < self.soc_threshold * self.capacity_kwh
+        wants_to_leave = (loaded & (full | ~here_queue)) | (~loaded & ~here_queue & any_queue & (target_m > 0))
+        leave = ~airborne & wants_to_leave & ~charge & ~low & mask[..., Action.TAKE_OFF]
+        return torch.where(airborne, action, torch.where(leave, Action.TAKE_OFF, Action.HOLD))
+
+
+class Greedy(Algorithm):
+    trainable = False
+
+    def __init__(self, config: AlgoConfig, env: UAMEnv):
+        super().__init__(config, env)
+        self._policy = TensorDictModule(
+            GreedyDispatcher(env),
+            in_keys=[(GROUP, "observation"), "state", (GROUP, "action_mask"), (GROUP, "info", "position_m")],
+            out_keys=[env.action_key],
+        )
+
+    @property
+    def policy(self):
+        return self._policy
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        return {}
+
+
+build = Greedy
