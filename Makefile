@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 TORCH_VERSION ?= 2.13.0
 STAMP := $(VENV)/.installed
 
-.PHONY: install test bench clean
+.PHONY: install run test bench clean
 
 install: $(STAMP)
 
@@ -16,6 +16,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet torch==$(TORCH_VERSION)
 	$(BIN)/python -m pip install --quiet -e ".[test]"
 	touch $(STAMP)
+
+# The paper's proposed setting: CommNet + centralized critic, POMDP, 5 500 training episodes.
+run: $(STAMP)
+	$(BIN)/python run.py algo=commnet_ctde obs=pomdp
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

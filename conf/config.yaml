@@ -5,7 +5,7 @@ defaults:
   - obs: pomdp
   - algo: commnet_ctde
   - train: paper
-  - logger: csv
+  - logger: wandb
   - _self_
 
 seed: 0

@@ -32,6 +32,7 @@ from uam_torchrl.env.energy import AircraftParams, BatteryParams
         ({"demand": DemandConfig(arrivals_per_h=[1.0, -2.0])}, r"EnvConfig.demand.arrivals_per_h\[1\] = -2.0"),
         ({"demand": DemandConfig(arrivals_per_h="lots")}, r"EnvConfig.demand.arrivals_per_h = 'lots'"),
         ({"reward": RewardWeights(service=math.inf)}, r"EnvConfig.reward.service = inf .*finite"),
+        ({"reward": RewardWeights(shaping="dense")}, r"EnvConfig.reward.shaping = .dense. .*\(.paper., .potential.\)"),
         ({"demand": {"demand_scale": -1.0}}, r"EnvConfig.demand.demand_scale = -1.0 .*>= 0"),
     ],
 )

@@ -141,3 +141,30 @@ def test_invalid_action_is_executed_as_hold(dfw_love_map):
     td = act(env, td, [Action.EAST], check_valid=False)  # cannot fly east while on the pad
     assert torch.equal(td["agents", "info", "position_m"], position)
     assert info(td, "energy_used_kwh").item() == 0.0
+
+
+def test_potential_shaping_telescopes_to_the_change_of_the_state_terms():
+    """With only the state terms on, an episode's potential-shaped rewards sum to Φ(end) − Φ(start)."""
+    from uam_torchrl.algorithms import build_algorithm
+    from uam_torchrl.config import AlgoConfig
+
+    weights = RewardWeights(service=0.0, vertiport_visit=0.0, common=0.0, lost_penalty=0.0, shaping="potential")
+    env = UAMEnv(EnvConfig(reward=weights, collision_distance_m=0.0), num_envs=4, seed=0)
+    dispatcher = build_algorithm(AlgoConfig(name="greedy", actor="greedy", critic="none"), env).policy
+    rollout = env.rollout(40, policy=dispatcher)
+
+    def potential(td):
+        energy = td["agents", "observation"][..., env.obs_layout["energy"]][..., 0]
+        seat = td["state"][..., env.state_layout["seat_distance"]].unflatten(-1, (env.num_agents, env.num_seats))
+        return energy - 2 * seat.clamp_min(0).sum(-1)  # seat distances are d / Γ; the term uses d / (Γ/2)
+
+    total = rollout["next", "agents", "reward"][..., 0].sum(1)
+    expected = potential(rollout["next"][:, -1]) - potential(rollout[:, 0])
+    assert rollout["next", "agents", "info", "services"][:, -1].sum() > 0  # passengers were flown home
+    assert torch.allclose(total, expected, atol=1e-3)
+    # The paper's reading pays the state terms every step instead.
+    paper = UAMEnv(EnvConfig(reward=RewardWeights(service=0.0, vertiport_visit=0.0, common=0.0, lost_penalty=0.0),
+                             collision_distance_m=0.0), num_envs=4, seed=0)
+    rollout = paper.rollout(40, policy=dispatcher)
+    steps = [potential(rollout["next"][:, t]) for t in range(40)]
+    assert torch.allclose(rollout["next", "agents", "reward"][..., 0].sum(1), torch.stack(steps, 1).sum(1), atol=1e-3)

@@ -25,7 +25,8 @@ METRIC_KEYS = {"algo", "obs", "seed", "episodes", "services_per_episode", "rewar
 
 def compose_run(*overrides: str):
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
-        cfg = compose("config", overrides=["train=smoke", "eval.episodes=2", "eval.num_envs=2", *overrides])
+        cfg = compose("config", overrides=["train=smoke", "logger=csv", "eval.episodes=2", "eval.num_envs=2",
+                                           *overrides])
     return to_run_config(cfg)
 
 
@@ -63,10 +64,10 @@ def test_run_py_end_to_end_and_config_errors(tmp_path):
         return subprocess.run([sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={tmp_path / 'run'}"],
                               capture_output=True, text=True, cwd=tmp_path)
 
-    done = run("algo=commnet_ctde", "obs=pomdp", "train=smoke", "eval.episodes=2", "eval.num_envs=2")
+    done = run("algo=commnet_ctde", "obs=pomdp", "train=smoke", "logger=csv", "eval.episodes=2", "eval.num_envs=2")
     assert done.returncode == 0, done.stderr[-2000:]
     check_metrics(tmp_path / "run" / "metrics.json", "commnet_ctde", "pomdp")
-    again = run("train=smoke", "eval.episodes=2")  # same directory: refused, nothing overwritten
+    again = run("train=smoke", "logger=csv", "eval.episodes=2")  # same directory: refused, nothing overwritten
     assert again.returncode != 0 and "is never overwritten" in again.stderr
     unknown = run("algo=ppo_magic")
     assert unknown.returncode != 0 and "Could not find 'algo/ppo_magic'" in unknown.stderr
@@ -194,3 +195,20 @@ def test_evaluate_cli_writes_metrics_next_to_the_run(tmp_path):
     again = subprocess.run(cmd, capture_output=True, text=True)
     assert again.returncode != 0 and "never overwritten" in again.stderr
     assert json.loads(out.read_text()) == metrics
+
+
+def test_offline_loggers_write_their_files(tmp_path, monkeypatch):
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    run = compose_run("algo=dnn", "logger=[wandb,tensorboard]")
+    assert run.logger.wandb and run.logger.tensorboard and run.logger.wandb_mode == "offline"
+    train(run, tmp_path)
+    offline_runs = list((tmp_path / "wandb").glob("offline-run-*/run-*.wandb"))
+    assert len(offline_runs) == 1 and offline_runs[0].stat().st_size > 0
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = list((tmp_path / "tensorboard").rglob("events.out.tfevents.*"))
+    assert len(events) == 1
+    accumulator = EventAccumulator(str(events[0].parent))
+    accumulator.Reload()
+    assert {"episode_reward", "services", "loss_actor"} <= set(accumulator.Tags()["scalars"])
+    assert len(accumulator.Scalars("services")) == 2  # one point per iteration

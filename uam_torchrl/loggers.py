@@ -56,6 +56,14 @@ class RunLogger:
             self.backends.append(WandbLogger(exp_name=experiment_name, save_dir=str(run_dir), project=config.project,
                                              offline=config.wandb_mode == "offline", config=hparams))
 
+    def close(self) -> None:
+        for backend in self.backends:
+            experiment = getattr(backend, "experiment", None)
+            if hasattr(experiment, "finish"):  # wandb: flush the offline run
+                experiment.finish()
+            elif hasattr(experiment, "close"):  # tensorboard SummaryWriter
+                experiment.close()
+
     def log(self, step: int, row: dict[str, float]) -> None:
         self.csv.write(row)
         for backend in self.backends:

@@ -102,6 +102,7 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False) -> dict:
             started = time.perf_counter()
         progress.close()
         collector.shutdown()
+    logger.close()
     if not algo.trainable or not remaining:
         save_checkpoint(run_dir / CHECKPOINTS, _checkpoint_state(run, algo, env, start_iteration, episodes_done),
                         start_iteration)

@@ -13,6 +13,7 @@ from uam_torchrl.env.energy import AircraftParams, BatteryParams
 
 OBS_MODES = ("pomdp", "fomdp")
 INITIAL_PAD_MODES = ("random", "round_robin")
+SHAPING_MODES = ("paper", "potential")
 
 
 def _check_number(where: str, value, *, low: float | None = None, strict: bool = True, high: float | None = None):
@@ -69,9 +70,15 @@ class RewardWeights:
     seat_distance: float = 1.0  # × −Σ_λ d'(u_j, target_λ) / (Γ/2) over occupied seats
     energy: float = 1.0  # × e_j / e_max
     common: float = 1.0  # × R_comm = Σ_j services_j / J, paid to every agent
+    # "paper": the seat-distance and energy terms are paid every step, as the paper writes them.
+    # "potential": they form a potential Φ = energy − seat distance and each step pays Φ(s') − Φ(s)
+    # (potential-based shaping): flying passengers home and charging still pay, idling no longer does.
+    shaping: str = "paper"
     lost_penalty: float = 10.0  # subtracted once, on the step an aircraft runs out of energy airborne
 
     def validate(self, where: str = "EnvConfig.reward") -> None:
+        if self.shaping not in SHAPING_MODES:
+            raise ValueError(f"{where}.shaping = {self.shaping!r} is not allowed; expected one of {SHAPING_MODES}")
         for name in ("service", "vertiport_visit", "landing", "seat_distance", "energy", "common", "lost_penalty"):
             _check_number(f"{where}.{name}", getattr(self, name))
 

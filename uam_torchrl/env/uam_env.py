@@ -190,6 +190,7 @@ class UAMEnv(EnvBase):
         self.counters = {name: torch.zeros(b, j, **f32) for name in AGENT_COUNTERS if name not in derived}
         self.episode = {name: torch.zeros(b, **f32) for name in EPISODE_COUNTERS}
         self._mask = torch.zeros(b, j, NUM_ACTIONS, dtype=torch.bool, device=dev)
+        self._potential = torch.zeros(b, j, device=dev)  # last step's state terms, for potential shaping
 
     def _set_seed(self, seed: int | None) -> None:
         if seed is None:
@@ -204,7 +205,9 @@ class UAMEnv(EnvBase):
         else:
             mask = reset.reshape(self.num_envs).to(self.device)
         self._reset_state(mask)
-        return self._observe(None, self._geometry())
+        geometry = self._geometry()
+        self._potential = torch.where(mask[:, None], self._state_terms(geometry), self._potential)
+        return self._observe(None, geometry)
 
     def _reset_state(self, mask: torch.Tensor) -> None:
         # Out of place throughout: earlier tensordicts handed to the user share these tensors.
@@ -318,16 +321,21 @@ class UAMEnv(EnvBase):
 
         # Reward (SPEC §5): R_indiv^j, zeroed by a near collision, plus the common R_comm.
         w = cfg.reward
-        seat_distance = geometry["seat_m"].clamp_min(0.0).sum(-1)
-        individual = (
-            w.service * delivered + w.vertiport_visit * first_visit + w.landing * landed
-            - w.seat_distance * seat_distance / (self.half_width_m / 2)
-            + w.energy * self.energy_kwh / cfg.battery.capacity_kwh
-        )
+        state_terms = self._state_terms(geometry)
+        if w.shaping == "potential":
+            state_terms, self._potential = state_terms - self._potential, state_terms
+        individual = w.service * delivered + w.vertiport_visit * first_visit + w.landing * landed + state_terms
         individual = individual * (~collision & ~self.lost) - w.lost_penalty * runs_out
         common = w.common * delivered.sum(-1, keepdim=True) / self.num_agents
         reward = (individual + common)[..., None]
         return self._observe(reward, geometry)
+
+    def _state_terms(self, geometry: dict[str, torch.Tensor]) -> torch.Tensor:
+        """(B, J) the reward terms that depend on the state: energy share − seated distance / (Γ/2)."""
+        w = self.config.reward
+        seated_m = geometry["seat_m"].clamp_min(0.0).sum(-1)
+        return (w.energy * self.energy_kwh / self.config.battery.capacity_kwh
+                - w.seat_distance * seated_m / (self.half_width_m / 2))
 
     # ------------------------------------------------------------------ observation
     def _geometry(self) -> dict[str, torch.Tensor]:
@@ -397,7 +405,7 @@ class UAMEnv(EnvBase):
         observation[..., layout["time_left"]] = time_left[:, None]
         observation[..., layout["pad_queue"]] = pad_queue[..., None]
         seat_distance = geometry["seat_m"]
-        seat_distance = (seat_distance + 1.0) * (1.0 / scale) * (seat_distance >= 0) - 1.0
+        seat_distance = (seat_distance / scale + 1.0) * (seat_distance >= 0) - 1.0  # d / Γ, −1 when empty
         state = torch.cat(
             [
                 self.counters["services"] / self.num_seats, self.visited.flatten(1).float(),
