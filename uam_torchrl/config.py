@@ -62,11 +62,11 @@ class AlgoConfig:
     epsilon_end: float = 0.01
     epsilon_decay: float = 5e-5
     target_tau: float = 0.005
-    # PPO (commnet_mappo): clipped surrogate over GAE advantages.
+    # PPO (commnet_mappo): clipped surrogate over GAE advantages, ppo_epochs passes over the batch.
     clip_epsilon: float = 0.2
     gae_lambda: float = 0.95
     ppo_epochs: int = 4
-    minibatches: int = 4
+    minibatches: int = 1  # gradient steps per collected batch and epoch (PPO, on-policy TD actor-critic)
 
     def validate(self) -> None:
         _choice("algo.actor", self.actor, ACTORS)

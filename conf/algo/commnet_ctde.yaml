@@ -10,3 +10,4 @@ lr_critic: 0.0025
 hidden: 64
 critic_hidden: 256
 comm_steps: 2
+minibatches: 1      # one TD actor-critic step per collected batch

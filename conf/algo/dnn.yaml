@@ -3,3 +3,4 @@ name: dnn
 actor: mlp
 critic: centralized
 reward: team
+minibatches: 1      # one TD actor-critic step per collected batch

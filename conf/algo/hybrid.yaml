@@ -3,3 +3,4 @@ name: hybrid
 actor: hybrid
 critic: centralized
 reward: team
+minibatches: 1      # one TD actor-critic step per collected batch

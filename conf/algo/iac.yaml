@@ -3,3 +3,4 @@ name: iac
 actor: commnet
 critic: independent
 reward: individual
+minibatches: 1      # one TD actor-critic step per collected batch

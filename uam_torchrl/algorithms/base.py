@@ -7,6 +7,7 @@ import abc
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import GROUP, UAMEnv
@@ -17,6 +18,7 @@ class Algorithm(abc.ABC):
     exploration (the mode of the masked distribution). ``update`` learns from one collected batch."""
 
     trainable: bool = True
+    _policy: TensorDictModuleBase  # set by each algorithm's constructor
 
     def __init__(self, config: AlgoConfig, env: UAMEnv):
         self.config = config
@@ -24,8 +26,8 @@ class Algorithm(abc.ABC):
         self.reward_key = env.reward_key
 
     @property
-    @abc.abstractmethod
-    def policy(self) -> TensorDictModuleBase: ...
+    def policy(self) -> TensorDictModuleBase:
+        return self._policy
 
     @abc.abstractmethod
     def update(self, batch: TensorDictBase) -> dict[str, float]:
@@ -37,6 +39,12 @@ class Algorithm(abc.ABC):
     def load_state_dict(self, state: dict) -> None:
         if state:
             raise ValueError(f"{type(self).__name__} has no state to load, got keys {sorted(state)}")
+
+
+def replay_buffer(config: AlgoConfig, env: UAMEnv) -> TensorDictReplayBuffer:
+    """The paper's replay memory: ``replay_size`` transitions, mini-batches of ``replay_batch_size``."""
+    return TensorDictReplayBuffer(storage=LazyTensorStorage(config.replay_size, device=env.device),
+                                  batch_size=config.replay_batch_size)
 
 
 def with_agent_done(batch: TensorDictBase, reward_key) -> TensorDictBase:

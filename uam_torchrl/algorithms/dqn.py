@@ -7,11 +7,11 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
-from torchrl.data import Categorical, LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data import Categorical
 from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, SoftUpdate, ValueEstimators
 
-from uam_torchrl.algorithms.base import Algorithm, with_agent_done
+from uam_torchrl.algorithms.base import Algorithm, replay_buffer, with_agent_done
 from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.models import q_network
@@ -45,12 +45,7 @@ class IndependentDQN(Algorithm):
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=config.gamma)
         self.target_update = SoftUpdate(self.loss, tau=config.target_tau)
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=config.lr_actor)
-        self.replay = TensorDictReplayBuffer(storage=LazyTensorStorage(config.replay_size, device=env.device),
-                                             batch_size=config.replay_batch_size)
-
-    @property
-    def policy(self):
-        return self._policy
+        self.replay = replay_buffer(config, env)
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         self.replay.extend(with_agent_done(batch, self.reward_key).reshape(-1))

@@ -88,10 +88,6 @@ class Greedy(Algorithm):
             out_keys=[env.action_key],
         )
 
-    @property
-    def policy(self):
-        return self._policy
-
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         return {}
 

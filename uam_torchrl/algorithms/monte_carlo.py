@@ -26,15 +26,12 @@ class _RandomValid(torch.nn.Module):
 class MonteCarlo(Algorithm):
     trainable = False
 
-    def __init__(self, config: AlgoConfig, env: UAMEnv, seed: int = 0):
+    def __init__(self, config: AlgoConfig, env: UAMEnv):
         super().__init__(config, env)
-        self.generator = torch.Generator(device=env.device).manual_seed(seed)
+        # Seeded from torch's global RNG, which the run seeds: reproducible, and different per seed.
+        self.generator = torch.Generator(device=env.device).manual_seed(int(torch.randint(2**62, (1,))))
         self._policy = TensorDictModule(_RandomValid(self.generator), in_keys=[(GROUP, "action_mask")],
                                         out_keys=[env.action_key])
-
-    @property
-    def policy(self):
-        return self._policy
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         return {}
