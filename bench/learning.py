@@ -5,7 +5,8 @@ beside the paper's numbers (SPEC §7).
                              [--episodes 5500] [--shaping paper|potential] [--set algo.key=value ...]
 
 Runs land in bench/results/learning/<tag>/<algo>_<obs>_seed<k>/ (a finished run is reused, so a
-killed sweep continues); the table is printed and written to bench/results/learning_<tag>.json/.md.
+killed sweep continues); the table is printed and written to
+bench/results/learning_<tag>_<obs...>.json/.md.
 """
 
 from __future__ import annotations
@@ -82,7 +83,8 @@ def main() -> None:
                     train(run, run_dir)
                     print(f"{algo} {obs} seed {seed}: {time.perf_counter() - started:.0f} s", flush=True)
                 runs.append(json.loads(metrics_path.read_text()))
-            row = {"algo": algo, "obs": obs, "seeds": len(runs)}
+            row = {"algo": algo, "obs": obs, "seeds": len(runs),
+                   "services_per_seed": [r["services_per_episode"] for r in runs]}
             for name, key in (("services", "services_per_episode"), ("reward", "reward_per_episode"),
                               ("landings", "landings_per_agent"), ("vertiport_types", "vertiport_types_per_agent"),
                               ("aircraft_lost", "aircraft_lost_per_episode")):
@@ -91,23 +93,25 @@ def main() -> None:
                 row[f"variance_{name}"] = statistics.fmean(r["per_agent_variance"][name] for r in runs)
             rows.append(row)
 
-    header = ("| algorithm | obs | seeds | services / episode | paper | reward / agent | landings / agent | "
+    header = ("| algorithm | obs | seeds | services / episode | per seed | paper | reward / agent | landings / agent | "
               "vertiport types / agent | aircraft lost | variance services / landings / types |")
-    lines = [header, "|" + "---|" * 10]
+    lines = [header, "|" + "---|" * 11]
     for r in rows:
         paper = PAPER.get(r["algo"], {}).get("services")
         lines.append(
             f"| {r['algo']} | {r['obs']} | {r['seeds']} | {r['services']:.2f} ± {r['services_std']:.2f} | "
+            f"{', '.join(f'{v:.2f}' for v in r['services_per_seed'])} | "
             f"{'–' if paper is None else f'{paper:.2f}'} | {r['reward']:.1f} ± {r['reward_std']:.1f} | "
             f"{r['landings']:.2f} | {r['vertiport_types']:.2f} | {r['aircraft_lost']:.1f} | "
             f"{r['variance_services']:.3f} / {r['variance_landings']:.3f} / {r['variance_vertiport_types']:.3f} |")
     table = "\n".join(lines)
     print(table)
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / f"learning_{tag}.json").write_text(json.dumps(
+    stem = f"learning_{tag}_{'_'.join(args.obs)}"
+    (RESULTS / f"{stem}.json").write_text(json.dumps(
         {"benchmark": "learning", "date": time.strftime("%Y-%m-%d %H:%M:%S"), "shaping": args.shaping,
          "episodes": args.episodes, "overrides": overrides, "rows": rows}, indent=2) + "\n")
-    (RESULTS / f"learning_{tag}.md").write_text(table + "\n")
+    (RESULTS / f"{stem}.md").write_text(table + "\n")
 
 
 if __name__ == "__main__":

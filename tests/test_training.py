@@ -40,33 +40,38 @@ def check_metrics(path: Path, algo: str, obs: str, episodes: int = 2):
     return metrics
 
 
+def run_py(cwd: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(ROOT / "run.py"), *args], capture_output=True, text=True, cwd=cwd)
+
+
 @pytest.mark.parametrize("algo,obs", [(a, "pomdp") for a in ALGORITHMS] + [("commnet_ctde", "fomdp")])
-def test_every_algorithm_trains_and_evaluates(tmp_path, algo, obs):
-    run = compose_run(f"algo={algo}", f"obs={obs}")
-    metrics = train(run, tmp_path)
-    check_metrics(tmp_path / "metrics.json", algo, obs)
-    assert (tmp_path / "checkpoints" / "latest.pt").is_file()
-    assert (tmp_path / "eval_episodes.csv").read_text().count("\n") == 1 + 2 * 10
+def test_every_algorithm_trains_and_evaluates_through_run_py(tmp_path, algo, obs):
+    run_dir = tmp_path / "run"
+    done = run_py(tmp_path, f"algo={algo}", f"obs={obs}", "train=smoke", "logger=csv", "eval.episodes=2",
+                  "eval.num_envs=2", f"hydra.run.dir={run_dir}")
+    assert done.returncode == 0, done.stderr[-3000:]
+    check_metrics(run_dir / "metrics.json", algo, obs)
+    assert (run_dir / "checkpoints" / "latest.pt").is_file()
+    assert (run_dir / "eval_episodes.csv").read_text().count("\n") == 1 + 2 * 10
     learned = {"dqn": ("loss_q", "grad_norm_q", "epsilon"), "monte_carlo": None, "greedy": None}.get(
         algo, ("loss_actor", "loss_critic", "grad_norm_actor", "grad_norm_critic"))
+    if algo in ("commnet_ctde", "hybrid", "dnn", "iac"):
+        learned = (*learned, "entropy", "td_error_mean")
     if learned is None:
-        assert not (tmp_path / "train_log.csv").exists()  # nothing to train
+        assert not (run_dir / "train_log.csv").exists()  # nothing to train
     else:
-        log = (tmp_path / "train_log.csv").read_text().splitlines()
+        log = (run_dir / "train_log.csv").read_text().splitlines()
         assert len(log) == 1 + 2  # header + 2 iterations (4 episodes, 2 in parallel)
         for column in ("episode_reward", "services", "landings", "vertiport_types", "agent_frames_per_s", *learned):
             assert column in log[0].split(",")
-    assert metrics["algo"] == algo
 
 
-def test_run_py_end_to_end_and_config_errors(tmp_path):
+def test_run_py_never_overwrites_and_names_config_errors(tmp_path):
     def run(*args):
-        return subprocess.run([sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={tmp_path / 'run'}"],
-                              capture_output=True, text=True, cwd=tmp_path)
+        return run_py(tmp_path, *args, f"hydra.run.dir={tmp_path / 'run'}")
 
-    done = run("algo=commnet_ctde", "obs=pomdp", "train=smoke", "logger=csv", "eval.episodes=2", "eval.num_envs=2")
+    done = run("train=smoke", "logger=csv", "eval.episodes=2", "eval.num_envs=2")
     assert done.returncode == 0, done.stderr[-2000:]
-    check_metrics(tmp_path / "run" / "metrics.json", "commnet_ctde", "pomdp")
     again = run("train=smoke", "logger=csv", "eval.episodes=2")  # same directory: refused, nothing overwritten
     assert again.returncode != 0 and "is never overwritten" in again.stderr
     unknown = run("algo=ppo_magic")
@@ -74,7 +79,7 @@ def test_run_py_end_to_end_and_config_errors(tmp_path):
     assert "commnet_ctde" in unknown.stderr  # the allowed choices are listed
     typo = run("algo.lr_actr=0.1")
     assert typo.returncode != 0 and "lr_actr" in typo.stderr
-    bad = run("train=smoke", "algo.gamma=1.5", f"hydra.run.dir={tmp_path / 'bad'}")
+    bad = run_py(tmp_path, "train=smoke", "algo.gamma=1.5", f"hydra.run.dir={tmp_path / 'bad'}")
     assert bad.returncode != 0 and "algo.gamma = 1.5 is not allowed" in bad.stderr
 
 

@@ -149,8 +149,12 @@ class RunConfig:
 
 
 def register_configs() -> None:
+    """The whole run's schema (conf/config.yaml starts from it) and each group's, by group name."""
     cs = ConfigStore.instance()
     cs.store(name="run_schema", node=RunConfig)
+    for group, schema in (("env", EnvConfig), ("algo", AlgoConfig), ("train", TrainConfig),
+                          ("logger", LoggerConfig), ("eval", EvalConfig)):
+        cs.store(group=group, name="schema", node=schema)
 
 
 def to_run_config(cfg: DictConfig | dict) -> RunConfig:

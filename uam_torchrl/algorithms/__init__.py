@@ -20,7 +20,8 @@ def algorithm_module(name: str):
 def build_algorithm(config: AlgoConfig, env: UAMEnv) -> Algorithm:
     module = algorithm_module(config.name)
     for key, value in module.DEFAULTS.items():
-        if getattr(config, key) != value:
+        # The actor and the critic make the algorithm what it is; the reward mode stays free for ablations.
+        if key in ("actor", "critic") and getattr(config, key) != value:
             raise ValueError(f"algo.{key} = {getattr(config, key)!r} contradicts algo.name = {config.name!r}, "
                              f"which uses {key} = {value!r}")
     return module.build(config, env)

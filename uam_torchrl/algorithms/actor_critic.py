@@ -138,4 +138,7 @@ class TDActorCritic(ActorCritic):
         td_error = sample.get((GROUP, "advantage"))
         logs = self.optimize(self.loss(sample))
         logs.update(td_error_mean=td_error.mean().item(), td_error_abs=td_error.abs().mean().item())
+        if "entropy" not in logs:  # no entropy bonus: measure the policy's entropy for the log anyway
+            with torch.no_grad():
+                logs["entropy"] = self._policy.get_dist(sample).entropy().mean().item()
         return logs
