@@ -19,6 +19,7 @@ from pathlib import Path
 
 import torch
 
+from uam_torchrl.checkpoint import atomic_write
 from uam_torchrl.env import UAMEnv
 from uam_torchrl.env.actions import random_valid_action
 
@@ -97,9 +98,8 @@ def main() -> None:
         "cpu": platform.processor() or platform.machine(),
         "results": rows,
     }
-    tmp = args.output.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(report, indent=2) + "\n")
-    tmp.replace(args.output)
+    text = json.dumps(report, indent=2) + "\n"
+    atomic_write(args.output, lambda f: f.write(text.encode()))
     print(f"wrote {args.output}")
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+from typing import IO, Callable
 
 import torch
 
@@ -21,17 +22,26 @@ def save_checkpoint(directory: str | Path, state: dict, iteration: int) -> Path:
     return target
 
 
-def _atomic_save(state: dict, target: Path) -> None:
+def atomic_write(target: str | Path, write: Callable[[IO[bytes]], None]) -> None:
+    """Call ``write`` on a temporary file beside ``target``, then rename it over ``target``.
+
+    A crash mid-write never leaves a truncated file: readers see the old file or the new one.
+    """
+    target = Path(target)
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
-            torch.save(state, f)
+            write(f)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, target)  # atomic on POSIX: readers see the old file or the new one
+        os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _atomic_save(state: dict, target: Path) -> None:
+    atomic_write(target, lambda f: torch.save(state, f))
 
 
 def load_checkpoint(path: str | Path) -> dict:

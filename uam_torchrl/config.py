@@ -6,32 +6,17 @@ mistyped key fails at start with the key's name, and impossible values fail with
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
-from uam_torchrl.env.config import EnvConfig
+from uam_torchrl.env.config import EnvConfig, check_choice, check_int, check_number
 
 ACTORS = ("commnet", "hybrid", "mlp", "random", "greedy", "q_network")
 CRITICS = ("centralized", "independent", "none")
 REWARD_MODES = ("team", "individual")
-
-
-def _positive(where: str, value, *, integer: bool = False, zero_ok: bool = False) -> None:
-    kind = int if integer else (int, float)
-    ok = isinstance(value, kind) and not isinstance(value, bool) and math.isfinite(value)
-    ok = ok and (value >= 0 if zero_ok else value > 0)
-    if not ok:
-        allowed = ("an integer" if integer else "a finite number") + (" >= 0" if zero_ok else " > 0")
-        raise ValueError(f"{where} = {value!r} is not allowed; expected {allowed}")
-
-
-def _choice(where: str, value, allowed: tuple[str, ...]) -> None:
-    if value not in allowed:
-        raise ValueError(f"{where} = {value!r} is not allowed; expected one of {allowed}")
 
 
 @dataclass
@@ -69,29 +54,29 @@ class AlgoConfig:
     minibatches: int = 1  # gradient steps per collected batch and epoch (PPO, on-policy TD actor-critic)
 
     def validate(self) -> None:
-        _choice("algo.actor", self.actor, ACTORS)
-        _choice("algo.critic", self.critic, CRITICS)
-        _choice("algo.reward", self.reward, REWARD_MODES)
+        check_choice("algo.actor", self.actor, ACTORS)
+        check_choice("algo.critic", self.critic, CRITICS)
+        check_choice("algo.reward", self.reward, REWARD_MODES)
         if not 0 <= self.gamma <= 1:
             raise ValueError(f"algo.gamma = {self.gamma!r} is not allowed; expected a number in [0, 1]")
         for name in ("lr_actor", "lr_critic", "max_grad_norm"):
-            _positive(f"algo.{name}", getattr(self, name))
+            check_number(f"algo.{name}", getattr(self, name), low=0.0)
         for name in ("entropy_coeff", "critic_coeff"):
-            _positive(f"algo.{name}", getattr(self, name), zero_ok=True)
+            check_number(f"algo.{name}", getattr(self, name), low=0.0, strict=False)
         for name in ("hidden", "critic_hidden", "replay_size", "replay_batch_size", "updates_per_batch"):
-            _positive(f"algo.{name}", getattr(self, name), integer=True)
-        _positive("algo.comm_steps", self.comm_steps, integer=True, zero_ok=True)
+            check_int(f"algo.{name}", getattr(self, name), low=1)
+        check_int("algo.comm_steps", self.comm_steps, low=0)
         if self.comm_range_m is not None:
-            _positive("algo.comm_range_m", self.comm_range_m)
+            check_number("algo.comm_range_m", self.comm_range_m, low=0.0)
         if not 0 <= self.epsilon_end <= self.epsilon_init <= 1:
             raise ValueError(f"algo.epsilon_init = {self.epsilon_init!r}, algo.epsilon_end = {self.epsilon_end!r} "
                              "are not allowed; expected 0 <= epsilon_end <= epsilon_init <= 1")
         for name in ("epsilon_decay", "target_tau", "clip_epsilon"):
-            _positive(f"algo.{name}", getattr(self, name))
+            check_number(f"algo.{name}", getattr(self, name), low=0.0)
         if not 0 <= self.gae_lambda <= 1:
             raise ValueError(f"algo.gae_lambda = {self.gae_lambda!r} is not allowed; expected a number in [0, 1]")
         for name in ("ppo_epochs", "minibatches"):
-            _positive(f"algo.{name}", getattr(self, name), integer=True)
+            check_int(f"algo.{name}", getattr(self, name), low=1)
         if self.actor not in ("random", "greedy", "q_network") and self.critic == "none":
             raise ValueError(f"algo.critic = 'none' is not allowed with algo.actor = {self.actor!r}: "
                              "a learning actor needs a critic")
@@ -104,9 +89,9 @@ class TrainConfig:
     checkpoint_every: int = 10  # iterations between checkpoints (and one at the end)
 
     def validate(self) -> None:
-        _positive("train.episodes", self.episodes, integer=True, zero_ok=True)
-        _positive("train.num_envs", self.num_envs, integer=True)
-        _positive("train.checkpoint_every", self.checkpoint_every, integer=True)
+        check_int("train.episodes", self.episodes, low=0)
+        check_int("train.num_envs", self.num_envs, low=1)
+        check_int("train.checkpoint_every", self.checkpoint_every, low=1)
 
 
 @dataclass
@@ -126,8 +111,8 @@ class EvalConfig:
     num_envs: int = 100  # evaluation episodes run in parallel (at most `episodes`)
 
     def validate(self) -> None:
-        _positive("eval.episodes", self.episodes, integer=True)
-        _positive("eval.num_envs", self.num_envs, integer=True)
+        check_int("eval.episodes", self.episodes, low=1)
+        check_int("eval.num_envs", self.num_envs, low=1)
 
 
 @dataclass

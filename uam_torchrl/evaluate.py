@@ -11,15 +11,14 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import torch
 from omegaconf import OmegaConf
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from uam_torchrl.checkpoint import atomic_write, load_checkpoint
 from uam_torchrl.config import EvalConfig, RunConfig, to_run_config
 from uam_torchrl.env import EnvConfig, UAMEnv
 
@@ -75,12 +74,8 @@ def summarize(raw: dict[str, torch.Tensor], *, algo: str, obs: str, seed: int) -
 
 
 def write_json_atomic(path: str | Path, data: dict) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2)
-        f.write("\n")
-    os.replace(tmp, path)
+    text = json.dumps(data, indent=2) + "\n"
+    atomic_write(path, lambda f: f.write(text.encode()))
 
 
 def write_episodes_csv(path: str | Path, raw: dict[str, torch.Tensor]) -> None:
@@ -109,7 +104,6 @@ def evaluate_to(directory: str | Path, policy, run: RunConfig) -> dict:
 
 def main(argv: list[str]) -> None:
     from uam_torchrl.algorithms import build_algorithm
-    from uam_torchrl.checkpoint import load_checkpoint
 
     overrides = OmegaConf.from_dotlist(argv)
     if "checkpoint" not in overrides:

@@ -130,6 +130,9 @@ class TDActorCritic(ActorCritic):
             order = torch.randperm(transitions.numel(), device=transitions.device)
             for index in order.chunk(self.config.minibatches):
                 logs = self._step(transitions[index])
+        if "entropy" not in logs:  # no entropy bonus: measure the policy's entropy once, for the log
+            with torch.no_grad():
+                logs["entropy"] = self._policy.get_dist(transitions).entropy().mean().item()
         return logs
 
     def _step(self, sample: TensorDictBase) -> dict[str, float]:
@@ -138,7 +141,4 @@ class TDActorCritic(ActorCritic):
         td_error = sample.get((GROUP, "advantage"))
         logs = self.optimize(self.loss(sample))
         logs.update(td_error_mean=td_error.mean().item(), td_error_abs=td_error.abs().mean().item())
-        if "entropy" not in logs:  # no entropy bonus: measure the policy's entropy for the log anyway
-            with torch.no_grad():
-                logs["entropy"] = self._policy.get_dist(sample).entropy().mean().item()
         return logs

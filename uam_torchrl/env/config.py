@@ -16,7 +16,7 @@ INITIAL_PAD_MODES = ("random", "round_robin")
 SHAPING_MODES = ("paper", "potential")
 
 
-def _check_number(where: str, value, *, low: float | None = None, strict: bool = True, high: float | None = None):
+def check_number(where: str, value, *, low: float | None = None, strict: bool = True, high: float | None = None):
     ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
     allowed = "a finite number"
     if ok and low is not None:
@@ -29,9 +29,14 @@ def _check_number(where: str, value, *, low: float | None = None, strict: bool =
         raise ValueError(f"{where} = {value!r} is not allowed; expected {allowed}")
 
 
-def _check_int(where: str, value, *, low: int):
+def check_int(where: str, value, *, low: int):
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
         raise ValueError(f"{where} = {value!r} is not allowed; expected an integer >= {low}")
+
+
+def check_choice(where: str, value, allowed: tuple[str, ...]):
+    if value not in allowed:
+        raise ValueError(f"{where} = {value!r} is not allowed; expected one of {allowed}")
 
 
 @dataclass
@@ -52,12 +57,12 @@ class DemandConfig:
                 raise ValueError(f"{where}.arrivals_per_h = {self.arrivals_per_h!r} is not allowed; "
                                  "expected a list of rates (one per vertiport) or None")
             for k, rate in enumerate(self.arrivals_per_h):
-                _check_number(f"{where}.arrivals_per_h[{k}]", rate, low=0.0, strict=False)
-        _check_number(f"{where}.demand_scale", self.demand_scale, low=0.0, strict=False)
-        _check_number(f"{where}.gravity_exponent", self.gravity_exponent, low=0.0, strict=False)
-        _check_number(f"{where}.initial_queue_s", self.initial_queue_s, low=0.0, strict=False)
-        _check_int(f"{where}.queue_capacity", self.queue_capacity, low=1)
-        _check_number(f"{where}.patience_s", self.patience_s, low=0.0)
+                check_number(f"{where}.arrivals_per_h[{k}]", rate, low=0.0, strict=False)
+        check_number(f"{where}.demand_scale", self.demand_scale, low=0.0, strict=False)
+        check_number(f"{where}.gravity_exponent", self.gravity_exponent, low=0.0, strict=False)
+        check_number(f"{where}.initial_queue_s", self.initial_queue_s, low=0.0, strict=False)
+        check_int(f"{where}.queue_capacity", self.queue_capacity, low=1)
+        check_number(f"{where}.patience_s", self.patience_s, low=0.0)
 
 
 @dataclass
@@ -77,10 +82,9 @@ class RewardWeights:
     lost_penalty: float = 10.0  # subtracted once, on the step an aircraft runs out of energy airborne
 
     def validate(self, where: str = "EnvConfig.reward") -> None:
-        if self.shaping not in SHAPING_MODES:
-            raise ValueError(f"{where}.shaping = {self.shaping!r} is not allowed; expected one of {SHAPING_MODES}")
+        check_choice(f"{where}.shaping", self.shaping, SHAPING_MODES)
         for name in ("service", "vertiport_visit", "landing", "seat_distance", "energy", "common", "lost_penalty"):
-            _check_number(f"{where}.{name}", getattr(self, name))
+            check_number(f"{where}.{name}", getattr(self, name))
 
 
 @dataclass
@@ -116,29 +120,25 @@ class EnvConfig:
     def validate(self) -> None:
         if not isinstance(self.map_file, str) or not self.map_file:
             raise ValueError(f"EnvConfig.map_file = {self.map_file!r} is not allowed; expected a map name or path")
-        _check_int("EnvConfig.num_agents", self.num_agents, low=1)
+        check_int("EnvConfig.num_agents", self.num_agents, low=1)
         self.aircraft.validate("EnvConfig.aircraft")
         self.battery.validate("EnvConfig.battery")
         self.demand.validate("EnvConfig.demand")
         self.reward.validate("EnvConfig.reward")
-        _check_number("EnvConfig.dt_s", self.dt_s, low=0.0)
-        _check_number("EnvConfig.episode_length_s", self.episode_length_s, low=0.0)
+        check_number("EnvConfig.dt_s", self.dt_s, low=0.0)
+        check_number("EnvConfig.episode_length_s", self.episode_length_s, low=0.0)
         steps = self.episode_length_s / self.dt_s
         if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
             raise ValueError(
                 f"EnvConfig.episode_length_s = {self.episode_length_s!r} is not allowed; expected a whole "
                 f"number (>= 1) of steps of dt_s = {self.dt_s!r}"
             )
-        if self.obs_mode not in OBS_MODES:
-            raise ValueError(f"EnvConfig.obs_mode = {self.obs_mode!r} is not allowed; expected one of {OBS_MODES}")
-        if self.initial_pads not in INITIAL_PAD_MODES:
-            raise ValueError(
-                f"EnvConfig.initial_pads = {self.initial_pads!r} is not allowed; expected one of {INITIAL_PAD_MODES}"
-            )
-        _check_number("EnvConfig.observation_range_m", self.observation_range_m, low=0.0)
-        _check_number("EnvConfig.collision_distance_m", self.collision_distance_m, low=0.0, strict=False)
-        _check_number("EnvConfig.separation_distance_m", self.separation_distance_m, low=0.0, strict=False)
-        _check_number("EnvConfig.landing_radius_m", self.landing_radius_m, low=0.0)
+        check_choice("EnvConfig.obs_mode", self.obs_mode, OBS_MODES)
+        check_choice("EnvConfig.initial_pads", self.initial_pads, INITIAL_PAD_MODES)
+        check_number("EnvConfig.observation_range_m", self.observation_range_m, low=0.0)
+        check_number("EnvConfig.collision_distance_m", self.collision_distance_m, low=0.0, strict=False)
+        check_number("EnvConfig.separation_distance_m", self.separation_distance_m, low=0.0, strict=False)
+        check_number("EnvConfig.landing_radius_m", self.landing_radius_m, low=0.0)
 
 
 def env_config_from_mapping(mapping) -> EnvConfig:
