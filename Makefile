@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 TORCH_VERSION ?= 2.13.0
 STAMP := $(VENV)/.installed
 
-.PHONY: install run test bench clean
+.PHONY: install run test bench paper clean
 
 install: $(STAMP)
 
@@ -27,6 +27,19 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/env_throughput.py
 	$(BIN)/python bench/profile_env.py
+
+# The paper's evaluation end to end (docs/results.md): both benchmark groups and the extended one,
+# POMDP and FOMDP, 3 seeds, two jobs at a time, then the report. About 45 min on 2 CPU cores.
+# A failed job does not stop the others; the report names it and make still exits non-zero.
+PAPER_DIR ?= multirun/paper-$(shell date +%Y%m%d-%H%M%S)
+PAPER_JOBS ?= 2
+PAPER_SWEEP = hydra/launcher=joblib hydra.launcher.n_jobs=$(PAPER_JOBS) threads=1 logger=csv
+paper: $(STAMP)
+	@status=0; \
+	$(BIN)/python run.py -m +experiment=paper $(PAPER_SWEEP) hydra.sweep.dir=$(PAPER_DIR)/paper || status=1; \
+	$(BIN)/python run.py -m +experiment=paper_extended $(PAPER_SWEEP) hydra.sweep.dir=$(PAPER_DIR)/paper_extended || status=1; \
+	$(BIN)/python -m uam_torchrl.report $(PAPER_DIR) --out docs/paper || status=1; \
+	exit $$status
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis

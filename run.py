@@ -11,9 +11,11 @@ checkpoints/, and the logger backends' files.
 
 from __future__ import annotations
 
+import traceback
 from pathlib import Path
 
 import hydra
+import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
@@ -22,11 +24,25 @@ from uam_torchrl.config import register_configs, to_run_config
 from uam_torchrl.train import CHECKPOINTS, train
 
 register_configs()
+ERROR_FILE = "error.txt"
 
 
 @hydra.main(version_base=None, config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> float:
+    try:
+        return run_one(cfg)
+    except BaseException:
+        # Sweeps go on past a failed job; the report names it and quotes this file.
+        run_dir = Path(HydraConfig.get().runtime.output_dir)
+        if not (run_dir / "metrics.json").exists():  # never touch a finished run's directory
+            (run_dir / ERROR_FILE).write_text(traceback.format_exc())
+        raise
+
+
+def run_one(cfg: DictConfig) -> float:
     run = to_run_config(cfg)
+    if run.threads is not None:
+        torch.set_num_threads(run.threads)
     if run.resume is not None:
         run_dir = Path(run.resume)
         run = to_run_config(load_checkpoint(run_dir)["config"])  # the run continues with its own config

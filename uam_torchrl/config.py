@@ -125,12 +125,20 @@ class RunConfig:
     seed: int = 0
     device: str = "cpu"
     resume: Optional[str] = None  # a run directory to continue
+    # The name reports give this run's setting (default: the algorithm's); sweeps that change more
+    # than the algorithm (conf/experiment/paper_extended.yaml) set it, so settings never mix in a table.
+    label: Optional[str] = None
+    threads: Optional[int] = None  # torch intra-op threads; set 1 when a launcher runs jobs side by side
 
     def validate(self) -> None:
         self.env.validate()
         self.algo.validate()
         self.train.validate()
         self.eval.validate()
+        if self.threads is not None:
+            check_int("threads", self.threads, low=1)
+        if self.label is not None and not str(self.label).strip():
+            raise ValueError(f"label = {self.label!r} is not allowed; expected a non-empty name or null")
 
 
 def register_configs() -> None:

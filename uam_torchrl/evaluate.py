@@ -1,14 +1,22 @@
-"""Inference episodes with fixed evaluation seeds, and the metrics.json they produce.
+"""Inference episodes with fixed evaluation seeds, and the files they produce.
 
     python -m uam_torchrl.evaluate checkpoint=<run dir or .pt> [eval.episodes=100] [eval.seed=2023] [out=<dir>]
 
 Evaluation runs the policy deterministically (the most likely valid action; Monte Carlo stays
 uniformly random) on its own environment seeded with ``eval.seed``, apart from training's RNG.
+It writes, next to each other:
+
+- ``metrics.json``: the summary the report reads (per agent and in total; fairness);
+- ``eval_episodes.csv``: one row per (episode, agent) with every per-episode raw value;
+- ``eval_steps.csv.gz``: one row per (episode, step, agent): position, altitude, battery energy and
+  action, so trajectories and energy over time can be redrawn without rerunning.
 """
 
 from __future__ import annotations
 
 import csv
+import gzip
+import io
 import json
 import math
 import sys
@@ -24,13 +32,22 @@ from uam_torchrl.env import EnvConfig, UAMEnv
 
 PER_AGENT = ("services", "landings", "vertiport_types", "energy_used_kwh", "separation_losses", "collisions", "lost")
 PER_EPISODE = ("passengers_arrived", "passengers_served", "passengers_lost")
+PER_STEP = ("x_m", "y_m", "altitude_m", "energy_kwh", "action")
+FAIRNESS = ("services", "landings", "vertiport_types")
+EPISODES_CSV = "eval_episodes.csv"
+STEPS_CSV = "eval_steps.csv.gz"
+METRICS_JSON = "metrics.json"
 
 
 @torch.no_grad()
 def run_episodes(policy, env_config: EnvConfig, eval_config: EvalConfig, device: str = "cpu") -> dict[str, torch.Tensor]:
-    """Raw per-episode values: (episodes, J) per agent, (episodes,) per episode."""
+    """Raw values: (episodes, J) per agent, (episodes,) per episode, (episodes, T + 1, J) per step.
+
+    Step 0 of the per-step values is the state after reset; its action is -1 (none taken yet).
+    """
     num_envs = min(eval_config.num_envs, eval_config.episodes)
     env = UAMEnv(env_config, num_envs=num_envs, device=device, seed=eval_config.seed)
+    capacity_kwh = env_config.battery.capacity_kwh
     rounds = math.ceil(eval_config.episodes / num_envs)
     chunks: dict[str, list[torch.Tensor]] = {}
     with set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -39,19 +56,42 @@ def run_episodes(policy, env_config: EnvConfig, eval_config: EvalConfig, device:
             last = rollout["next"][:, -1]
             values = {name: last["agents", "info", name] for name in PER_AGENT}
             values["reward"] = rollout["next", "agents", "reward"].sum(1)[..., 0]
-            values["min_energy_kwh"] = rollout["next", "agents", "info", "energy_kwh"].amin(1)
+            position_m = torch.cat([rollout["agents", "info", "position_m"][:, :1],
+                                    rollout["next", "agents", "info", "position_m"]], 1)
+            energy_kwh = torch.cat([rollout["agents", "info", "energy_kwh"][:, :1],
+                                    rollout["next", "agents", "info", "energy_kwh"]], 1)
+            values["min_energy_kwh"] = energy_kwh.amin(1)
+            values["min_soc"] = values["min_energy_kwh"] / capacity_kwh
             values.update({name: last["info", name] for name in PER_EPISODE})
+            values["share_of_demand_served"] = last["info", "passengers_served"] / last["info", "passengers_arrived"].clamp_min(1)
+            action = rollout["agents", "action"].float()
+            values.update(x_m=position_m[..., 0], y_m=position_m[..., 1], altitude_m=position_m[..., 2],
+                          energy_kwh=energy_kwh,
+                          action=torch.cat([torch.full_like(action[:, :1], -1.0), action], 1))
             for name, value in values.items():
                 chunks.setdefault(name, []).append(value.cpu())
     return {name: torch.cat(parts)[: eval_config.episodes] for name, parts in chunks.items()}
 
 
-def summarize(raw: dict[str, torch.Tensor], *, algo: str, obs: str, seed: int) -> dict:
+def jain_index(values: torch.Tensor) -> float | None:
+    """Jain's fairness index (Σx)² / (n Σx²) over the last dimension: 1 = all equal, 1/n = one takes all.
+
+    Undefined (None) when every value is zero.
+    """
+    square_sum = values.pow(2).sum().item()
+    if square_sum == 0:
+        return None
+    return values.sum().item() ** 2 / (values.numel() * square_sum)
+
+
+def summarize(raw: dict[str, torch.Tensor], *, algo: str, obs: str, seed: int, label: str | None = None) -> dict:
     services_total = raw["services"].sum(-1)
-    per_agent_mean = {name: raw[name].mean(0) for name in ("services", "landings", "vertiport_types", "reward")}
-    served_share = raw["passengers_served"] / raw["passengers_arrived"].clamp_min(1)
+    per_agent_mean = {name: raw[name].mean(0) for name in
+                      ("services", "landings", "vertiport_types", "reward", "min_soc", "energy_used_kwh",
+                       "separation_losses", "collisions", "lost")}
     return {
         "algo": algo,
+        "label": label or algo,
         "obs": obs,
         "seed": seed,
         "episodes": int(services_total.numel()),
@@ -62,14 +102,22 @@ def summarize(raw: dict[str, torch.Tensor], *, algo: str, obs: str, seed: int) -
         "landings_per_agent": raw["landings"].mean().item(),
         "vertiport_types_per_agent": raw["vertiport_types"].mean().item(),
         "services_per_agent": raw["services"].mean().item(),
-        "aircraft_lost_per_episode": raw["lost"].sum(-1).mean().item(),
+        "energy_used_kwh_per_agent": raw["energy_used_kwh"].mean().item(),
+        "min_soc": raw["min_soc"].amin(-1).mean().item(),  # the lowest agent's, averaged over episodes
+        "separation_losses_per_episode": raw["separation_losses"].sum(-1).mean().item(),
         "collisions_per_episode": raw["collisions"].sum(-1).mean().item(),
-        "share_of_demand_served": served_share.mean().item(),
+        "aircraft_lost_per_episode": raw["lost"].sum(-1).mean().item(),
+        "passengers_arrived_per_episode": raw["passengers_arrived"].mean().item(),
+        "passengers_served_per_episode": raw["passengers_served"].mean().item(),
+        "passengers_lost_per_episode": raw["passengers_lost"].mean().item(),
+        "share_of_demand_served": raw["share_of_demand_served"].mean().item(),
         "per_agent": {name: value.tolist() for name, value in per_agent_mean.items()},
-        # Fairness (paper Table IV): the variance across agents of the per-agent means.
-        "per_agent_variance": {name: value.var(unbiased=False).item() for name, value in per_agent_mean.items()},
-        "per_agent_std_over_episodes": {name: raw[name].std(0, unbiased=False).tolist()
-                                        for name in ("services", "landings", "vertiport_types")},
+        # Fairness (paper Table ④): the variance across agents of the per-agent means, and Jain's index.
+        "per_agent_variance": {name: per_agent_mean[name].var(unbiased=False).item() for name in FAIRNESS + ("reward",)},
+        "jain_index": {name: jain_index(per_agent_mean[name]) for name in FAIRNESS},
+        "per_agent_std_over_episodes": {name: raw[name].std(0, unbiased=False).tolist() for name in FAIRNESS},
+        # Battery energy of every agent over the episode (paper Fig. 13), mean over episodes: [agent][step].
+        "energy_kwh_over_time": raw["energy_kwh"].mean(0).T.tolist(),
     }
 
 
@@ -78,27 +126,48 @@ def write_json_atomic(path: str | Path, data: dict) -> None:
     atomic_write(path, lambda f: f.write(text.encode()))
 
 
+def _rows_atomic(path: Path, header: list[str], rows, *, compress: bool = False) -> None:
+    def write(f):
+        binary = gzip.GzipFile(fileobj=f, mode="wb", compresslevel=6, mtime=0) if compress else f
+        text = io.TextIOWrapper(binary, encoding="utf-8", newline="")
+        writer = csv.writer(text)
+        writer.writerow(header)
+        writer.writerows(rows)
+        text.flush()
+        text.detach()
+        if compress:
+            binary.close()  # writes gzip's trailer; the file itself stays open for atomic_write
+
+    atomic_write(path, write)
+
+
 def write_episodes_csv(path: str | Path, raw: dict[str, torch.Tensor]) -> None:
-    """One row per (episode, agent): every raw value, so any statistic can be recomputed later."""
+    """One row per (episode, agent): every per-episode raw value, so any statistic can be recomputed."""
     agent_names = [n for n in raw if raw[n].ndim == 2]
     episode_names = [n for n in raw if raw[n].ndim == 1]
-    episodes, agents = raw[agent_names[0]].shape
-    with open(path, "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["episode", "agent", *agent_names, *episode_names])
-        for e in range(episodes):
-            for j in range(agents):
-                writer.writerow([e, j, *(raw[n][e, j].item() for n in agent_names),
-                                 *(raw[n][e].item() for n in episode_names)])
+    agent_values = torch.stack([raw[n] for n in agent_names], -1).tolist()  # (E, J, A)
+    episode_values = torch.stack([raw[n] for n in episode_names], -1).tolist()  # (E, P)
+    rows = ([e, j, *agent_values[e][j], *episode_values[e]]
+            for e in range(len(agent_values)) for j in range(len(agent_values[e])))
+    _rows_atomic(Path(path), ["episode", "agent", *agent_names, *episode_names], rows)
+
+
+def write_steps_csv(path: str | Path, raw: dict[str, torch.Tensor]) -> None:
+    """One row per (episode, step, agent): where each aircraft was, its battery energy and its action."""
+    values = torch.stack([raw[n] for n in PER_STEP], -1).tolist()  # (E, T + 1, J, S)
+    rows = ([e, t, j, *(round(v, 3) for v in values[e][t][j])]
+            for e in range(len(values)) for t in range(len(values[e])) for j in range(len(values[e][t])))
+    _rows_atomic(Path(path), ["episode", "step", "agent", *PER_STEP], rows, compress=True)
 
 
 def evaluate_to(directory: str | Path, policy, run: RunConfig) -> dict:
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     raw = run_episodes(policy, run.env, run.eval, run.device)
-    metrics = summarize(raw, algo=run.algo.name, obs=run.env.obs_mode, seed=run.seed)
-    write_episodes_csv(directory / "eval_episodes.csv", raw)
-    write_json_atomic(directory / "metrics.json", metrics)
+    metrics = summarize(raw, algo=run.algo.name, obs=run.env.obs_mode, seed=run.seed, label=run.label)
+    write_episodes_csv(directory / EPISODES_CSV, raw)
+    write_steps_csv(directory / STEPS_CSV, raw)
+    write_json_atomic(directory / METRICS_JSON, metrics)  # last: its presence marks a finished evaluation
     return metrics
 
 

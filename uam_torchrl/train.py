@@ -29,14 +29,17 @@ def episode_stats(batch) -> dict[str, float]:
     """Means over the batch's episodes (one per environment) of what the paper reports."""
     last = batch["next"][:, -1]
     info = last[GROUP, "info"]
+    agent_reward = batch["next", GROUP, "reward"].sum(1).mean(0).flatten()  # (J,): each agent's episode reward
     return {
-        "episode_reward": batch["next", GROUP, "reward"].sum(1).mean().item(),  # per agent
+        "episode_reward": agent_reward.mean().item(),  # per agent
         "services": info["services"].sum(-1).mean().item(),  # all agents, per episode
         "landings": info["landings"].mean().item(),  # per agent
         "vertiport_types": info["vertiport_types"].mean().item(),  # per agent
         "aircraft_lost": info["lost"].sum(-1).mean().item(),
         "passengers_served": last["info", "passengers_served"].mean().item(),
         "passengers_lost": last["info", "passengers_lost"].mean().item(),
+        # Every agent's learning curve (paper Fig. 6).
+        **{f"agent{j}_reward": value for j, value in enumerate(agent_reward.tolist())},
     }
 
 
