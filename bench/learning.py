@@ -20,18 +20,10 @@ from pathlib import Path
 from _presets import algo_preset
 from uam_torchrl.config import EvalConfig, LoggerConfig, RunConfig, TrainConfig
 from uam_torchrl.env import EnvConfig, RewardWeights
+from uam_torchrl.report.paper import SERVICE
 from uam_torchrl.train import train
 
 RESULTS = Path(__file__).parent / "results"
-# Paper Table (SPEC §7): services per episode in POMDP, reward POMDP / FOMDP.
-PAPER = {
-    "commnet_ctde": {"services": 12.51, "reward_pomdp": 0.647, "reward_fomdp": 0.602},
-    "hybrid": {"services": 7.970, "reward_pomdp": 0.438, "reward_fomdp": 0.456},
-    "dnn": {"services": 0.340, "reward_pomdp": 0.148, "reward_fomdp": 0.337},
-    "iac": {"services": 9.280, "reward_pomdp": 0.440, "reward_fomdp": 0.481},
-    "dqn": {"services": 0.000, "reward_pomdp": 0.131, "reward_fomdp": 0.111},
-    "monte_carlo": {"services": 2.480, "reward_pomdp": 0.265, "reward_fomdp": 0.265},
-}
 
 
 def parse_sets(items: list[str]) -> dict:
@@ -97,7 +89,7 @@ def main() -> None:
               "vertiport types / agent | aircraft lost | variance services / landings / types |")
     lines = [header, "|" + "---|" * 11]
     for r in rows:
-        paper = PAPER.get(r["algo"], {}).get("services")
+        paper = SERVICE.get(r["algo"], {}).get("services")
         lines.append(
             f"| {r['algo']} | {r['obs']} | {r['seeds']} | {r['services']:.2f} ± {r['services_std']:.2f} | "
             f"{', '.join(f'{v:.2f}' for v in r['services_per_seed'])} | "

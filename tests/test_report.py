@@ -1,0 +1,241 @@
+"""The report (python -m uam_torchrl.report) on tiny sweeps made here: tables, figures, dashboard,
+failed jobs and bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from uam_torchrl.report import ReportError, build_report
+from uam_torchrl.report.paper import display_name
+from uam_torchrl.report.runs import discover, group_settings
+from uam_torchrl.report.stats import Estimate
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ["train=smoke", "logger=csv", "eval.episodes=3", "eval.num_envs=3"]
+T_975_ONE_DOF = 12.706  # Student's t, two-sided 95 %, 1 degree of freedom (two seeds)
+
+
+def sweep(directory: Path, *overrides: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(ROOT / "run.py"), "-m", *SMOKE, *overrides,
+                           f"hydra.sweep.dir={directory}"], capture_output=True, text=True, cwd=directory.parent)
+
+
+@pytest.fixture(scope="module")
+def smoke_sweep(tmp_path_factory) -> Path:
+    """2 algorithms × 2 seeds × both observabilities, through run.py -m like a user's sweep."""
+    directory = tmp_path_factory.mktemp("sweeps") / "smoke"
+    done = sweep(directory, "algo=commnet_ctde,monte_carlo", "seed=0,1", "obs=pomdp,fomdp")
+    assert done.returncode == 0, done.stderr[-3000:]
+    return directory
+
+
+@pytest.fixture(scope="module")
+def report(smoke_sweep, tmp_path_factory):
+    return build_report(smoke_sweep, tmp_path_factory.mktemp("report"))
+
+
+def test_report_writes_every_table_and_figure(report, smoke_sweep):
+    text = report.results_md.read_text()
+    for title in ("Table ①", "Table ②", "Table ③", "Table ④", "Table ⑤", "headline claims"):
+        assert title in text
+    keys = {figure.key for figure in report.figures}
+    for number in ("fig04", "fig05", "fig06", "fig07", "fig08", "fig09", "fig10", "fig11", "fig12", "fig13"):
+        assert any(key.startswith(number) for key in keys), number
+    for figure in report.figures:
+        assert figure.png.stat().st_size > 5_000 and figure.png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert figure.pdf.read_bytes()[:5] == b"%PDF-"
+        assert f"({figure.png.relative_to(report.out_dir).as_posix()})" in text
+    assert len(report.runs) == 8 and not report.failed
+    assert len(list((report.out_dir / "runs").glob("*.html"))) == 8
+    assert report.index_html.is_file()
+
+
+def _row(text: str, name: str) -> list[str]:
+    """The cells of the first row of ``text``'s table section starting with ``name``."""
+    for line in text.splitlines():
+        if line.startswith(f"| {name} |"):
+            return [cell.strip() for cell in line.strip("|").split("|")]
+    raise AssertionError(f"no row {name!r}")
+
+
+def _expected(values: list[float], digits: int) -> str:
+    """Mean ± 95 % CI, recomputed here from the runs' metrics.json files."""
+    mean = statistics.fmean(values)
+    half = T_975_ONE_DOF * statistics.stdev(values) / math.sqrt(len(values))
+    return f"{mean:.{digits}f} ± {half:.{digits}f}"
+
+
+def test_results_md_values_match_the_runs_metrics(report, smoke_sweep):
+    metrics = [json.loads(p.read_text()) for p in smoke_sweep.rglob("metrics.json")]
+    service_section = report.results_md.read_text().split("### Table ③")[1].split("### Table ④")[0]
+    variance_section = report.results_md.read_text().split("### Table ④")[1].split("### Table ⑤")[0]
+    for algo in ("commnet_ctde", "monte_carlo"):
+        pomdp = [m for m in metrics if m["algo"] == algo and m["obs"] == "pomdp"]
+        assert len(pomdp) == 2
+        row = _row(service_section, display_name(algo))
+        assert row[1] == _expected([m["services_per_episode"] for m in pomdp], 2)
+        assert row[3] == _expected([m["landings_per_agent"] for m in pomdp], 3)
+        assert row[5] == _expected([m["vertiport_types_per_agent"] for m in pomdp], 3)
+        assert row[7] == "2"
+        variance_row = _row(variance_section, display_name(algo))
+        assert variance_row[1] == _expected([m["per_agent_variance"]["services"] for m in pomdp], 3)
+    # Monte Carlo does not train: its Table ① reward is its evaluation reward.
+    table1 = report.results_md.read_text().split("### Table ①")[1].split("### Table ②")[0]
+    for column, obs in ((1, "pomdp"), (3, "fomdp")):
+        runs = [m for m in metrics if m["algo"] == "monte_carlo" and m["obs"] == obs]
+        assert _row(table1, display_name("monte_carlo"))[column] == _expected([m["reward_per_episode"] for m in runs], 2)
+
+
+def test_claims_are_each_given_a_verdict(report):
+    verdicts = {claim.claim: claim.verdict for claim in report.claims}
+    assert len(verdicts) >= 5
+    assert set(verdicts.values()) <= {"holds", "does not hold", "not checked"}
+    # hybrid, dnn, iac and dqn are not in this sweep: the ordering cannot be checked, and says so.
+    ordering = next(c for c in report.claims if c.claim.startswith("Ordering"))
+    assert ordering.verdict == "not checked" and "hybrid" in ordering.evidence
+
+
+def test_dashboard_pages_are_self_contained(report):
+    pages = [report.index_html, *(report.out_dir / "runs").glob("*.html")]
+    for page in pages:
+        text = page.read_text()
+        for needle in ("http://", "https://", "//cdn", "@import", "url("):
+            assert needle not in text, (page, needle)
+    assert all(figure.key in report.index_html.read_text() for figure in report.figures)
+
+
+def _chromium() -> str:
+    """Debian's chromium; installed here when missing (as CI does on a new machine)."""
+    found = shutil.which("chromium") or shutil.which("chromium-browser")
+    if found:
+        return found
+    install = "apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium"
+    done = subprocess.run(install, shell=True, capture_output=True, text=True, timeout=900)
+    found = shutil.which("chromium")
+    assert found, f"chromium is missing and `{install}` failed:\n{done.stdout[-2000:]}\n{done.stderr[-2000:]}"
+    return found
+
+
+def _headless(chromium: str, profile: Path, *args: str) -> subprocess.CompletedProcess:
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-quic",
+             "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-extensions",
+             f"--user-data-dir={profile}"]
+    return subprocess.run([chromium, *flags, *args], capture_output=True, text=True, timeout=180)
+
+
+def _page_requests(net_log: Path) -> list[str]:
+    """URLs a page asked for, from a Chromium net log. The browser's own background requests
+    (update checks, clock, accounts: initiator 'not an origin') are not the page's."""
+    text = net_log.read_text().rstrip()
+    if not text.endswith("}"):  # a log cut short at exit still holds whole events
+        text = text.rstrip(",") + "]}"
+    urls = []
+    for event in json.loads(text).get("events", []):
+        params = event.get("params") or {}
+        if "url" in params and "initiator" in params and params["initiator"] != "not an origin":
+            urls.append(params["url"])
+    return urls
+
+
+def _external(urls: list[str]) -> list[str]:
+    return [u for u in urls if not u.startswith(("file:", "data:", "about:", "chrome:"))]
+
+
+def test_the_request_check_sees_a_page_that_reaches_out(tmp_path):
+    """Control for the next test: an external image on a page is caught in the net log."""
+    page = tmp_path / "leaky.html"
+    page.write_text("<html><body><p>leak</p><img src='http://127.0.0.1:9/probe.png'></body></html>")
+    net_log = tmp_path / "net.json"
+    _headless(_chromium(), tmp_path / "profile", f"--log-net-log={net_log}", "--dump-dom", page.as_uri())
+    assert any("127.0.0.1:9/probe.png" in u for u in _external(_page_requests(net_log)))
+
+
+def test_dashboard_opens_in_a_headless_browser(report, tmp_path):
+    chromium = _chromium()
+    url = report.index_html.resolve().as_uri()
+    shot, net_log = tmp_path / "index.png", tmp_path / "net.json"
+    done = _headless(chromium, tmp_path / "profile-a", f"--screenshot={shot}", "--window-size=1280,2400",
+                     f"--log-net-log={net_log}", url)
+    assert shot.is_file(), done.stderr[-2000:]
+    import matplotlib.image
+
+    pixels = matplotlib.image.imread(shot)
+    assert pixels.std() > 0.05, "the screenshot is blank"
+    requests = _page_requests(net_log)
+    assert not _external(requests), f"the page made requests: {_external(requests)}"
+
+    dom = _headless(chromium, tmp_path / "profile-b", "--dump-dom", "--virtual-time-budget=2000", url).stdout
+    for algo in ("commnet_ctde", "monte_carlo"):
+        assert display_name(algo) in dom.replace("&amp;", "&")
+    run_page = next((report.out_dir / "runs").glob("*commnet_ctde_pomdp*.html"))
+    dom = _headless(chromium, tmp_path / "profile-c", "--dump-dom", "--virtual-time-budget=2000",
+                    run_page.resolve().as_uri()).stdout
+    assert "step 0 / " in dom, "the episode viewer's script did not run"
+
+
+def test_a_failed_job_is_named_and_the_others_reported(tmp_path):
+    directory = tmp_path / "sweep"
+    done = sweep(directory, "algo=monte_carlo", "algo.hidden=64,0", "obs=pomdp")
+    assert done.returncode != 0  # Hydra runs every job, then reports the failure
+    runs, failed = discover(directory)
+    assert len(runs) == 1 and len(failed) == 1
+    assert "algo.hidden" in failed[0].reason and (failed[0].path / "error.txt").is_file()
+    cli = subprocess.run([sys.executable, "-m", "uam_torchrl.report", str(directory), "--out", str(tmp_path / "r")],
+                         capture_output=True, text=True)
+    assert cli.returncode == 1
+    assert failed[0].name in cli.stderr and "algo.hidden" in cli.stderr
+    results = (tmp_path / "r" / "results.md").read_text()
+    assert failed[0].name in results and "| Monte Carlo |" in results
+    assert failed[0].name in (tmp_path / "r" / "index.html").read_text()
+
+
+def test_submitit_local_launcher_runs_a_smoke_sweep(tmp_path):
+    directory = tmp_path / "submitit"
+    done = sweep(directory, "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=10", "algo=monte_carlo",
+                 "seed=0,1", "obs=pomdp")
+    assert done.returncode == 0, done.stderr[-3000:]
+    runs, failed = discover(directory)
+    assert sorted(run.seed for run in runs) == [0, 1] and not failed
+    assert (directory / ".submitit").is_dir()
+
+
+def test_an_empty_directory_is_a_clear_error(tmp_path):
+    with pytest.raises(ReportError, match=f"no finished runs under {tmp_path}"):
+        build_report(tmp_path)
+    with pytest.raises(ReportError, match="does not exist"):
+        build_report(tmp_path / "nowhere")
+    cli = subprocess.run([sys.executable, "-m", "uam_torchrl.report", str(tmp_path)], capture_output=True, text=True)
+    assert cli.returncode == 2 and str(tmp_path) in cli.stderr
+
+
+def test_a_corrupt_metrics_file_is_named(smoke_sweep, tmp_path):
+    copy = tmp_path / "sweep"
+    shutil.copytree(smoke_sweep, copy)
+    broken = next(copy.rglob("metrics.json"))
+    broken.write_text('{"algo": "dnn", "services_per_')
+    with pytest.raises(ReportError, match=str(broken)):
+        build_report(copy, tmp_path / "r")
+    broken.write_text('{"algo": "dnn"}')
+    with pytest.raises(ReportError, match="lacks obs"):
+        build_report(copy, tmp_path / "r")
+
+
+def test_a_seed_read_twice_counts_once(smoke_sweep):
+    runs, _ = discover(smoke_sweep)
+    settings, notes = group_settings(runs + runs[:1])
+    assert sum(len(s.runs) for s in settings.values()) == len(runs) and len(notes) == 1
+
+
+def test_estimate_is_the_t_interval():
+    estimate = Estimate.of([1.0, 2.0, 3.0])
+    assert estimate.mean == 2.0 and estimate.n == 3
+    assert estimate.half_width == pytest.approx(4.303 * 1.0 / math.sqrt(3))
+    assert Estimate.of([5.0]).format() == "5.00 (1 seed)" and Estimate.of([]).format() == "–"

@@ -1,0 +1,252 @@
+"""The paper's figures (4–13) redrawn from run directories, each as PNG and PDF (matplotlib)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only: no display, no network
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from uam_torchrl.env.map import MapError, load_map  # noqa: E402
+from uam_torchrl.report import paper  # noqa: E402
+from uam_torchrl.report.runs import ReportError, Run, Setting  # noqa: E402
+from uam_torchrl.report.stats import mean_ci_curve, moving_average  # noqa: E402
+from uam_torchrl.report.tables import ordered_labels  # noqa: E402
+
+SMOOTHING_ITERATIONS = 5
+QUANTITIES = (("services", "services"), ("landings", "landings"), ("vertiport_types", "vertiport types"))
+plt.rcParams.update({"figure.dpi": 100, "savefig.dpi": 120, "font.size": 9, "axes.grid": True, "grid.alpha": 0.3,
+                     "pdf.fonttype": 42, "figure.constrained_layout.use": True})
+
+
+@dataclass
+class Figure:
+    key: str
+    title: str
+    caption: str
+    png: Path
+    pdf: Path
+
+
+def _save(fig, out_dir: Path, key: str, title: str, caption: str) -> Figure:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    png, pdf = out_dir / f"{key}.png", out_dir / f"{key}.pdf"
+    fig.savefig(png, )
+    fig.savefig(pdf)
+    plt.close(fig)
+    return Figure(key, title, caption, png, pdf)
+
+
+def _color(label: str, labels: list[str]):
+    return plt.get_cmap("tab10")(labels.index(label) % 10)
+
+
+def _reward_curve(run: Run) -> tuple[np.ndarray, np.ndarray] | None:
+    log = run.train_log
+    if "episode_reward" not in log or not len(log["episode_reward"]):
+        return None
+    return log["episodes"], moving_average(log["episode_reward"], SMOOTHING_ITERATIONS)
+
+
+def _representative(settings: dict, label: str, obs: str = "pomdp") -> Run | None:
+    setting = settings.get((label, obs))
+    return setting.runs[0] if setting else None
+
+
+def learning_curves(settings, out_dir: Path, key: str, group: tuple[str, ...], number: str) -> Figure:
+    """Figs. 4–5: training reward of each algorithm in POMDP and FOMDP, mean and 95 % CI over seeds."""
+    labels = ordered_labels(settings, group) or ordered_labels(settings)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
+    for ax, obs in zip(axes, ("pomdp", "fomdp")):
+        for label in labels:
+            setting: Setting | None = settings.get((label, obs))
+            if setting is None:
+                continue
+            curves = [c for c in (_reward_curve(run) for run in setting.runs) if c is not None]
+            color = _color(label, ordered_labels(settings))
+            name = f"{paper.display_name(label)} (n={len(setting.runs)})"
+            if curves:
+                mean, low, high = mean_ci_curve([c[1] for c in curves])
+                x = curves[0][0][: len(mean)]
+                ax.plot(x, mean, color=color, label=name)
+                ax.fill_between(x, low, high, color=color, alpha=0.2)
+            else:  # does not train: its evaluation reward as a level
+                ax.axhline(np.mean(setting.values("reward_per_episode")), color=color, ls="--", label=name)
+        ax.set_title(obs.upper())
+        ax.set_xlabel("training episodes")
+    axes[0].set_ylabel("episode reward per agent")
+    axes[0].legend(fontsize=7, loc="lower right")
+    title = f"Fig. {number}: training reward, POMDP vs FOMDP"
+    return _save(fig, out_dir, key, title,
+                 f"Mean over seeds with 95 % CI bands, smoothed over {SMOOTHING_ITERATIONS} iterations; dashed: "
+                 "algorithms that do not train, at their evaluation reward.")
+
+
+def agent_curves(settings, out_dir: Path, label: str) -> Figure:
+    """Fig. 6: every agent's learning curve for one setting (POMDP), mean over seeds."""
+    setting = settings.get((label, "pomdp")) or next(iter(settings.values()))
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    runs = [run for run in setting.runs if any(k.startswith("agent") for k in run.train_log)]
+    if runs:
+        agents = sorted({k for k in runs[0].train_log if k.startswith("agent") and k.endswith("_reward")},
+                        key=lambda k: int(k[5:-7]))
+        for j, name in enumerate(agents):
+            mean, _, _ = mean_ci_curve([moving_average(run.train_log[name], SMOOTHING_ITERATIONS) for run in runs])
+            ax.plot(runs[0].train_log["episodes"][: len(mean)], mean, color=plt.get_cmap("tab10")(j % 10),
+                    label=f"agent {j + 1}", lw=1)
+        ax.legend(fontsize=7, ncol=5)
+    else:
+        ax.text(0.5, 0.5, f"{setting.label} does not train", ha="center", transform=ax.transAxes)
+    ax.set(xlabel="training episodes", ylabel="episode reward",
+           title=f"Fig. 6: every agent's learning curve, {paper.display_name(setting.label)} ({setting.obs.upper()})")
+    return _save(fig, out_dir, "fig06_agent_learning_curves", "Fig. 6: every agent's learning curve",
+                 f"{paper.display_name(setting.label)}, mean over {len(runs)} seeds, smoothed over "
+                 f"{SMOOTHING_ITERATIONS} iterations.")
+
+
+def vertiport_map(run: Run):
+    map_file = run.config.get("env", {}).get("map_file", "dallas")
+    try:
+        return load_map(map_file)
+    except (MapError, OSError) as error:
+        raise ReportError(f"{run.path / 'config.yaml'}: its map {map_file!r} cannot be loaded ({error})") from None
+
+
+def _draw_map(ax, vmap) -> None:
+    half = vmap.area_half_width_m / 1000
+    for v in vmap.vertiports:
+        ax.scatter(v.x_m / 1000, v.y_m / 1000, marker="s", s=40, color="black", zorder=3)
+        ax.annotate(f"{v.id}", (v.x_m / 1000, v.y_m / 1000), textcoords="offset points", xytext=(4, 4), fontsize=8,
+                    weight="bold")
+    ax.set_xlim(-half, half)
+    ax.set_ylim(-half, half)
+    ax.set_aspect("equal")
+
+
+def trajectories(settings, out_dir: Path, label: str, number: str) -> Figure:
+    """Figs. 7–8: each agent's path over one evaluation episode on the vertiport map."""
+    run = _representative(settings, label) or next(iter(settings.values())).runs[0]
+    steps = run.steps(0)
+    vmap = vertiport_map(run)
+    agents = steps["x_m"].shape[1]
+    cols = min(5, agents)
+    rows = -(-agents // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(2.3 * cols, 2.4 * rows + 0.6), squeeze=False)
+    for j, ax in enumerate(axes.flat):
+        if j >= agents:
+            ax.axis("off")
+            continue
+        _draw_map(ax, vmap)
+        x, y = steps["x_m"][:, j] / 1000, steps["y_m"][:, j] / 1000
+        ax.plot(x, y, color=plt.get_cmap("tab10")(j % 10), lw=1.2)
+        ax.scatter(x[0], y[0], marker="o", s=25, color="green", zorder=4)
+        ax.scatter(x[-1], y[-1], marker="x", s=25, color="red", zorder=4)
+        ax.set_title(f"agent {j + 1}", fontsize=8)
+        ax.tick_params(labelsize=6)
+    legend = ", ".join(f"{v.id} = {v.name}" for v in vmap.vertiports)
+    fig.suptitle(f"Fig. {number}: trajectories, {paper.display_name(run.label)} ({run.obs.upper()}, seed {run.seed}, "
+                 f"evaluation episode 0)\n{legend}", fontsize=8)
+    key = f"fig{number.zfill(2)}_trajectories_{run.algo}"
+    return _save(fig, out_dir, key, f"Fig. {number}: trajectories of all agents, {paper.display_name(run.label)}",
+                 f"Axes in km about the map centre; o start, x end. Run {run.name}. {legend}.")
+
+
+def vertiport_types(settings, out_dir: Path, labels: list[str]) -> Figure:
+    """Fig. 9: vertiport types each agent landed on, per algorithm (POMDP, mean over episodes and seeds)."""
+    present = [label for label in labels if (label, "pomdp") in settings] or ordered_labels(settings)[:2]
+    fig, ax = plt.subplots(figsize=(7, 3))
+    width = 0.8 / max(1, len(present))
+    all_labels = ordered_labels(settings)
+    for k, label in enumerate(present):
+        setting = settings.get((label, "pomdp")) or next(s for (lab, _), s in settings.items() if lab == label)
+        per_agent = np.mean([run.metrics["per_agent"]["vertiport_types"] for run in setting.runs], 0)
+        x = np.arange(len(per_agent)) + 1
+        ax.bar(x + (k - (len(present) - 1) / 2) * width, per_agent, width, label=paper.display_name(label),
+               color=_color(label, all_labels))
+    ax.set(xlabel="agent", ylabel="vertiport types landed", title="Fig. 9: vertiport types landed per agent")
+    ax.legend(fontsize=7)
+    return _save(fig, out_dir, "fig09_vertiport_types", "Fig. 9: vertiport types landed per agent",
+                 "Distinct vertiports each agent landed on, mean over evaluation episodes and seeds (POMDP).")
+
+
+def inference_bars(settings, out_dir: Path, key: str, group: tuple[str, ...], number: str) -> Figure:
+    """Figs. 10–11: per-agent services, landings and vertiport types in inference (POMDP)."""
+    labels = [label for label in ordered_labels(settings, group) if (label, "pomdp") in settings]
+    labels = labels or [label for label in ordered_labels(settings) if (label, "pomdp") in settings]
+    all_labels = ordered_labels(settings)
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
+    width = 0.8 / max(1, len(labels))
+    for ax, (name, text) in zip(axes, QUANTITIES):
+        for k, label in enumerate(labels):
+            per_agent = np.mean([run.metrics["per_agent"][name] for run in settings[(label, "pomdp")].runs], 0)
+            x = np.arange(len(per_agent)) + 1
+            ax.bar(x + (k - (len(labels) - 1) / 2) * width, per_agent, width, label=paper.display_name(label),
+                   color=_color(label, all_labels))
+        ax.set(xlabel="agent", ylabel=f"{text} per episode", title=text)
+    axes[0].legend(fontsize=7)
+    title = f"Fig. {number}: per-agent inference performance"
+    fig.suptitle(title + " (POMDP)", fontsize=9)
+    return _save(fig, out_dir, key, title, "Each agent's mean over evaluation episodes, then over seeds (POMDP).")
+
+
+def box_plots(settings, out_dir: Path) -> Figure:
+    """Fig. 12: per-agent distributions over evaluation episodes (all seeds pooled), POMDP."""
+    labels = [label for label in paper.FAIRNESS_GROUP if (label, "pomdp") in settings]
+    labels = labels or [label for label in ordered_labels(settings) if (label, "pomdp") in settings][:3]
+    fig, axes = plt.subplots(3, len(labels), figsize=(3.6 * len(labels), 7), squeeze=False)
+    for c, label in enumerate(labels):
+        runs = settings[(label, "pomdp")].runs
+        for r, (name, text) in enumerate(QUANTITIES):
+            values = np.concatenate([run.episodes[name] for run in runs], 0)  # (episodes × seeds, J)
+            ax = axes[r, c]
+            ax.boxplot([values[:, j] for j in range(values.shape[1])], tick_labels=[str(j + 1) for j in
+                                                                                  range(values.shape[1])])
+            ax.set(title=f"{paper.display_name(label)}: {text}" if r == 0 else text, xlabel="agent" if r == 2 else "")
+            ax.title.set_fontsize(8)
+    fig.suptitle("Fig. 12: per-agent service quality over evaluation episodes (POMDP)", fontsize=9)
+    return _save(fig, out_dir, "fig12_box_plots", "Fig. 12: per-agent box plots",
+                 "Per-episode services, landings and vertiport types of each agent; all evaluation episodes of all "
+                 "seeds pooled (POMDP).")
+
+
+def energy(settings, out_dir: Path, label: str) -> Figure:
+    """Fig. 13: battery energy of every agent over one evaluation episode."""
+    run = _representative(settings, label) or next(iter(settings.values())).runs[0]
+    steps = run.steps(0)
+    env = run.config.get("env", {})
+    dt_s = float(env.get("dt_s", 30.0))
+    capacity_kwh = float(env.get("battery", {}).get("capacity_kwh", np.nanmax(steps["energy_kwh"])))
+    minutes = np.arange(steps["energy_kwh"].shape[0]) * dt_s / 60
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for j in range(steps["energy_kwh"].shape[1]):
+        ax.plot(minutes, steps["energy_kwh"][:, j], color=plt.get_cmap("tab10")(j % 10), lw=1, label=f"agent {j + 1}")
+    ax.axhline(capacity_kwh, color="grey", ls=":", lw=1)
+    ax.set(xlabel="time in episode (min)", ylabel="battery energy (kWh)", ylim=(0, capacity_kwh * 1.05),
+           title=f"Fig. 13: battery energy, {paper.display_name(run.label)} ({run.obs.upper()}, seed {run.seed}, "
+                 "evaluation episode 0)")
+    ax.title.set_fontsize(8)
+    ax.legend(fontsize=7, ncol=5)
+    return _save(fig, out_dir, "fig13_energy", "Fig. 13: battery energy of every agent over an episode",
+                 f"Run {run.name}; dotted: battery capacity ({capacity_kwh:g} kWh).")
+
+
+def all_figures(settings, out_dir: Path) -> list[Figure]:
+    labels = ordered_labels(settings)
+    proposed = paper.PROPOSED if (paper.PROPOSED, "pomdp") in settings else labels[0]
+    contrast = "dnn" if ("dnn", "pomdp") in settings else next((lab for lab in labels if lab != proposed), proposed)
+    return [
+        learning_curves(settings, out_dir, "fig04_learning_curves_commnet_group", paper.COMMNET_GROUP, "4"),
+        learning_curves(settings, out_dir, "fig05_learning_curves_ctde_group", paper.CTDE_GROUP, "5"),
+        agent_curves(settings, out_dir, proposed),
+        trajectories(settings, out_dir, proposed, "7"),
+        trajectories(settings, out_dir, contrast, "8"),
+        vertiport_types(settings, out_dir, [proposed, contrast]),
+        inference_bars(settings, out_dir, "fig10_inference_commnet_group", paper.COMMNET_GROUP, "10"),
+        inference_bars(settings, out_dir, "fig11_inference_ctde_group", paper.CTDE_GROUP, "11"),
+        box_plots(settings, out_dir),
+        energy(settings, out_dir, proposed),
+    ]
