@@ -31,9 +31,10 @@ bench: $(STAMP)
 # The paper's evaluation end to end (docs/results.md): both benchmark groups and the extended one,
 # POMDP and FOMDP, 3 seeds, two jobs at a time, then the report. About 45 min on 2 CPU cores.
 # A failed job does not stop the others; the report names it and make still exits non-zero.
-PAPER_DIR ?= multirun/paper-$(shell date +%Y%m%d-%H%M%S)
+PAPER_STAMP := $(shell date +%Y%m%d-%H%M%S)
+PAPER_DIR ?= multirun/paper-$(PAPER_STAMP)
 PAPER_JOBS ?= 2
-PAPER_SWEEP = hydra/launcher=joblib hydra.launcher.n_jobs=$(PAPER_JOBS) threads=1 logger=csv
+PAPER_SWEEP = hydra/launcher=joblib hydra.launcher.n_jobs=$(PAPER_JOBS) threads=1 logger.tensorboard=true
 paper: $(STAMP)
 	@status=0; \
 	$(BIN)/python run.py -m +experiment=paper $(PAPER_SWEEP) hydra.sweep.dir=$(PAPER_DIR)/paper || status=1; \

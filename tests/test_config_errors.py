@@ -66,3 +66,12 @@ def test_bad_actions():
     bad["agents", "action"] = torch.zeros(2, 10, 3, dtype=torch.long)
     with pytest.raises(ValueError, match=r"has shape \(2, 10, 3\); expected \(2, 10\)"):
         env.step(bad)
+
+
+@pytest.mark.parametrize("override, match", [({"threads": 0}, "threads = 0 is not allowed"),
+                                             ({"label": "  "}, "label = '  ' is not allowed")])
+def test_run_level_values_are_checked(override, match):
+    from uam_torchrl.config import to_run_config
+
+    with pytest.raises(ValueError, match=match):
+        to_run_config({"algo": {"name": "dnn"}, **override})

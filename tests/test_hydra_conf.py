@@ -31,3 +31,42 @@ def test_mistyped_keys_and_values_are_named():
         env_config_from_mapping({"demand": {"queue_capacity": "many"}})
     with pytest.raises(ValueError, match="EnvConfig.obs_mode = 'full' is not allowed"):
         env_config_from_mapping({"obs_mode": "full"})
+
+
+EXPERIMENTS = {
+    "paper_commnet": ["commnet_ctde", "hybrid", "dnn", "monte_carlo"],
+    "paper_ctde": ["commnet_ctde", "iac", "dqn", "monte_carlo"],
+    "paper": ["commnet_ctde", "hybrid", "dnn", "iac", "dqn", "monte_carlo"],
+    "paper_extended": ["greedy", "commnet_mappo", "monte_carlo"],
+}
+
+
+@pytest.mark.parametrize("name", sorted(EXPERIMENTS))
+def test_experiment_presets_sweep_the_paper_groups(name):
+    from hydra import compose, initialize_config_dir
+
+    from uam_torchrl.config import register_configs, to_run_config
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):
+        cfg = compose("config", overrides=[f"+experiment={name}"], return_hydra_config=True)
+        params = cfg.hydra.sweeper.params
+        assert params.algo.split(",") == EXPERIMENTS[name]
+        assert params.obs.split(",") == ["pomdp", "fomdp"] and params.seed.split(",") == ["0", "1", "2"]
+        for algo in EXPERIMENTS[name]:
+            run = to_run_config(compose("config", overrides=[f"+experiment={name}", f"algo={algo}"]))
+            assert run.algo.name == algo
+            if name == "paper_extended":
+                assert run.label == f"{algo} (potential)" and run.env.reward.shaping == "potential"
+            else:  # the paper's setting: the defaults, labelled by the algorithm alone
+                assert run.label is None and run.env.reward.shaping == "paper"
+
+
+def test_the_launcher_configs_compose():
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):
+        slurm = compose("config", overrides=["hydra/launcher=slurm"], return_hydra_config=True).hydra.launcher
+        assert slurm._target_.endswith("SlurmLauncher") and slurm.cpus_per_task == 2
+        joblib = compose("config", overrides=["hydra/launcher=joblib"], return_hydra_config=True).hydra.launcher
+        assert joblib._target_.endswith("JoblibLauncher")

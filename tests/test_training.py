@@ -217,3 +217,28 @@ def test_offline_loggers_write_their_files(tmp_path, monkeypatch):
     accumulator.Reload()
     assert {"episode_reward", "services", "loss_actor"} <= set(accumulator.Tags()["scalars"])
     assert len(accumulator.Scalars("services")) == 2  # one point per iteration
+
+
+def test_evaluation_files_agree_with_each_other(tmp_path):
+    import csv
+    import gzip
+
+    from uam_torchrl.evaluate import evaluate_to, jain_index
+
+    run = compose_run("algo=monte_carlo", "eval.episodes=3", "eval.num_envs=3")
+    env = UAMEnv(run.env, num_envs=1, seed=0)
+    metrics = evaluate_to(tmp_path, build_algorithm(run.algo, env).policy, run)
+    with open(tmp_path / "eval_episodes.csv") as f:
+        episodes = list(csv.DictReader(f))
+    with gzip.open(tmp_path / "eval_steps.csv.gz", "rt") as f:
+        steps = list(csv.DictReader(f))
+    agents, horizon = run.env.num_agents, env.num_steps
+    assert len(episodes) == 3 * agents and len(steps) == 3 * (horizon + 1) * agents
+    energy = torch.tensor([float(r["energy_kwh"]) for r in steps]).view(3, horizon + 1, agents)
+    minimum = torch.tensor([float(r["min_energy_kwh"]) for r in episodes]).view(3, agents)
+    assert torch.allclose(energy.amin(1), minimum, atol=1e-3)
+    assert metrics["min_soc"] == pytest.approx((minimum / run.env.battery.capacity_kwh).amin(-1).mean().item(), abs=1e-5)
+    assert torch.allclose(torch.tensor(metrics["energy_kwh_over_time"]), energy.mean(0).T, atol=1e-3)
+    assert {int(float(r["action"])) for r in steps if r["step"] == "0"} == {-1}
+    assert jain_index(torch.tensor([2.0, 2.0])) == 1.0 and jain_index(torch.tensor([1.0, 0.0])) == 0.5
+    assert jain_index(torch.zeros(3)) is None
