@@ -239,3 +239,40 @@ def test_estimate_is_the_t_interval():
     assert estimate.mean == 2.0 and estimate.n == 3
     assert estimate.half_width == pytest.approx(4.303 * 1.0 / math.sqrt(3))
     assert Estimate.of([5.0]).format() == "5.00 (1 seed)" and Estimate.of([]).format() == "–"
+
+
+def test_runs_of_different_settings_never_share_a_row(smoke_sweep, tmp_path):
+    copy = tmp_path / "sweep"
+    shutil.copytree(smoke_sweep, copy)
+    run_dir = next(copy.glob("*_commnet_ctde_pomdp_seed1"))
+    config = run_dir / "config.yaml"
+    config.write_text(config.read_text().replace("lr_actor: 0.01", "lr_actor: 0.5"))
+    with pytest.raises(ReportError, match=r"differ in algo.lr_actor \(0.01 vs 0.5\)"):
+        build_report(copy, tmp_path / "r")
+
+
+def test_overlapping_sources_read_each_run_once(smoke_sweep, tmp_path):
+    report = build_report([smoke_sweep, next(smoke_sweep.glob("*_monte_carlo_pomdp_seed0"))], tmp_path / "r")
+    assert len(report.runs) == 8 and len({run.path for run in report.runs}) == 8
+
+
+def test_a_missing_step_file_leaves_a_placeholder_and_a_note(smoke_sweep, tmp_path):
+    copy = tmp_path / "sweep"
+    shutil.copytree(smoke_sweep, copy)
+    for steps in copy.glob("*_commnet_ctde_pomdp_seed0/eval_steps.csv.gz"):
+        steps.unlink()
+    report = build_report(copy, tmp_path / "r")
+    assert any("Fig. 7" in note and "eval_steps.csv.gz is missing" in note for note in report.notes)
+    assert all(figure.png.is_file() for figure in report.figures)
+    assert "eval_steps.csv.gz is missing" in report.results_md.read_text()
+
+
+def test_the_directory_of_a_resume_call_is_not_a_run(tmp_path):
+    resumed = tmp_path / "outputs" / "resume_call" / ".hydra"
+    resumed.mkdir(parents=True)
+    (resumed / "overrides.yaml").write_text("- resume=outputs/earlier_run\n")
+    with pytest.raises(ReportError, match="no finished runs"):
+        discover(tmp_path / "outputs")
+    (resumed / "overrides.yaml").write_text("- seed=3\n")
+    with pytest.raises(ReportError, match="1 run directories have no metrics.json"):
+        discover(tmp_path / "outputs")

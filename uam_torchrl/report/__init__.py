@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -54,17 +55,23 @@ def build_report(sources: list[str | Path] | str | Path, out_dir: str | Path | N
     sources = [Path(s) for s in ([sources] if isinstance(sources, (str, Path)) else sources)]
     if not sources:
         raise ReportError("no directory given; usage: python -m uam_torchrl.report <multirun dir> [--out <dir>]")
-    runs, failed = [], []
+    runs, failed, seen = [], [], set()
+    common = Path(os.path.commonpath([s.resolve() for s in sources])) if len(sources) > 1 else None
     for source in sources:
-        found, broken = discover(source)
-        runs += found
-        failed += broken
+        found, broken = discover(source, name_from=common)
+        for item in (*found, *broken):  # overlapping sources (a sweep and its parent) read a run once
+            if item.path.resolve() not in seen:
+                seen.add(item.path.resolve())
+                (runs if isinstance(item, Run) else failed).append(item)
     settings, notes = group_settings(runs)
     out_dir = Path(out_dir) if out_dir is not None else sources[0] / "report"
     out_dir.mkdir(parents=True, exist_ok=True)
+    for stale in (*(out_dir / "figures").glob("fig*.p[nd][gf]"), *(out_dir / "runs").glob("*.html")):
+        stale.unlink()  # the report's own files from an earlier report of other runs
     tables = all_tables(settings)
     claims = check_claims(settings)
-    figures = all_figures(settings, out_dir / "figures")
+    figures, figure_notes = all_figures(settings, out_dir / "figures")
+    notes = notes + figure_notes
     results_md = out_dir / RESULTS_MD
     results_md.write_text(results_markdown(sources, runs, failed, notes, claims, tables, figures, out_dir))
     index = write_dashboard(out_dir, source=sources[0] if len(sources) == 1 else Path(", ".join(map(str, sources))),

@@ -52,9 +52,12 @@ def _reward_curve(run: Run) -> tuple[np.ndarray, np.ndarray] | None:
     return log["episodes"], moving_average(log["episode_reward"], SMOOTHING_ITERATIONS)
 
 
-def _representative(settings: dict, label: str, obs: str = "pomdp") -> Run | None:
-    setting = settings.get((label, obs))
-    return setting.runs[0] if setting else None
+def _representative(settings: dict, label: str) -> Run:
+    """Seed-order first run of ``label``, POMDP preferred (the paper's figures are POMDP)."""
+    setting = settings.get((label, "pomdp")) or settings.get((label, "fomdp"))
+    if setting is None:
+        raise ReportError(f"no runs of {label!r}")
+    return setting.runs[0]
 
 
 def learning_curves(settings, out_dir: Path, key: str, group: tuple[str, ...], number: str) -> Figure:
@@ -68,7 +71,7 @@ def learning_curves(settings, out_dir: Path, key: str, group: tuple[str, ...], n
                 continue
             curves = [c for c in (_reward_curve(run) for run in setting.runs) if c is not None]
             color = _color(label, ordered_labels(settings))
-            name = f"{paper.display_name(label)} (n={len(setting.runs)})"
+            name = f"{paper.display_name(label)} (n={len(curves) or len(setting.runs)})"
             if curves:
                 mean, low, high = mean_ci_curve([c[1] for c in curves])
                 x = curves[0][0][: len(mean)]
@@ -78,8 +81,11 @@ def learning_curves(settings, out_dir: Path, key: str, group: tuple[str, ...], n
                 ax.axhline(np.mean(setting.values("reward_per_episode")), color=color, ls="--", label=name)
         ax.set_title(obs.upper())
         ax.set_xlabel("training episodes")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, loc="lower right")
+        else:
+            ax.text(0.5, 0.5, f"no {obs.upper()} runs", ha="center", transform=ax.transAxes)
     axes[0].set_ylabel("episode reward per agent")
-    axes[0].legend(fontsize=7, loc="lower right")
     title = f"Fig. {number}: training reward, POMDP vs FOMDP"
     return _save(fig, out_dir, key, title,
                  f"Mean over seeds with 95 % CI bands, smoothed over {SMOOTHING_ITERATIONS} iterations; dashed: "
@@ -129,7 +135,7 @@ def _draw_map(ax, vmap) -> None:
 
 def trajectories(settings, out_dir: Path, label: str, number: str) -> Figure:
     """Figs. 7–8: each agent's path over one evaluation episode on the vertiport map."""
-    run = _representative(settings, label) or next(iter(settings.values())).runs[0]
+    run = _representative(settings, label)
     steps = run.steps(0)
     vmap = vertiport_map(run)
     agents = steps["x_m"].shape[1]
@@ -157,12 +163,15 @@ def trajectories(settings, out_dir: Path, label: str, number: str) -> Figure:
 
 def vertiport_types(settings, out_dir: Path, labels: list[str]) -> Figure:
     """Fig. 9: vertiport types each agent landed on, per algorithm (POMDP, mean over episodes and seeds)."""
-    present = [label for label in labels if (label, "pomdp") in settings] or ordered_labels(settings)[:2]
+    present = [label for label in labels if (label, "pomdp") in settings]
+    present = present or [label for label in ordered_labels(settings) if (label, "pomdp") in settings][:2]
+    if not present:
+        raise ReportError("no POMDP runs to draw vertiport types of")
     fig, ax = plt.subplots(figsize=(7, 3))
     width = 0.8 / max(1, len(present))
     all_labels = ordered_labels(settings)
     for k, label in enumerate(present):
-        setting = settings.get((label, "pomdp")) or next(s for (lab, _), s in settings.items() if lab == label)
+        setting = settings[(label, "pomdp")]
         per_agent = np.mean([run.metrics["per_agent"]["vertiport_types"] for run in setting.runs], 0)
         x = np.arange(len(per_agent)) + 1
         ax.bar(x + (k - (len(present) - 1) / 2) * width, per_agent, width, label=paper.display_name(label),
@@ -177,6 +186,8 @@ def inference_bars(settings, out_dir: Path, key: str, group: tuple[str, ...], nu
     """Figs. 10–11: per-agent services, landings and vertiport types in inference (POMDP)."""
     labels = [label for label in ordered_labels(settings, group) if (label, "pomdp") in settings]
     labels = labels or [label for label in ordered_labels(settings) if (label, "pomdp") in settings]
+    if not labels:
+        raise ReportError("no POMDP runs to draw per-agent inference bars of")
     all_labels = ordered_labels(settings)
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
     width = 0.8 / max(1, len(labels))
@@ -197,6 +208,8 @@ def box_plots(settings, out_dir: Path) -> Figure:
     """Fig. 12: per-agent distributions over evaluation episodes (all seeds pooled), POMDP."""
     labels = [label for label in paper.FAIRNESS_GROUP if (label, "pomdp") in settings]
     labels = labels or [label for label in ordered_labels(settings) if (label, "pomdp") in settings][:3]
+    if not labels:
+        raise ReportError("no POMDP runs to draw box plots of")
     fig, axes = plt.subplots(3, len(labels), figsize=(3.6 * len(labels), 7), squeeze=False)
     for c, label in enumerate(labels):
         runs = settings[(label, "pomdp")].runs
@@ -215,7 +228,7 @@ def box_plots(settings, out_dir: Path) -> Figure:
 
 def energy(settings, out_dir: Path, label: str) -> Figure:
     """Fig. 13: battery energy of every agent over one evaluation episode."""
-    run = _representative(settings, label) or next(iter(settings.values())).runs[0]
+    run = _representative(settings, label)
     steps = run.steps(0)
     env = run.config.get("env", {})
     dt_s = float(env.get("dt_s", 30.0))
@@ -234,19 +247,43 @@ def energy(settings, out_dir: Path, label: str) -> Figure:
                  f"Run {run.name}; dotted: battery capacity ({capacity_kwh:g} kWh).")
 
 
-def all_figures(settings, out_dir: Path) -> list[Figure]:
+def placeholder(out_dir: Path, key: str, title: str, reason: str) -> Figure:
+    """A figure that could not be drawn from these runs says why, in place of the plot."""
+    fig, ax = plt.subplots(figsize=(7, 1.6))
+    ax.axis("off")
+    ax.text(0.5, 0.5, f"{title}\nnot drawn: {reason}", ha="center", va="center", wrap=True)
+    return _save(fig, out_dir, key, title, f"Not drawn: {reason}")
+
+
+def all_figures(settings, out_dir: Path) -> tuple[list[Figure], list[str]]:
+    """Every figure, and a note for each that these runs cannot give (a placeholder stands in)."""
     labels = ordered_labels(settings)
     proposed = paper.PROPOSED if (paper.PROPOSED, "pomdp") in settings else labels[0]
     contrast = "dnn" if ("dnn", "pomdp") in settings else next((lab for lab in labels if lab != proposed), proposed)
-    return [
-        learning_curves(settings, out_dir, "fig04_learning_curves_commnet_group", paper.COMMNET_GROUP, "4"),
-        learning_curves(settings, out_dir, "fig05_learning_curves_ctde_group", paper.CTDE_GROUP, "5"),
-        agent_curves(settings, out_dir, proposed),
-        trajectories(settings, out_dir, proposed, "7"),
-        trajectories(settings, out_dir, contrast, "8"),
-        vertiport_types(settings, out_dir, [proposed, contrast]),
-        inference_bars(settings, out_dir, "fig10_inference_commnet_group", paper.COMMNET_GROUP, "10"),
-        inference_bars(settings, out_dir, "fig11_inference_ctde_group", paper.CTDE_GROUP, "11"),
-        box_plots(settings, out_dir),
-        energy(settings, out_dir, proposed),
+    plans = [
+        ("fig04_learning_curves_commnet_group", "Fig. 4: training reward, POMDP vs FOMDP",
+         lambda: learning_curves(settings, out_dir, "fig04_learning_curves_commnet_group", paper.COMMNET_GROUP, "4")),
+        ("fig05_learning_curves_ctde_group", "Fig. 5: training reward, POMDP vs FOMDP",
+         lambda: learning_curves(settings, out_dir, "fig05_learning_curves_ctde_group", paper.CTDE_GROUP, "5")),
+        ("fig06_agent_learning_curves", "Fig. 6: every agent's learning curve",
+         lambda: agent_curves(settings, out_dir, proposed)),
+        (f"fig07_trajectories_{proposed}", "Fig. 7: trajectories", lambda: trajectories(settings, out_dir, proposed, "7")),
+        (f"fig08_trajectories_{contrast}", "Fig. 8: trajectories", lambda: trajectories(settings, out_dir, contrast, "8")),
+        ("fig09_vertiport_types", "Fig. 9: vertiport types landed per agent",
+         lambda: vertiport_types(settings, out_dir, [proposed, contrast])),
+        ("fig10_inference_commnet_group", "Fig. 10: per-agent inference performance",
+         lambda: inference_bars(settings, out_dir, "fig10_inference_commnet_group", paper.COMMNET_GROUP, "10")),
+        ("fig11_inference_ctde_group", "Fig. 11: per-agent inference performance",
+         lambda: inference_bars(settings, out_dir, "fig11_inference_ctde_group", paper.CTDE_GROUP, "11")),
+        ("fig12_box_plots", "Fig. 12: per-agent box plots", lambda: box_plots(settings, out_dir)),
+        ("fig13_energy", "Fig. 13: battery energy of every agent over an episode", lambda: energy(settings, out_dir, proposed)),
     ]
+    figures, notes = [], []
+    for key, title, draw in plans:
+        try:
+            figures.append(draw())
+        except ReportError as error:
+            plt.close("all")
+            notes.append(f"{title} not drawn: {error}")
+            figures.append(placeholder(out_dir, key, title, str(error)))
+    return figures, notes

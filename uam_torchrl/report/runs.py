@@ -24,6 +24,9 @@ from uam_torchrl.loggers import TRAIN_LOG
 ERROR_FILE = "error.txt"
 # Folders inside a run directory that never hold another run.
 _NOT_RUNS = {"checkpoints", "wandb", "tensorboard", "evaluations", ".submitit", ".hydra", "report"}
+NOT_TRAINED_ACTORS = ("random", "greedy")
+# Config keys that may differ between runs of one table row: the seed, and what does not change results.
+_NOT_SETTING = ("seed", "threads", "device", "resume", "hydra", "logger", "eval.num_envs", "train.checkpoint_every")
 REQUIRED_METRICS = ("algo", "obs", "seed", "episodes", "services_per_episode", "reward_per_episode",
                     "landings_per_agent", "vertiport_types_per_agent", "per_agent", "per_agent_variance")
 
@@ -78,11 +81,18 @@ class Run:
             rows = list(csv.DictReader(f))
         if not rows:
             return {}
+        # A resumed run repeats the iterations after its last checkpoint: the later rows win.
+        by_iteration = {row.get("iteration"): row for row in rows}
+        rows = sorted(by_iteration.values(), key=lambda row: _number(row.get("iteration")))
         return {name: np.array([_number(row.get(name)) for row in rows]) for name in rows[0]}
+
+    @property
+    def trains(self) -> bool:
+        return self.config.get("algo", {}).get("actor") not in NOT_TRAINED_ACTORS
 
     @cached_property
     def episodes(self) -> dict[str, np.ndarray]:
-        """eval_episodes.csv as arrays: per-agent columns (E, J), per-episode columns (E,)."""
+        """eval_episodes.csv as arrays of (E, J); per-episode values are repeated over the agents."""
         path = self.path / EPISODES_CSV
         if not path.is_file():
             raise ReportError(f"{path} is missing: the run's per-episode values are needed for box plots")
@@ -122,9 +132,12 @@ class Run:
             raise ReportError(f"{path} cannot be read ({error})") from None
         if not rows:
             raise ReportError(f"{path} has no rows for episode {episode}")
-        table = np.array(rows, dtype=float)
-        steps, agents = int(table[:, 1].max()) + 1, int(table[:, 2].max()) + 1
-        return {name: table[:, 3 + k].reshape(steps, agents) for k, name in enumerate(header[3:])}
+        try:
+            table = np.array(rows, dtype=float)
+            steps, agents = int(table[:, 1].max()) + 1, int(table[:, 2].max()) + 1
+            return {name: table[:, 3 + k].reshape(steps, agents) for k, name in enumerate(header[3:])}
+        except ValueError as error:
+            raise ReportError(f"{path} is malformed for episode {episode} ({error})") from None
 
 
 def _number(text) -> float:
@@ -157,11 +170,19 @@ def _failure_reason(run_dir: Path) -> str:
 
 
 def is_run_dir(path: Path) -> bool:
-    return (path / METRICS_JSON).is_file() or (path / ".hydra").is_dir()
+    if (path / METRICS_JSON).is_file():
+        return True
+    if not (path / ".hydra").is_dir():
+        return False
+    # `run.py resume=<dir>` continues in <dir>; the directory Hydra made for that call holds no run.
+    overrides = path / ".hydra" / "overrides.yaml"
+    return not (overrides.is_file() and any(str(item).startswith("resume=")
+                                            for item in (yaml.safe_load(overrides.read_text()) or [])))
 
 
-def discover(root: str | Path) -> tuple[list[Run], list[FailedRun]]:
-    """Every run under ``root`` (a multirun directory, several of them, or one run)."""
+def discover(root: str | Path, name_from: Path | None = None) -> tuple[list[Run], list[FailedRun]]:
+    """Every run under ``root`` (a multirun directory, several of them, or one run), named by its
+    path relative to ``name_from`` (default: ``root``)."""
     root = Path(root)
     if not root.exists():
         raise ReportError(f"{root} does not exist")
@@ -171,8 +192,9 @@ def discover(root: str | Path) -> tuple[list[Run], list[FailedRun]]:
     candidates = [root] if is_run_dir(root) else []
     candidates += sorted(p for p in root.rglob("*") if p.is_dir() and not (_NOT_RUNS & set(p.relative_to(root).parts))
                          and is_run_dir(p))
+    base = name_from or root
     for run_dir in candidates:
-        name = str(run_dir.relative_to(root)) if run_dir != root else run_dir.name
+        name = str(run_dir.relative_to(base)) if run_dir != base else run_dir.name
         metrics_path = run_dir / METRICS_JSON
         if metrics_path.is_file():
             runs.append(Run(run_dir, name, _read_metrics(metrics_path)))
@@ -205,6 +227,29 @@ class Setting:
                          for run in self.runs])
 
 
+def _flatten(mapping: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in mapping.items():
+        if isinstance(value, dict):
+            out.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def setting_difference(a: Run, b: Run) -> str:
+    """The first configuration key (other than the seed and bookkeeping) on which two runs differ."""
+    if not a.config or not b.config:
+        return ""  # runs without a saved configuration cannot be compared; their metrics still can
+    fa, fb = _flatten(a.config), _flatten(b.config)
+    for key in sorted(set(fa) | set(fb)):
+        if any(key == skip or key.startswith(skip + ".") for skip in _NOT_SETTING):
+            continue
+        if fa.get(key) != fb.get(key):
+            return f"{key} ({fa.get(key)!r} vs {fb.get(key)!r})"
+    return ""
+
+
 def group_settings(runs: list[Run]) -> tuple[dict[tuple[str, str], Setting], list[str]]:
     """Runs by (label, obs); a second run of the same seed (two sweeps that share a job) is left
     out, and said so in the returned notes."""
@@ -212,6 +257,11 @@ def group_settings(runs: list[Run]) -> tuple[dict[tuple[str, str], Setting], lis
     notes = []
     for run in sorted(runs, key=lambda r: (r.label, r.obs, r.seed, r.name)):
         setting = out.setdefault((run.label, run.obs), Setting(run.label, run.obs))
+        if setting.runs:
+            difference = setting_difference(setting.runs[0], run)
+            if difference:
+                raise ReportError(f"{setting.runs[0].name} and {run.name} are both {run.label!r} ({run.obs}) but differ "
+                                  f"in {difference}: report them separately, or give one a label= of its own")
         twin = next((other for other in setting.runs if other.seed == run.seed), None)
         if twin is not None:
             notes.append(f"{run.name} repeats seed {run.seed} of {run.label} ({run.obs}) already read from "

@@ -42,15 +42,17 @@ class Claim:
 
 def final_reward(setting: Setting) -> Estimate:
     """Per seed: mean training episode reward over the last 10 % of iterations; algorithms that do
-    not train contribute their evaluation reward."""
+    not train contribute their evaluation reward (a trained run without a log contributes nothing)."""
     values = []
     for run in setting.runs:
         curve = run.train_log.get("episode_reward")
         if curve is not None and len(curve):
             tail = max(1, math.ceil(FINAL_FRACTION * len(curve)))
             values.append(float(np.nanmean(curve[-tail:])))
-        else:
+        elif not run.trains:
             values.append(float(run.metrics["reward_per_episode"]))
+        else:
+            values.append(math.nan)
     return Estimate.of(values)
 
 
@@ -194,17 +196,19 @@ def check_claims(settings) -> list[Claim]:
     else:
         claims.append(Claim(text, "not checked", "needs commnet_ctde runs in both observabilities"))
 
-    text = "…and only it: every other learning baseline earns less in POMDP than in FOMDP"
-    others = [label for label in ("hybrid", "dnn", "iac", "dqn")
+    # The paper: "among DRL algorithms that successfully trained policies, only CTDE results in higher
+    # reward values in POMDP than in FOMDP"; its DQN (0.131 vs 0.111) is the failed exception.
+    text = "…and only it: Hybrid, DNN and IAC earn less in POMDP than in FOMDP"
+    others = [label for label in ("hybrid", "dnn", "iac")
               if (label, "pomdp") in rewards and (label, "fomdp") in rewards]
     if not others:
         claims.append(Claim(text, "not checked", "no baseline has runs in both observabilities"))
     else:
-        higher = [label for label in others if rewards[(label, "pomdp")].mean > rewards[(label, "fomdp")].mean]
+        not_less = [label for label in others if not rewards[(label, "pomdp")].mean < rewards[(label, "fomdp")].mean]
         detail = "; ".join(f"{label} {rewards[(label, 'pomdp')].mean:.2f} vs {rewards[(label, 'fomdp')].mean:.2f}"
                            for label in others)
-        claims.append(Claim(text, "does not hold" if higher else "holds",
-                            f"POMDP vs FOMDP: {detail}" + (f"; higher in POMDP: {', '.join(higher)}" if higher else "")))
+        claims.append(Claim(text, "does not hold" if not_less else "holds", f"POMDP vs FOMDP: {detail}"
+                            + (f"; not less in POMDP: {', '.join(not_less)}" if not_less else "")))
 
     text = "The proposed method has the lowest per-agent variance (services, landings, types) of proposed, Hybrid, IAC"
     present = [label for label in paper.FAIRNESS_GROUP if (label, "pomdp") in settings]
@@ -226,11 +230,12 @@ def check_claims(settings) -> list[Claim]:
     if ppo and ppo_random:
         text = "Beyond the paper: CommNet + CTDE trained with PPO serves ≥ 5× Monte Carlo in every seed (POMDP)"
         random_by_seed = {run.seed: run.metrics["services_per_episode"] for run in ppo_random.runs}
-        ratios = {run.seed: run.metrics["services_per_episode"] / max(random_by_seed.get(run.seed, math.nan), 1e-9)
-                  for run in ppo.runs if run.seed in random_by_seed}
-        ok = bool(ratios) and all(r >= 5 for r in ratios.values())
-        claims.append(Claim(text, "holds" if ok else "does not hold",
-                            "; ".join(f"seed {s}: {r:.1f}×" for s, r in sorted(ratios.items())) or "no common seeds"))
+        pairs = {run.seed: (run.metrics["services_per_episode"], random_by_seed[run.seed])
+                 for run in ppo.runs if run.seed in random_by_seed}
+        ok = bool(pairs) and all(p > 0 and (r == 0 or p / r >= 5) for p, r in pairs.values())
+        detail = "; ".join(f"seed {s}: {p:.2f} vs {r:.2f}" + (f" ({p / r:.1f}×)" if r > 0 else " (Monte Carlo serves 0)")
+                           for s, (p, r) in sorted(pairs.items()))
+        claims.append(Claim(text, "holds" if ok else "does not hold", detail or "no common seeds"))
     return claims
 
 
