@@ -33,7 +33,8 @@ def main(cfg: DictConfig) -> float:
         return run_one(cfg)
     except BaseException:
         # Sweeps go on past a failed job; the report names it and quotes this file.
-        run_dir = Path(HydraConfig.get().runtime.output_dir)
+        resumed = cfg.get("resume")
+        run_dir = Path(resumed) if resumed and Path(resumed).is_dir() else Path(HydraConfig.get().runtime.output_dir)
         if not (run_dir / "metrics.json").exists():  # never touch a finished run's directory
             (run_dir / ERROR_FILE).write_text(traceback.format_exc())
         raise
@@ -48,6 +49,7 @@ def run_one(cfg: DictConfig) -> float:
         run = to_run_config(load_checkpoint(run_dir)["config"])  # the run continues with its own config
         print(f"resuming {run.algo.name} ({run.env.obs_mode}) in {run_dir}")
         metrics = train(run, run_dir, resume=True)
+        (run_dir / ERROR_FILE).unlink(missing_ok=True)  # an earlier failed attempt's, now outdated
     else:
         run_dir = Path(HydraConfig.get().runtime.output_dir)
         for earlier in (CHECKPOINTS, "metrics.json", "train_log.csv"):
