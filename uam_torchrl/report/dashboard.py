@@ -128,8 +128,8 @@ def _svg_curve(x: np.ndarray, y: np.ndarray, width: int = 640, height: int = 200
     return (f"<svg width='{width}' height='{height}' role='img' aria-label='training reward'>"
             f"<polyline fill='none' stroke='#1f77b4' stroke-width='1.5' points='{points}'/>"
             f"<text x='0' y='15' font-size='10'>{y1:.1f}</text><text x='0' y='{height - 28}' font-size='10'>{y0:.1f}"
-            f"</text><text x='40' y='{height - 8}' font-size='10'>{x0:.0f}</text><text x='{width - 60}' "
-            f"y='{height - 8}' font-size='10'>{x1:.0f} episodes</text></svg>")
+            f"</text><text x='40' y='{height - 8}' font-size='10'>{x0:.0f}</text><text x='{width - 5}' "
+            f"y='{height - 8}' font-size='10' text-anchor='end'>{x1:.0f} episodes</text></svg>")
 
 
 def _episode_data(run: Run) -> dict:
@@ -170,7 +170,7 @@ def run_page(run: Run) -> str:
         viewer, script = f"<p class='note'>No episode viewer: {_esc(error)}</p>", ""
     config = (run.path / "config.yaml").read_text() if (run.path / "config.yaml").is_file() else "(no config.yaml)"
     body = (f"<nav><a href='../index.html'>← all runs</a></nav><h1>{_esc(paper.display_name(run.label))} · "
-            f"{_esc(run.obs.upper())} · seed {run.seed}</h1><p class='note'>{_esc(run.path)}</p>"
+            f"{_esc(run.obs.upper())} · seed {run.seed}</h1><p class='note'>run directory: {_esc(run.name)}</p>"
             f"<h2>Training reward</h2>{curve}{viewer}"
             f"<h2>Per agent (mean over evaluation episodes)</h2><table><tr><th>agent</th>{head}</tr>{agent_rows}</table>"
             f"<h2>Metrics</h2><table>{scalars}</table><h2>Configuration</h2><pre>{_esc(config)}</pre>")
