@@ -276,3 +276,14 @@ def test_the_directory_of_a_resume_call_is_not_a_run(tmp_path):
     (resumed / "overrides.yaml").write_text("- seed=3\n")
     with pytest.raises(ReportError, match="1 run directories have no metrics.json"):
         discover(tmp_path / "outputs")
+
+
+def test_a_trained_setting_beyond_the_paper_gets_its_own_trajectories(smoke_sweep, tmp_path):
+    copy = tmp_path / "sweep"
+    shutil.copytree(smoke_sweep, copy)
+    for path in copy.glob("*_commnet_ctde_*/metrics.json"):
+        metrics = json.loads(path.read_text())
+        path.write_text(json.dumps({**metrics, "label": "commnet_ctde (variant)"}))
+    report = build_report(copy, tmp_path / "r")
+    assert "fig07x_trajectories_commnet_ctde_variant" in {figure.key for figure in report.figures}
+    assert "| CommNet + CTDE (proposed) (variant) |" in report.results_md.read_text()

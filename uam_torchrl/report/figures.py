@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -133,7 +134,7 @@ def _draw_map(ax, vmap) -> None:
     ax.set_aspect("equal")
 
 
-def trajectories(settings, out_dir: Path, label: str, number: str) -> Figure:
+def trajectories(settings, out_dir: Path, label: str, number: str, key: str) -> Figure:
     """Figs. 7–8: each agent's path over one evaluation episode on the vertiport map."""
     run = _representative(settings, label)
     steps = run.steps(0)
@@ -156,7 +157,6 @@ def trajectories(settings, out_dir: Path, label: str, number: str) -> Figure:
     legend = ", ".join(f"{v.id} = {v.name}" for v in vmap.vertiports)
     fig.suptitle(f"Fig. {number}: trajectories, {paper.display_name(run.label)} ({run.obs.upper()}, seed {run.seed}, "
                  f"evaluation episode 0)\n{legend}", fontsize=8)
-    key = f"fig{number.zfill(2)}_trajectories_{run.algo}"
     return _save(fig, out_dir, key, f"Fig. {number}: trajectories of all agents, {paper.display_name(run.label)}",
                  f"Axes in km about the map centre; o start, x end. Run {run.name}. {legend}.")
 
@@ -267,8 +267,10 @@ def all_figures(settings, out_dir: Path) -> tuple[list[Figure], list[str]]:
          lambda: learning_curves(settings, out_dir, "fig05_learning_curves_ctde_group", paper.CTDE_GROUP, "5")),
         ("fig06_agent_learning_curves", "Fig. 6: every agent's learning curve",
          lambda: agent_curves(settings, out_dir, proposed)),
-        (f"fig07_trajectories_{proposed}", "Fig. 7: trajectories", lambda: trajectories(settings, out_dir, proposed, "7")),
-        (f"fig08_trajectories_{contrast}", "Fig. 8: trajectories", lambda: trajectories(settings, out_dir, contrast, "8")),
+        (f"fig07_trajectories_{proposed}", "Fig. 7: trajectories",
+         lambda: trajectories(settings, out_dir, proposed, "7", f"fig07_trajectories_{proposed}")),
+        (f"fig08_trajectories_{contrast}", "Fig. 8: trajectories",
+         lambda: trajectories(settings, out_dir, contrast, "8", f"fig08_trajectories_{contrast}")),
         ("fig09_vertiport_types", "Fig. 9: vertiport types landed per agent",
          lambda: vertiport_types(settings, out_dir, [proposed, contrast])),
         ("fig10_inference_commnet_group", "Fig. 10: per-agent inference performance",
@@ -278,6 +280,14 @@ def all_figures(settings, out_dir: Path) -> tuple[list[Figure], list[str]]:
         ("fig12_box_plots", "Fig. 12: per-agent box plots", lambda: box_plots(settings, out_dir)),
         ("fig13_energy", "Fig. 13: battery energy of every agent over an episode", lambda: energy(settings, out_dir, proposed)),
     ]
+    # Beyond the paper: the trajectories of each setting outside it that trains (e.g. the PPO
+    # variant), so a sweep whose paper methods stand still still shows what learning looks like.
+    for extra in (lab for lab in labels if lab not in paper.PAPER_ORDER and (lab, "pomdp") in settings
+                  and settings[(lab, "pomdp")].runs[0].trains):
+        slug = re.sub(r"[^A-Za-z0-9]+", "_", extra).strip("_")
+        plans.insert(5, (f"fig07x_trajectories_{slug}", "Fig. 7 (beyond the paper): trajectories",
+                         lambda extra=extra, slug=slug: trajectories(settings, out_dir, extra, "7 (beyond the paper)",
+                                                                     f"fig07x_trajectories_{slug}")))
     figures, notes = [], []
     for key, title, draw in plans:
         try:
