@@ -287,3 +287,11 @@ def test_a_trained_setting_beyond_the_paper_gets_its_own_trajectories(smoke_swee
     report = build_report(copy, tmp_path / "r")
     assert "fig07x_trajectories_commnet_ctde_variant" in {figure.key for figure in report.figures}
     assert "| CommNet + CTDE (proposed) (variant) |" in report.results_md.read_text()
+
+
+def test_overlapping_intervals_are_pointed_out():
+    from uam_torchrl.report.tables import _overlap_note
+
+    wide, other, far = Estimate.of([0.0, 10.0]), Estimate.of([6.0, 8.0]), Estimate.of([100.0, 101.0])
+    assert _overlap_note([(wide, other)]) == " (the 95 % CIs overlap in 1 of 1 comparisons)"
+    assert _overlap_note([(other, far), (Estimate.of([1.0, 1.0]), Estimate.of([1.0, 1.0]))]) == ""

@@ -155,6 +155,13 @@ def _services(settings, label) -> Estimate | None:
     return Estimate.of(setting.values("services_per_episode")) if setting else None
 
 
+def _overlap_note(pairs: list[tuple[Estimate, Estimate]]) -> str:
+    """Where means differ but the 95 % CIs overlap, the seeds do not settle the comparison: say so."""
+    unsettled = [(a, b) for a, b in pairs if a.mean != b.mean and a.half_width is not None
+                 and b.half_width is not None and a.low <= b.high and b.low <= a.high]
+    return f" (the 95 % CIs overlap in {len(unsettled)} of {len(pairs)} comparisons)" if unsettled else ""
+
+
 def check_claims(settings) -> list[Claim]:
     claims = []
     order = ("commnet_ctde", "iac", "hybrid", "monte_carlo")
@@ -172,7 +179,8 @@ def check_claims(settings) -> list[Claim]:
             f" {'=' if services[b].mean == services[a].mean else '>'} {b} {services[b].mean:.2f}"
             for a, b in zip(ranked, ranked[1:]))
         claims.append(Claim(text, "does not hold" if broken else "holds",
-                            f"measured: {measured}" + (f"; broken: {'; '.join(broken)}" if broken else "")))
+                            f"measured: {measured}" + (f"; broken: {'; '.join(broken)}" if broken else "")
+                            + _overlap_note([(services[a], services[b]) for a, b in pairs])))
 
     text = f"The proposed method serves about 5× Monte Carlo (POMDP; holds from {FIVE_FOLD:g}×)"
     proposed, random = services.get("commnet_ctde"), services.get("monte_carlo")
@@ -192,7 +200,7 @@ def check_claims(settings) -> list[Claim]:
     if ("commnet_ctde", "pomdp") in rewards and ("commnet_ctde", "fomdp") in rewards:
         p, f = rewards[("commnet_ctde", "pomdp")], rewards[("commnet_ctde", "fomdp")]
         claims.append(Claim(text, "holds" if p.mean > f.mean else "does not hold",
-                            f"final training reward POMDP {p.format()} vs FOMDP {f.format()}"))
+                            f"final training reward POMDP {p.format()} vs FOMDP {f.format()}" + _overlap_note([(p, f)])))
     else:
         claims.append(Claim(text, "not checked", "needs commnet_ctde runs in both observabilities"))
 
@@ -207,6 +215,7 @@ def check_claims(settings) -> list[Claim]:
         not_less = [label for label in others if not rewards[(label, "pomdp")].mean < rewards[(label, "fomdp")].mean]
         detail = "; ".join(f"{label} {rewards[(label, 'pomdp')].mean:.2f} vs {rewards[(label, 'fomdp')].mean:.2f}"
                            for label in others)
+        detail += _overlap_note([(rewards[(label, "pomdp")], rewards[(label, "fomdp")]) for label in others])
         claims.append(Claim(text, "does not hold" if not_less else "holds", f"POMDP vs FOMDP: {detail}"
                             + (f"; not less in POMDP: {', '.join(not_less)}" if not_less else "")))
 
