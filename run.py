@@ -21,10 +21,11 @@ from omegaconf import DictConfig, OmegaConf
 
 from uam_torchrl.checkpoint import load_checkpoint
 from uam_torchrl.config import register_configs, to_run_config
-from uam_torchrl.train import CHECKPOINTS, train
+from uam_torchrl.evaluate import METRICS_JSON
+from uam_torchrl.loggers import TRAIN_LOG
+from uam_torchrl.train import CHECKPOINTS, ERROR_FILE, train
 
 register_configs()
-ERROR_FILE = "error.txt"
 
 
 @hydra.main(version_base=None, config_path="conf", config_name="config")
@@ -35,7 +36,7 @@ def main(cfg: DictConfig) -> float:
         # Sweeps go on past a failed job; the report names it and quotes this file.
         resumed = cfg.get("resume")
         run_dir = Path(resumed) if resumed and Path(resumed).is_dir() else Path(HydraConfig.get().runtime.output_dir)
-        if not (run_dir / "metrics.json").exists():  # never touch a finished run's directory
+        if not (run_dir / METRICS_JSON).exists():  # never touch a finished run's directory
             (run_dir / ERROR_FILE).write_text(traceback.format_exc())
         raise
 
@@ -52,7 +53,7 @@ def run_one(cfg: DictConfig) -> float:
         (run_dir / ERROR_FILE).unlink(missing_ok=True)  # an earlier failed attempt's, now outdated
     else:
         run_dir = Path(HydraConfig.get().runtime.output_dir)
-        for earlier in (CHECKPOINTS, "metrics.json", "train_log.csv"):
+        for earlier in (CHECKPOINTS, METRICS_JSON, TRAIN_LOG):
             if (run_dir / earlier).exists():
                 raise FileExistsError(f"{run_dir} already holds another run's {earlier}; it is never overwritten "
                                       f"(use resume={run_dir} to continue it)")

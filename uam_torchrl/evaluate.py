@@ -74,7 +74,7 @@ def run_episodes(policy, env_config: EnvConfig, eval_config: EvalConfig, device:
 
 
 def jain_index(values: torch.Tensor) -> float | None:
-    """Jain's fairness index (Σx)² / (n Σx²) over the last dimension: 1 = all equal, 1/n = one takes all.
+    """Jain's fairness index (Σx)² / (n Σx²) of all the values: 1 = all equal, 1/n = one takes all.
 
     Undefined (None) when every value is zero.
     """

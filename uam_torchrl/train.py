@@ -23,6 +23,7 @@ from uam_torchrl.evaluate import evaluate_to
 from uam_torchrl.loggers import RunLogger
 
 CHECKPOINTS = "checkpoints"
+ERROR_FILE = "error.txt"  # run.py writes it when a run fails; reports quote it
 
 
 def episode_stats(batch) -> dict[str, float]:

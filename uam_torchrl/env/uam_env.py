@@ -143,7 +143,7 @@ class UAMEnv(EnvBase):
             [self.half_width_m, self.half_width_m, cfg.aircraft.cruise_altitude_m], device=dev)
 
     def _make_specs(self) -> None:
-        b, j, n, a = self.num_envs, self.num_agents, self.num_vertiports, NUM_ACTIONS
+        b, j, a = self.num_envs, self.num_agents, NUM_ACTIONS
         dev = self.device
         agent_info = {name: Unbounded(shape=(b, j), device=dev) for name in AGENT_COUNTERS}
         agent_info["position_m"] = Unbounded(shape=(b, j, 3), device=dev)

@@ -78,6 +78,6 @@ def build_report(sources: list[str | Path] | str | Path, out_dir: str | Path | N
     results_md = out_dir / RESULTS_MD
     results_md.write_text(results_markdown(sources, runs, failed, notes, claims, tables, figures, out_dir,
                                            out_given))
-    index = write_dashboard(out_dir, source=sources[0] if len(sources) == 1 else Path(", ".join(map(str, sources))),
+    index = write_dashboard(out_dir, source=", ".join(map(str, sources)),
                             runs=runs, failed=failed, notes=notes, claims=claims, tables=tables, figures=figures)
     return Report(out_dir, runs, failed, notes, claims, tables, figures, results_md, index)

@@ -177,7 +177,7 @@ def run_page(run: Run) -> str:
     return page(f"{run.label} {run.obs} seed {run.seed}", body, script)
 
 
-def write_dashboard(out_dir: Path, *, source: Path, runs: list[Run], failed: list[FailedRun], notes: list[str],
+def write_dashboard(out_dir: Path, *, source: str, runs: list[Run], failed: list[FailedRun], notes: list[str],
                     claims: list[Claim], tables: list[Table], figures: list[Figure]) -> Path:
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)

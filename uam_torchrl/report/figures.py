@@ -37,7 +37,7 @@ def _save(fig, out_dir: Path, key: str, title: str, caption: str) -> Figure:
     out_dir.mkdir(parents=True, exist_ok=True)
     png, pdf = out_dir / f"{key}.png", out_dir / f"{key}.pdf"
     fig.savefig(png, )
-    fig.savefig(pdf)
+    fig.savefig(pdf, metadata={"CreationDate": None})  # the same runs give the same bytes
     plt.close(fig)
     return Figure(key, title, caption, png, pdf)
 
@@ -161,21 +161,31 @@ def trajectories(settings, out_dir: Path, label: str, number: str, key: str) -> 
                  f"Axes in km about the map centre; o start, x end. Run {run.name}. {legend}.")
 
 
+def _pomdp_labels(settings, preferred, what: str, limit: int | None = None) -> list[str]:
+    """The preferred labels that have POMDP runs, else any that do (at most ``limit``)."""
+    present = [label for label in preferred if (label, "pomdp") in settings]
+    present = present or [label for label in ordered_labels(settings) if (label, "pomdp") in settings][:limit]
+    if not present:
+        raise ReportError(f"no POMDP runs to draw {what} of")
+    return present
+
+
+def _per_agent_bars(ax, settings, labels: list[str], name: str) -> None:
+    """Grouped bars: each label's per-agent mean of ``name`` (metrics.json per_agent), mean over seeds."""
+    width = 0.8 / len(labels)
+    all_labels = ordered_labels(settings)
+    for k, label in enumerate(labels):
+        per_agent = np.mean([run.metrics["per_agent"][name] for run in settings[(label, "pomdp")].runs], 0)
+        x = np.arange(len(per_agent)) + 1
+        ax.bar(x + (k - (len(labels) - 1) / 2) * width, per_agent, width, label=paper.display_name(label),
+               color=_color(label, all_labels))
+
+
 def vertiport_types(settings, out_dir: Path, labels: list[str]) -> Figure:
     """Fig. 9: vertiport types each agent landed on, per algorithm (POMDP, mean over episodes and seeds)."""
-    present = [label for label in labels if (label, "pomdp") in settings]
-    present = present or [label for label in ordered_labels(settings) if (label, "pomdp") in settings][:2]
-    if not present:
-        raise ReportError("no POMDP runs to draw vertiport types of")
+    present = _pomdp_labels(settings, labels, "vertiport types", limit=2)
     fig, ax = plt.subplots(figsize=(7, 3))
-    width = 0.8 / max(1, len(present))
-    all_labels = ordered_labels(settings)
-    for k, label in enumerate(present):
-        setting = settings[(label, "pomdp")]
-        per_agent = np.mean([run.metrics["per_agent"]["vertiport_types"] for run in setting.runs], 0)
-        x = np.arange(len(per_agent)) + 1
-        ax.bar(x + (k - (len(present) - 1) / 2) * width, per_agent, width, label=paper.display_name(label),
-               color=_color(label, all_labels))
+    _per_agent_bars(ax, settings, present, "vertiport_types")
     ax.set(xlabel="agent", ylabel="vertiport types landed", title="Fig. 9: vertiport types landed per agent")
     ax.legend(fontsize=7)
     return _save(fig, out_dir, "fig09_vertiport_types", "Fig. 9: vertiport types landed per agent",
@@ -184,19 +194,10 @@ def vertiport_types(settings, out_dir: Path, labels: list[str]) -> Figure:
 
 def inference_bars(settings, out_dir: Path, key: str, group: tuple[str, ...], number: str) -> Figure:
     """Figs. 10–11: per-agent services, landings and vertiport types in inference (POMDP)."""
-    labels = [label for label in ordered_labels(settings, group) if (label, "pomdp") in settings]
-    labels = labels or [label for label in ordered_labels(settings) if (label, "pomdp") in settings]
-    if not labels:
-        raise ReportError("no POMDP runs to draw per-agent inference bars of")
-    all_labels = ordered_labels(settings)
+    labels = _pomdp_labels(settings, ordered_labels(settings, group), "per-agent inference bars")
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
-    width = 0.8 / max(1, len(labels))
     for ax, (name, text) in zip(axes, QUANTITIES):
-        for k, label in enumerate(labels):
-            per_agent = np.mean([run.metrics["per_agent"][name] for run in settings[(label, "pomdp")].runs], 0)
-            x = np.arange(len(per_agent)) + 1
-            ax.bar(x + (k - (len(labels) - 1) / 2) * width, per_agent, width, label=paper.display_name(label),
-                   color=_color(label, all_labels))
+        _per_agent_bars(ax, settings, labels, name)
         ax.set(xlabel="agent", ylabel=f"{text} per episode", title=text)
     axes[0].legend(fontsize=7)
     title = f"Fig. {number}: per-agent inference performance"
@@ -206,10 +207,7 @@ def inference_bars(settings, out_dir: Path, key: str, group: tuple[str, ...], nu
 
 def box_plots(settings, out_dir: Path) -> Figure:
     """Fig. 12: per-agent distributions over evaluation episodes (all seeds pooled), POMDP."""
-    labels = [label for label in paper.FAIRNESS_GROUP if (label, "pomdp") in settings]
-    labels = labels or [label for label in ordered_labels(settings) if (label, "pomdp") in settings][:3]
-    if not labels:
-        raise ReportError("no POMDP runs to draw box plots of")
+    labels = _pomdp_labels(settings, paper.FAIRNESS_GROUP, "box plots", limit=3)
     fig, axes = plt.subplots(3, len(labels), figsize=(3.6 * len(labels), 7), squeeze=False)
     for c, label in enumerate(labels):
         runs = settings[(label, "pomdp")].runs

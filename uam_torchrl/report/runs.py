@@ -10,7 +10,6 @@ from __future__ import annotations
 import csv
 import gzip
 import json
-from collections import defaultdict
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -20,8 +19,8 @@ import yaml
 
 from uam_torchrl.evaluate import EPISODES_CSV, METRICS_JSON, STEPS_CSV
 from uam_torchrl.loggers import TRAIN_LOG
+from uam_torchrl.train import ERROR_FILE
 
-ERROR_FILE = "error.txt"
 # Folders inside a run directory that never hold another run.
 _NOT_RUNS = {"checkpoints", "wandb", "tensorboard", "evaluations", ".submitit", ".hydra", "report"}
 NOT_TRAINED_ACTORS = ("random", "greedy")
@@ -47,6 +46,7 @@ class Run:
     path: Path
     name: str  # relative to the sweep root
     metrics: dict
+    _steps: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def algo(self) -> str:
@@ -113,7 +113,12 @@ class Run:
         return out
 
     def steps(self, episode: int = 0) -> dict[str, np.ndarray]:
-        """One evaluation episode from eval_steps.csv.gz: each column as (T + 1, J)."""
+        """One evaluation episode from eval_steps.csv.gz: each column as (T + 1, J); read once."""
+        if episode not in self._steps:
+            self._steps[episode] = self._read_steps(episode)
+        return self._steps[episode]
+
+    def _read_steps(self, episode: int) -> dict[str, np.ndarray]:
         path = self.path / STEPS_CSV
         if not path.is_file():
             raise ReportError(f"{path} is missing: trajectories and energy curves are drawn from it")

@@ -97,7 +97,7 @@ def reward_table(settings, key: str, number: str, group: tuple[str, ...], purpos
 def service_table(settings) -> Table:
     rows = []
     for label in ordered_labels(settings):
-        if ("pomdp" not in {obs for lab, obs in settings if lab == label}):
+        if (label, "pomdp") not in settings:
             continue
         ref = paper.SERVICE.get(label, {})
         rows.append([paper.display_name(label),
@@ -150,11 +150,6 @@ def safety_table(settings) -> Table:
                        "charge in the episode. Reward here is the evaluation episode's (each agent's sum).")
 
 
-def _services(settings, label) -> Estimate | None:
-    setting = settings.get((label, "pomdp"))
-    return Estimate.of(setting.values("services_per_episode")) if setting else None
-
-
 def _overlap_note(pairs: list[tuple[Estimate, Estimate]]) -> str:
     """Where means differ but the 95 % CIs overlap, the seeds do not settle the comparison: say so."""
     unsettled = [(a, b) for a, b in pairs if a.mean != b.mean and a.half_width is not None
@@ -165,8 +160,8 @@ def _overlap_note(pairs: list[tuple[Estimate, Estimate]]) -> str:
 def check_claims(settings) -> list[Claim]:
     claims = []
     order = ("commnet_ctde", "iac", "hybrid", "monte_carlo")
-    services = {label: _services(settings, label) for label in paper.PAPER_ORDER}
-    missing = [label for label, value in services.items() if value is None]
+    services = {label: _estimate(settings, label, "pomdp", "services_per_episode") for label in paper.PAPER_ORDER}
+    missing = [label for label, value in services.items() if value.n == 0]
     text = "Ordering by services (POMDP): proposed > IAC > Hybrid > Monte Carlo > DNN, DQN"
     if missing:
         claims.append(Claim(text, "not checked", f"no POMDP runs of {', '.join(missing)}"))
@@ -183,8 +178,8 @@ def check_claims(settings) -> list[Claim]:
                             + _overlap_note([(services[a], services[b]) for a, b in pairs])))
 
     text = f"The proposed method serves about 5× Monte Carlo (POMDP; holds from {FIVE_FOLD:g}×)"
-    proposed, random = services.get("commnet_ctde"), services.get("monte_carlo")
-    if proposed is None or random is None:
+    proposed, random = services["commnet_ctde"], services["monte_carlo"]
+    if proposed.n == 0 or random.n == 0:
         claims.append(Claim(text, "not checked", "needs commnet_ctde and monte_carlo POMDP runs"))
     else:
         counts = f"{proposed.mean:.2f} vs {random.mean:.2f} services per episode"
@@ -229,7 +224,7 @@ def check_claims(settings) -> list[Claim]:
         lowest = all(variance["commnet_ctde"][name] <= variance[label][name]
                      for label in present for name in variance[label])
         detail = "; ".join(f"{label}: " + ", ".join(f"{v:.3f}" for v in variance[label].values()) for label in present)
-        if lowest and services["commnet_ctde"] is not None and services["commnet_ctde"].mean == 0:
+        if lowest and services["commnet_ctde"].mean == 0:
             claims.append(Claim(text, "does not hold",
                                 f"lowest only because the proposed method serves no one (variance 0); {detail}"))
         else:
