@@ -5,6 +5,7 @@ import torch
 
 from uam_torchrl.env import AircraftParams, BatteryParams, EnvConfig, UAMEnv, cruise_power_w, hover_power_w
 from uam_torchrl.env.actions import Action
+from uam_torchrl.env.config import SPEC_V1_RULES
 from uam_torchrl.env.energy import blade_profile_power_w, charge_step_kwh, energy_kwh, induced_power_w
 
 from scripted import act
@@ -42,7 +43,8 @@ def test_charger_adds_30_kwh_in_five_minutes_and_caps_at_capacity():
 
 
 def test_energy_of_hover_climb_cruise_and_descent_steps_in_the_env(dfw_love_map):
-    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1), seed=0)
+    # The first rules allow hovering in the air and landing back at the departure pad.
+    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1, **SPEC_V1_RULES), seed=0)
     td = env.reset()
     energy = lambda t: t["agents", "info", "energy_kwh"][0, 0].item()  # noqa: E731
     e0 = energy(td)

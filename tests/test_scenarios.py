@@ -4,6 +4,7 @@ import pytest
 import torch
 
 from uam_torchrl.env import Action, EnvConfig, RewardWeights, UAMEnv
+from uam_torchrl.env.config import SPEC_V1_RULES
 from uam_torchrl.env.actions import shortest_route
 
 from scripted import act, reward
@@ -92,8 +93,8 @@ def test_aircraft_parked_on_the_same_pad_do_not_collide(dfw_love_map):
     assert info(td, "separation_losses").tolist() == [0.0, 0.0, 0.0]
 
 
-def test_running_out_of_energy_airborne_loses_the_aircraft(dfw_love_map):
-    config = EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin")
+def test_running_out_of_energy_airborne_loses_the_aircraft_under_the_first_rules(dfw_love_map):
+    config = EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin", **SPEC_V1_RULES)
     env = UAMEnv(config, seed=0)
     td = env.reset()
     td = act(env, td, [Action.TAKE_OFF])
@@ -117,6 +118,63 @@ def test_running_out_of_energy_airborne_loses_the_aircraft(dfw_love_map):
     # The passengers aboard will never be served: they count as lost.
     assert td["info", "passengers_aboard"][0].item() == 0
     assert td["info", "passengers_lost"][0].item() >= 4
+
+
+def test_an_empty_aircraft_flies_on_under_the_papers_energy_equation(dfw_love_map):
+    """depletion = "none" (the default): e_j = max(e_j − cost, 0); nothing is lost, nobody is stranded."""
+    config = EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin")
+    assert config.depletion == "none"
+    env = UAMEnv(config, seed=0)
+    td = env.reset()
+    aboard = td["info", "passengers_aboard"][0].item()
+    td = act(env, td, [Action.TAKE_OFF])
+    direction = [Action.NORTH, Action.SOUTH]
+    steps = 0
+    while info(td, "energy_kwh").item() > 0.0:
+        td = act(env, td, [direction[steps % 2]])  # back and forth: 2.18 kWh per step
+        steps += 1
+        assert steps < 100
+    # 150 kWh − one climb (5.31 kWh) last ceil(144.69 / 2.18) = 67 cruise steps.
+    assert steps == 67
+    assert info(td, "energy_used_kwh").item() == pytest.approx(150.0, abs=1e-3)
+    assert info(td, "lost").item() == 0.0  # so no loss penalty either: the energy term is simply 0
+    position = td["agents", "info", "position_m"].clone()
+    td = act(env, td, [Action.EAST])
+    assert not torch.equal(td["agents", "info", "position_m"], position)  # still flying
+    assert info(td, "lost").item() == 0.0 and info(td, "energy_kwh").item() == 0.0
+    assert info(td, "energy_used_kwh").item() == pytest.approx(150.0, abs=1e-3)  # nothing more to spend
+    assert td["info", "passengers_aboard"][0].item() == aboard  # passengers stay aboard
+
+
+def test_no_hover_in_the_air_by_default(dfw_love_map):
+    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin"), seed=0)
+    td = env.reset()
+    assert bool(td["agents", "action_mask"][0, 0, Action.HOLD])  # standing on a pad (charging)
+    td = act(env, td, [Action.TAKE_OFF])
+    mask = td["agents", "action_mask"][0, 0]
+    assert not bool(mask[Action.HOLD]) and bool(mask[Action.EAST:Action.SOUTH_EAST + 1].all())
+    first = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin", **SPEC_V1_RULES), seed=0)
+    td = act(first, first.reset(), [Action.TAKE_OFF])
+    assert bool(td["agents", "action_mask"][0, 0, Action.HOLD])
+
+
+def test_a_flight_cannot_land_where_it_took_off_by_default(dfw_love_map):
+    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin"), seed=0)
+    td = act(env, env.reset(), [Action.TAKE_OFF])
+    assert not bool(td["agents", "action_mask"][0, 0, Action.LAND])  # right above its own pad
+    vmap = env.vertiport_map
+    route = shortest_route(vmap.xy_m()[0], vmap.xy_m()[1], step_m=env.step_m,
+                           landing_radius_m=env.config.landing_radius_m, half_width_m=vmap.area_half_width_m)
+    for move in route:
+        td = act(env, td, [move])
+    assert bool(td["agents", "action_mask"][0, 0, Action.LAND])  # above the other pad
+    td = act(env, td, [Action.LAND])
+    assert info(td, "landings").item() == 1 and info(td, "vertiport_types_incl_start").item() == 2
+    td = act(env, td, [Action.TAKE_OFF])  # now Love Field is the departure pad, DFW may be landed on
+    assert not bool(td["agents", "action_mask"][0, 0, Action.LAND])
+    first = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin", **SPEC_V1_RULES), seed=0)
+    td = act(first, first.reset(), [Action.TAKE_OFF])
+    assert bool(td["agents", "action_mask"][0, 0, Action.LAND])
 
 
 def test_take_off_is_masked_without_the_energy_to_reach_another_vertiport(dfw_love_map):

@@ -8,8 +8,11 @@ obs_mode: pomdp            # set by the `obs` group
 observation_range_m: 15000.0
 collision_distance_m: 150.0
 separation_distance_m: 555.0
-landing_radius_m: 1600.0
+landing_radius_m: 4000.0   # calibrated on the paper's Monte Carlo row (docs/environment.md §12)
 initial_pads: random
+depletion: none            # e_j = max(e_j - cost, 0): an empty aircraft flies on (the paper's equation)
+airborne_hold: false       # the paper's action set has no hover
+land_at_departure: false   # a flight goes "from one vertiport to another vertiport"
 aircraft:
   seats: 4
   cruise_speed_m_s: 73.762

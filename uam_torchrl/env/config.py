@@ -14,6 +14,7 @@ from uam_torchrl.env.energy import AircraftParams, BatteryParams
 OBS_MODES = ("pomdp", "fomdp")
 INITIAL_PAD_MODES = ("random", "round_robin")
 SHAPING_MODES = ("paper", "potential")
+DEPLETION_MODES = ("lost", "none")
 
 
 def check_number(where: str, value, *, low: float | None = None, strict: bool = True, high: float | None = None):
@@ -87,6 +88,11 @@ class RewardWeights:
             check_number(f"{where}.{name}", getattr(self, name))
 
 
+# The simulator's first rules (SPEC's readings before the Monte Carlo calibration), kept one switch
+# away: `env=spec_v1` in Hydra (conf/env/spec_v1.yaml holds the same values), EnvConfig(**SPEC_V1_RULES).
+SPEC_V1_RULES = {"landing_radius_m": 1_600.0, "depletion": "lost", "airborne_hold": True, "land_at_departure": True}
+
+
 @dataclass
 class EnvConfig:
     map_file: str = "dallas"  # a packaged map name or a path to a map YAML
@@ -101,8 +107,18 @@ class EnvConfig:
     observation_range_m: float = 15_000.0  # D_th
     collision_distance_m: float = 150.0  # C_th: a near mid-air collision
     separation_distance_m: float = 555.0  # 0.3 NM: loss of separation, reported as a metric
-    landing_radius_m: float = 1_600.0  # a descent snaps to a pad within this horizontal distance
+    # A descent snaps to a pad within this horizontal distance (about 1.8 cruise steps): the radius
+    # that best reproduces the paper's Monte Carlo row (docs/environment.md §12; SPEC's first reading
+    # was 1 600 m).
+    landing_radius_m: float = 4_000.0
     initial_pads: str = "random"  # uniformly random pads, as the paper (Sec. V-A); or "round_robin": j mod N
+    # Rules the paper leaves open (docs/environment.md §4, calibrated on its Monte Carlo row in §12).
+    # depletion: what 0 kWh in the air does. "lost": the aircraft is lost for the episode (SPEC's
+    # first reading); "none": e_j = max(e_j − cost, 0) as the paper writes it, the aircraft flies on.
+    depletion: str = "none"
+    airborne_hold: bool = False  # HOLD (hover in place) in the air; the paper's action set has no hover
+    # LAND on the pad just taken off from; False: "horizontal moving from one vertiport to another".
+    land_at_departure: bool = False
 
     def __post_init__(self) -> None:
         # Hydra/OmegaConf may hand nested sections over as dicts.
@@ -135,6 +151,10 @@ class EnvConfig:
             )
         check_choice("EnvConfig.obs_mode", self.obs_mode, OBS_MODES)
         check_choice("EnvConfig.initial_pads", self.initial_pads, INITIAL_PAD_MODES)
+        check_choice("EnvConfig.depletion", self.depletion, DEPLETION_MODES)
+        for name in ("airborne_hold", "land_at_departure"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"EnvConfig.{name} = {getattr(self, name)!r} is not allowed; expected true or false")
         check_number("EnvConfig.observation_range_m", self.observation_range_m, low=0.0)
         check_number("EnvConfig.collision_distance_m", self.collision_distance_m, low=0.0, strict=False)
         check_number("EnvConfig.separation_distance_m", self.separation_distance_m, low=0.0, strict=False)

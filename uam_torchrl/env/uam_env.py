@@ -24,6 +24,9 @@ GROUP = "agents"
 AGENT_COUNTERS = (
     "services", "landings", "vertiport_types", "energy_kwh", "energy_used_kwh",
     "separation_losses", "collisions", "lost",
+    # As the paper counts (its DQN row: agents that never move land 1.000 times on 1.000 types):
+    # the pad an aircraft starts the episode on is one landing and one visited vertiport type.
+    "landings_incl_start", "vertiport_types_incl_start",
 )
 EPISODE_COUNTERS = (
     "passengers_arrived", "passengers_waiting", "passengers_aboard", "passengers_lost", "passengers_served",
@@ -139,6 +142,7 @@ class UAMEnv(EnvBase):
         self._not_self = ~torch.eye(j, dtype=torch.bool, device=dev)
         self._far_m = 1e3 * self.half_width_m  # farther than any two aircraft can be
         self._vertiport_ids = torch.arange(n, device=dev)
+        self._lost_when_empty = cfg.depletion == "lost"
         self._position_scale = torch.tensor(
             [self.half_width_m, self.half_width_m, cfg.aircraft.cruise_altitude_m], device=dev)
 
@@ -186,10 +190,12 @@ class UAMEnv(EnvBase):
         self.seats = torch.full((b, j, s), EMPTY_SEAT, dtype=torch.long, device=dev)
         self.lost = torch.zeros(b, j, dtype=torch.bool, device=dev)
         self.visited = torch.zeros(b, j, n, dtype=torch.bool, device=dev)
-        derived = ("energy_kwh", "vertiport_types")
+        self.start_visited = torch.zeros(b, j, n, dtype=torch.bool, device=dev)
+        derived = ("energy_kwh", "vertiport_types", "landings_incl_start", "vertiport_types_incl_start")
         self.counters = {name: torch.zeros(b, j, **f32) for name in AGENT_COUNTERS if name not in derived}
         self.episode = {name: torch.zeros(b, **f32) for name in EPISODE_COUNTERS}
         self._mask = torch.zeros(b, j, NUM_ACTIONS, dtype=torch.bool, device=dev)
+        self.departure_pad = torch.full((b, j), -1, dtype=torch.long, device=dev)  # pad of the last take-off
         self._potential = torch.zeros(b, j, device=dev)  # last step's state terms, for potential shaping
 
     def _set_seed(self, seed: int | None) -> None:
@@ -225,7 +231,10 @@ class UAMEnv(EnvBase):
         self.energy_kwh = torch.where(m2, full_kwh, self.energy_kwh)
         self.seats = torch.where(m2[..., None], EMPTY_SEAT, self.seats)
         self.lost = self.lost & ~m2
+        self.departure_pad = torch.where(m2, -1, self.departure_pad)
         self.visited = self.visited & ~m2[..., None]
+        start_onehot = pads[..., None] == self._vertiport_ids
+        self.start_visited = torch.where(m2[..., None], start_onehot, self.start_visited)
         self.counters = {k: v.masked_fill(m2, 0.0) for k, v in self.counters.items()}
         self.episode = {k: v.masked_fill(mask, 0.0) for k, v in self.episode.items()}
         self.queues.clear(mask)
@@ -266,11 +275,13 @@ class UAMEnv(EnvBase):
         land = action == Action.LAND
         hover = take_off | land | ((action == Action.HOLD) & airborne)
         cost_kwh = (is_move * self.cruise_step_kwh + hover * self.hover_step_kwh) * ~self.lost
-        runs_out = cost_kwh > self.energy_kwh + 1e-6
-        acts = ~self.lost & ~runs_out
-        spent_kwh = cost_kwh + (self.energy_kwh - cost_kwh) * runs_out
+        empty = cost_kwh > self.energy_kwh + 1e-6
+        spent_kwh = cost_kwh + (self.energy_kwh - cost_kwh) * empty
         self.energy_kwh = (self.energy_kwh - spent_kwh).clamp_min(0.0)
         self.counters["energy_used_kwh"] = self.counters["energy_used_kwh"] + spent_kwh
+        # depletion = "none": e_j = max(e_j − cost, 0) and the aircraft carries on (the paper's equation).
+        runs_out = empty & self._lost_when_empty
+        acts = ~self.lost & ~runs_out
         self.lost = self.lost | runs_out
         # Passengers aboard an aircraft that goes down will never be served: they count as lost.
         stranded = ((self.seats >= 0) & runs_out[..., None]).sum((-1, -2))
@@ -281,6 +292,7 @@ class UAMEnv(EnvBase):
         took_off = acts & take_off
         xy = self.position_m[..., :2] + self.move_table[action] * (acts & is_move)[..., None]
         xy = xy + (self.vertiport_xy[self._nearest_pad] - xy) * landed[..., None]
+        self.departure_pad = torch.where(took_off, self.pad, self.departure_pad)
         self.pad = self.pad + (self._nearest_pad - self.pad) * landed - (self.pad + 1) * took_off
         flying_after = self.pad < 0
         self.position_m = torch.cat([xy, (flying_after * cfg.aircraft.cruise_altitude_m)[..., None]], -1)
@@ -368,9 +380,14 @@ class UAMEnv(EnvBase):
         moves = [stays_inside(0, dx) & stays_inside(1, dy) & flying for dx, dy in MOVE_DIRECTIONS]
         nearest_m, self._nearest_pad = vertiport_horizontal_m.min(-1)
         can_land = (nearest_m <= self.config.landing_radius_m) & flying
+        if not self.config.land_at_departure:
+            can_land = can_land & (self._nearest_pad != self.departure_pad)
         on_pad = self._standing()
         can_take_off = on_pad & (self.energy_kwh >= self.takeoff_reserve_kwh[self.pad.clamp_min(0)] - 1e-4)
-        return torch.stack([always, *moves, can_take_off, can_land], -1)
+        hold = always
+        if not self.config.airborne_hold:  # hover only where nothing else is allowed (never happens in [-Γ, Γ]²)
+            hold = ~flying | ~(torch.stack(moves, -1).any(-1) | can_land)
+        return torch.stack([hold, *moves, can_take_off, can_land], -1)
 
     def _observe(self, reward: torch.Tensor | None, geometry: dict[str, torch.Tensor]) -> TensorDictBase:
         cfg = self.config
@@ -419,6 +436,8 @@ class UAMEnv(EnvBase):
         agent_info = dict(self.counters)
         agent_info["energy_kwh"] = self.energy_kwh
         agent_info["vertiport_types"] = self.visited.sum(-1).float()
+        agent_info["landings_incl_start"] = self.counters["landings"] + 1.0
+        agent_info["vertiport_types_incl_start"] = (self.visited | self.start_visited).sum(-1).float()
         agent_info["position_m"] = self.position_m
         self.episode["passengers_waiting"] = self.queues.count.sum(-1).float()
         self.episode["passengers_aboard"] = (self.seats >= 0).sum((-1, -2)).float()
