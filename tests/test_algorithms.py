@@ -5,6 +5,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from uam_torchrl.algorithms import build_algorithm
 from uam_torchrl.config import AlgoConfig, EvalConfig
 from uam_torchrl.env import EnvConfig, UAMEnv
+from uam_torchrl.env.config import SPEC_V1_RULES
 from uam_torchrl.evaluate import run_episodes, summarize
 
 
@@ -16,8 +17,12 @@ def test_greedy_dispatcher_serves_passengers_and_keeps_the_fleet():
         raw = run_episodes(policy, EnvConfig(), EvalConfig(episodes=8, num_envs=8))
         results[name] = summarize(raw, algo=name, obs="pomdp", seed=0)
     assert results["greedy"]["services_per_episode"] > 10 * max(1.0, results["monte_carlo"]["services_per_episode"])
-    assert results["greedy"]["aircraft_lost_per_episode"] == 0
-    assert results["monte_carlo"]["aircraft_lost_per_episode"] > 5  # random flying drains the batteries
+    assert results["greedy"]["min_soc"] > 0  # it never runs a battery empty
+    # Random flying drains the batteries: to 0 kWh by default (nothing is lost at 0 kWh, the paper's
+    # equation), and under the first rules that loses the aircraft.
+    assert results["monte_carlo"]["min_soc"] < 0.05
+    raw = run_episodes(policy, EnvConfig(**SPEC_V1_RULES), EvalConfig(episodes=8, num_envs=8))
+    assert summarize(raw, algo="monte_carlo", obs="pomdp", seed=0)["aircraft_lost_per_episode"] > 5
 
 
 def test_dqn_explores_only_valid_actions_and_anneals_epsilon():

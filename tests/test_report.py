@@ -82,8 +82,9 @@ def test_results_md_values_match_the_runs_metrics(report, smoke_sweep):
         assert len(pomdp) == 2
         row = _row(service_section, display_name(algo))
         assert row[1] == _expected([m["services_per_episode"] for m in pomdp], 2)
-        assert row[3] == _expected([m["landings_per_agent"] for m in pomdp], 3)
-        assert row[5] == _expected([m["vertiport_types_per_agent"] for m in pomdp], 3)
+        # Beside the paper's numbers, landings and types count the start pad, as the paper does.
+        assert row[3] == _expected([m["landings_per_agent_incl_start"] for m in pomdp], 3)
+        assert row[5] == _expected([m["vertiport_types_per_agent_incl_start"] for m in pomdp], 3)
         assert row[7] == "2"
         variance_row = _row(variance_section, display_name(algo))
         assert variance_row[1] == _expected([m["per_agent_variance"]["services"] for m in pomdp], 3)

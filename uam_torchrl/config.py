@@ -42,6 +42,10 @@ class AlgoConfig:
     replay_size: int = 50_000
     replay_batch_size: int = 32
     updates_per_batch: int = 1
+    # Algorithm 1's schedule: after each finished episode, this many gradient steps (J = 10 in the
+    # paper: one per UAM), each on a mini-batch from the replay; a batch of num_envs parallel episodes
+    # gets num_envs × this many. None: updates_per_batch steps per batch.
+    updates_per_episode: Optional[int] = None
     # DQN (Table IV): ε from 0.275 to 0.01, falling 5e-5 per update step; soft target updates.
     epsilon_init: float = 0.275
     epsilon_end: float = 0.01
@@ -66,6 +70,11 @@ class AlgoConfig:
         for name in ("hidden", "critic_hidden", "replay_size", "replay_batch_size", "updates_per_batch"):
             check_int(f"algo.{name}", getattr(self, name), low=1)
         check_int("algo.comm_steps", self.comm_steps, low=0)
+        if self.updates_per_episode is not None:
+            check_int("algo.updates_per_episode", self.updates_per_episode, low=1)
+            if not self.replay:
+                raise ValueError(f"algo.updates_per_episode = {self.updates_per_episode!r} needs algo.replay = true "
+                                 "(Algorithm 1 draws its mini-batches from the replay); set updates_per_episode=null")
         if self.comm_range_m is not None:
             check_number("algo.comm_range_m", self.comm_range_m, low=0.0)
         if not 0 <= self.epsilon_end <= self.epsilon_init <= 1:

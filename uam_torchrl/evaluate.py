@@ -30,10 +30,17 @@ from uam_torchrl.checkpoint import atomic_write, load_checkpoint
 from uam_torchrl.config import EvalConfig, RunConfig, to_run_config
 from uam_torchrl.env import EnvConfig, UAMEnv
 
-PER_AGENT = ("services", "landings", "vertiport_types", "energy_used_kwh", "separation_losses", "collisions", "lost")
+PER_AGENT = ("services", "landings", "vertiport_types", "landings_incl_start", "vertiport_types_incl_start",
+             "energy_used_kwh", "separation_losses", "collisions", "lost")
 PER_EPISODE = ("passengers_arrived", "passengers_served", "passengers_lost")
 PER_STEP = ("x_m", "y_m", "altitude_m", "energy_kwh", "action")
-FAIRNESS = ("services", "landings", "vertiport_types")
+# Fairness (paper Table ④) in the paper's counting, where the start pad is one landing and one type:
+# the variance of landings does not change with that +1, but the variance of types and every Jain
+# index do.
+FAIRNESS = ("services", "landings_incl_start", "vertiport_types_incl_start")
+# The same two quantities counted from the first take-off on (the start pad not counted); their
+# variances stay in metrics.json under the names earlier runs used (bench/learning.py reads them).
+COUNTED_AFTER_START = ("landings", "vertiport_types")
 EPISODES_CSV = "eval_episodes.csv"
 STEPS_CSV = "eval_steps.csv.gz"
 METRICS_JSON = "metrics.json"
@@ -87,8 +94,8 @@ def jain_index(values: torch.Tensor) -> float | None:
 def summarize(raw: dict[str, torch.Tensor], *, algo: str, obs: str, seed: int, label: str | None = None) -> dict:
     services_total = raw["services"].sum(-1)
     per_agent_mean = {name: raw[name].mean(0) for name in
-                      ("services", "landings", "vertiport_types", "reward", "min_soc", "energy_used_kwh",
-                       "separation_losses", "collisions", "lost")}
+                      ("services", "landings", "vertiport_types", "landings_incl_start", "vertiport_types_incl_start",
+                       "reward", "min_soc", "energy_used_kwh", "separation_losses", "collisions", "lost")}
     return {
         "algo": algo,
         "label": label or algo,
@@ -99,8 +106,12 @@ def summarize(raw: dict[str, torch.Tensor], *, algo: str, obs: str, seed: int, l
         "services_per_episode_std": services_total.std(unbiased=False).item(),
         "reward_per_episode": raw["reward"].mean().item(),  # per agent, summed over the episode
         "reward_per_episode_std": raw["reward"].mean(-1).std(unbiased=False).item(),
+        # Landings and types after the start only: an aircraft that never takes off scores 0 and 0.
         "landings_per_agent": raw["landings"].mean().item(),
         "vertiport_types_per_agent": raw["vertiport_types"].mean().item(),
+        # The paper's counting (Table ③), the start pad included: the same aircraft scores 1 and 1.
+        "landings_per_agent_incl_start": raw["landings_incl_start"].mean().item(),
+        "vertiport_types_per_agent_incl_start": raw["vertiport_types_incl_start"].mean().item(),
         "services_per_agent": raw["services"].mean().item(),
         "energy_used_kwh_per_agent": raw["energy_used_kwh"].mean().item(),
         "min_soc": raw["min_soc"].amin(-1).mean().item(),  # the lowest agent's, averaged over episodes
@@ -113,9 +124,11 @@ def summarize(raw: dict[str, torch.Tensor], *, algo: str, obs: str, seed: int, l
         "share_of_demand_served": raw["share_of_demand_served"].mean().item(),
         "per_agent": {name: value.tolist() for name, value in per_agent_mean.items()},
         # Fairness (paper Table ④): the variance across agents of the per-agent means, and Jain's index.
-        "per_agent_variance": {name: per_agent_mean[name].var(unbiased=False).item() for name in FAIRNESS + ("reward",)},
+        "per_agent_variance": {name: per_agent_mean[name].var(unbiased=False).item()
+                               for name in FAIRNESS + COUNTED_AFTER_START + ("reward",)},
         "jain_index": {name: jain_index(per_agent_mean[name]) for name in FAIRNESS},
-        "per_agent_std_over_episodes": {name: raw[name].std(0, unbiased=False).tolist() for name in FAIRNESS},
+        "per_agent_std_over_episodes": {name: raw[name].std(0, unbiased=False).tolist()
+                                        for name in FAIRNESS + COUNTED_AFTER_START},
         # Battery energy of every agent over the episode (paper Fig. 13), mean over episodes: [agent][step].
         "energy_kwh_over_time": raw["energy_kwh"].mean(0).T.tolist(),
     }

@@ -36,6 +36,9 @@ def episode_stats(batch) -> dict[str, float]:
         "services": info["services"].sum(-1).mean().item(),  # all agents, per episode
         "landings": info["landings"].mean().item(),  # per agent
         "vertiport_types": info["vertiport_types"].mean().item(),  # per agent
+        # The paper's counting, the start pad included (its Table ③): per agent.
+        "landings_incl_start": info["landings_incl_start"].mean().item(),
+        "vertiport_types_incl_start": info["vertiport_types_incl_start"].mean().item(),
         "aircraft_lost": info["lost"].sum(-1).mean().item(),
         "passengers_served": last["info", "passengers_served"].mean().item(),
         "passengers_lost": last["info", "passengers_lost"].mean().item(),
@@ -51,6 +54,7 @@ def _checkpoint_state(run: RunConfig, algo: Algorithm, env: UAMEnv, iteration: i
         "iteration": iteration,
         "episodes": episodes,
         "env_frames": episodes * env.num_steps,
+        "updates": algo.updates,
         "rng": {"torch": torch.get_rng_state(), "env": env._generator.get_state()},
     }
 
@@ -66,6 +70,7 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False) -> dict:
         state = load_checkpoint(run_dir)
         algo.load_state_dict(state["algo"])
         start_iteration, episodes_done = state["iteration"], state["episodes"]
+        algo.updates = state.get("updates", 0)
         torch.set_rng_state(state["rng"]["torch"])
         env._generator.set_state(state["rng"]["env"])
 
@@ -93,7 +98,7 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False) -> dict:
             episodes_done += run.train.num_envs
             now = time.perf_counter()
             agent_frames = batch.numel() * env.num_agents
-            row.update(episodes=episodes_done, env_frames=episodes_done * env.num_steps,
+            row.update(episodes=episodes_done, env_frames=episodes_done * env.num_steps, updates=algo.updates,
                        agent_frames_per_s=agent_frames / (now - started),
                        collect_s=collected - started, update_s=now - collected)
             logger.log(iteration, row)

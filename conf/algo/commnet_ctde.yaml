@@ -10,4 +10,9 @@ lr_critic: 0.0025
 hidden: 64
 critic_hidden: 256
 comm_steps: 2
-minibatches: 1      # one TD actor-critic step per collected batch
+# Algorithm 1's schedule: a replay of 5e4 transitions; after each finished episode, J updates on
+# mini-batches of |B| = 32 (64 parallel episodes: 640 per iteration, 55 000 over the budget).
+replay: true
+replay_size: 50000
+replay_batch_size: 32
+updates_per_episode: ${env.num_agents}

@@ -44,16 +44,26 @@ def critic_module(config: AlgoConfig, env: UAMEnv) -> TensorDictModule:
     raise ValueError(f"algo.critic = {config.critic!r} has no network; expected 'centralized' or 'independent'")
 
 
+def mean_logs(steps_logs: list[dict[str, torch.Tensor]]) -> dict[str, float]:
+    """Each logged quantity averaged over a batch's gradient steps, read from the device once."""
+    if not steps_logs:
+        return {}
+    names = list(steps_logs[0])
+    means = torch.stack([torch.stack([logs[name] for logs in steps_logs]).float().mean() for name in names])
+    return dict(zip(names, means.tolist()))
+
+
 class ActorCritic(Algorithm):
     """Masked actors and a critic with their own Adam optimizers; subclasses supply ``self.loss``."""
 
     def __init__(self, config: AlgoConfig, env: UAMEnv):
         super().__init__(config, env)
-        self._policy = masked_policy(actor_network(config, env), env.action_key,
-                                     uses_position=config.comm_range_m is not None)
+        self.actor_net = actor_network(config, env)
+        self._policy = masked_policy(self.actor_net, env.action_key, uses_position=config.comm_range_m is not None)
         self.critic = critic_module(config, env)
-        self.actor_optimizer = torch.optim.Adam(self._policy.parameters(), lr=config.lr_actor)
-        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic)
+        # fused: one kernel per step over all parameters (Algorithm 1 takes 55 000 small steps).
+        self.actor_optimizer = torch.optim.Adam(self._policy.parameters(), lr=config.lr_actor, fused=True)
+        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic, fused=True)
         self.replay = None
 
     def set_loss_keys(self, loss, env: UAMEnv) -> None:
@@ -65,25 +75,27 @@ class ActorCritic(Algorithm):
         batch = with_agent_done(batch, self.reward_key)
         return as_team_reward(batch, self.reward_key) if self.config.reward == "team" else batch
 
-    def optimize(self, losses: TensorDictBase) -> dict[str, float]:
-        """One gradient step on actor and critic; returns the losses and gradient norms."""
+    def optimize(self, losses) -> dict[str, torch.Tensor]:
+        """One gradient step on actor and critic; returns the losses and gradient norms as 0-d tensors
+        (read once per batch by ``mean_logs``, not once per step: no host sync inside the loop)."""
         total = losses["loss_objective"] + losses["loss_critic"] + losses.get("loss_entropy", 0.0)
         self.actor_optimizer.zero_grad(set_to_none=True)
         self.critic_optimizer.zero_grad(set_to_none=True)
         total.backward()
         logs = {
-            "loss_actor": losses["loss_objective"].item(),
-            "loss_critic": losses["loss_critic"].item(),
-            "grad_norm_actor": torch.nn.utils.clip_grad_norm_(self._policy.parameters(),
-                                                              self.config.max_grad_norm).item(),
-            "grad_norm_critic": torch.nn.utils.clip_grad_norm_(self.critic.parameters(),
-                                                               self.config.max_grad_norm).item(),
+            "loss_actor": losses["loss_objective"].detach(),
+            "loss_critic": losses["loss_critic"].detach(),
+            "grad_norm_actor": torch.nn.utils.clip_grad_norm_(self._policy.parameters(), self.config.max_grad_norm,
+                                                              foreach=True),
+            "grad_norm_critic": torch.nn.utils.clip_grad_norm_(self.critic.parameters(), self.config.max_grad_norm,
+                                                               foreach=True),
         }
         self.actor_optimizer.step()
         self.critic_optimizer.step()
+        self.updates += 1
         for name in ("entropy", "clip_fraction"):
             if name in losses.keys():
-                logs[name] = losses[name].item()
+                logs[name] = losses[name].detach()
         return logs
 
     def state_dict(self) -> dict:
@@ -107,38 +119,85 @@ class ActorCritic(Algorithm):
 
 
 class TDActorCritic(ActorCritic):
+    """The TD actor-critic, one gradient step per mini-batch.
+
+    Each step is exactly TorchRL's A2CLoss with a TD(0) value estimator (``reference_loss``; a test
+    checks that both give the same losses and gradients), written as plain tensor code: Algorithm 1
+    takes 55 000 steps of 32 transitions over the paper's budget, and at that size the tensordict
+    machinery around each step costs several times the arithmetic.
+    """
+
     def __init__(self, config: AlgoConfig, env: UAMEnv):
         super().__init__(config, env)
-        self.loss = A2CLoss(actor_network=self._policy, critic_network=self.critic,
-                            entropy_bonus=config.entropy_coeff > 0, entropy_coeff=config.entropy_coeff,
-                            critic_coeff=config.critic_coeff, loss_critic_type="l2")
-        self.set_loss_keys(self.loss, env)
-        self.loss.make_value_estimator(ValueEstimators.TD0, gamma=config.gamma)
+        self.critic_in_key = self.critic.in_keys[0]
+        self.actor_in_keys = self._policy.module[0].in_keys  # observation (and position for a ranged CommNet)
+        self.mask_key = (GROUP, "action_mask")
+        self.sample_keys = [self.critic_in_key, ("next", self.critic_in_key), ("next", GROUP, "terminated"),
+                            ("next", *self.reward_key), *self.actor_in_keys, self.mask_key, self.action_key]
         if config.replay:
-            self.replay = replay_buffer(config, env)
+            self.replay = replay_buffer(config, env, fixed_batch=False)  # all of a batch's mini-batches at once
+
+    def reference_loss(self, env: UAMEnv) -> A2CLoss:
+        loss = A2CLoss(actor_network=self._policy, critic_network=self.critic,
+                       entropy_bonus=self.config.entropy_coeff > 0, entropy_coeff=self.config.entropy_coeff,
+                       critic_coeff=self.config.critic_coeff, loss_critic_type="l2")
+        self.set_loss_keys(loss, env)
+        loss.make_value_estimator(ValueEstimators.TD0, gamma=self.config.gamma)
+        return loss
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         transitions = self.prepare(batch).reshape(-1)
+        steps_logs: list[dict[str, torch.Tensor]] = []
         if self.replay is not None:
             self.replay.extend(transitions)
-        logs: dict[str, float] = {}
-        for _ in range(self.config.updates_per_batch):
-            if self.replay is not None:
-                logs = self._step(self.replay.sample())
-                continue
-            # On-policy: the fresh batch, in `minibatches` random parts (1: one step on all of it).
-            order = torch.randperm(transitions.numel(), device=transitions.device)
-            for index in order.chunk(self.config.minibatches):
-                logs = self._step(transitions[index])
-        if "entropy" not in logs:  # no entropy bonus: measure the policy's entropy once, for the log
-            with torch.no_grad():
-                logs["entropy"] = self._policy.get_dist(transitions).entropy().mean().item()
-        return logs
+            episodes = batch.shape[0]  # one finished episode per environment
+            steps = (self.config.updates_per_batch if self.config.updates_per_episode is None
+                     else self.config.updates_per_episode * episodes)
+            # All mini-batches drawn at once: the sampler draws indices uniformly with replacement,
+            # so one draw of steps × |B| cut into steps parts is the same as steps draws of |B|.
+            # The columns a step reads are taken out once, as plain tensors of (steps, |B|, ...).
+            size = self.config.replay_batch_size
+            samples = self.replay.sample(steps * size)
+            columns = {key: samples.get(key).unflatten(0, (steps, size)) for key in self.sample_keys}
+            for k in range(steps):
+                steps_logs.append(self._step({key: column[k] for key, column in columns.items()}))
+        else:
+            for _ in range(self.config.updates_per_batch):
+                # On-policy: the fresh batch, in `minibatches` random parts (1: one step on all of it).
+                order = torch.randperm(transitions.numel(), device=transitions.device)
+                for index in order.chunk(self.config.minibatches):
+                    steps_logs.append(self._step(transitions[index]))
+        return mean_logs(steps_logs)
 
-    def _step(self, sample: TensorDictBase) -> dict[str, float]:
-        with torch.no_grad():  # δ and its target, without gradients through V(s'); the loss reuses them
-            self.loss.value_estimator(sample)
-        td_error = sample.get((GROUP, "advantage"))
-        logs = self.optimize(self.loss(sample))
-        logs.update(td_error_mean=td_error.mean().item(), td_error_abs=td_error.abs().mean().item())
+    def losses(self, sample) -> dict[str, torch.Tensor]:
+        """A2CLoss's outputs (TD(0) advantage, l2 critic loss, entropy bonus) for one mini-batch
+        (a tensordict, or a dict of its ``sample_keys``)."""
+        value = self.critic.module(sample.get(self.critic_in_key))  # (n, J, 1)
+        with torch.no_grad():  # δ = r + γ V(s') − V(s), no gradient through the target
+            next_value = self.critic.module(sample.get(("next", self.critic_in_key)))
+            not_terminated = ~sample.get(("next", GROUP, "terminated"))
+            target = sample.get(("next", *self.reward_key)) + self.config.gamma * not_terminated * next_value
+            advantage = target - value.detach()
+        inputs = [sample.get(key) for key in self.actor_in_keys]
+        logits = self.actor_net(*inputs)
+        # MaskedCategorical: invalid actions get probability 0 (their logits are replaced, not shifted).
+        logits = logits.masked_fill(~sample.get(self.mask_key), torch.finfo(logits.dtype).min)
+        log_p = logits.log_softmax(-1)
+        action_log_p = log_p.gather(-1, sample.get(self.action_key)[..., None])  # (n, J, 1)
+        out = {
+            "loss_objective": -(action_log_p * advantage).mean(),
+            "loss_critic": self.config.critic_coeff * (value - target).pow(2).mean(),
+            "advantage": advantage,
+        }
+        entropy = -(log_p.exp() * log_p).sum(-1)
+        out["entropy"] = entropy.detach().mean()
+        if self.config.entropy_coeff > 0:
+            out["loss_entropy"] = -self.config.entropy_coeff * entropy.mean()
+        return out
+
+    def _step(self, sample) -> dict[str, torch.Tensor]:
+        losses = self.losses(sample)
+        td_error = losses.pop("advantage")
+        logs = self.optimize(losses)
+        logs.update(td_error_mean=td_error.mean(), td_error_abs=td_error.abs().mean())
         return logs

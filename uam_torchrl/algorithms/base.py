@@ -22,6 +22,7 @@ class Algorithm(abc.ABC):
 
     def __init__(self, config: AlgoConfig, env: UAMEnv):
         self.config = config
+        self.updates = 0  # gradient steps so far (train_log.csv's `updates`; kept in checkpoints)
         self.action_key = env.action_key
         self.reward_key = env.reward_key
 
@@ -41,10 +42,11 @@ class Algorithm(abc.ABC):
             raise ValueError(f"{type(self).__name__} has no state to load, got keys {sorted(state)}")
 
 
-def replay_buffer(config: AlgoConfig, env: UAMEnv) -> TensorDictReplayBuffer:
-    """The paper's replay memory: ``replay_size`` transitions, mini-batches of ``replay_batch_size``."""
+def replay_buffer(config: AlgoConfig, env: UAMEnv, *, fixed_batch: bool = True) -> TensorDictReplayBuffer:
+    """The paper's replay memory: ``replay_size`` transitions, mini-batches of ``replay_batch_size``
+    (or, ``fixed_batch=False``, of the size each ``sample(n)`` asks for)."""
     return TensorDictReplayBuffer(storage=LazyTensorStorage(config.replay_size, device=env.device),
-                                  batch_size=config.replay_batch_size)
+                                  batch_size=config.replay_batch_size if fixed_batch else None)
 
 
 def with_agent_done(batch: TensorDictBase, reward_key) -> TensorDictBase:

@@ -7,7 +7,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
-from uam_torchrl.algorithms.actor_critic import ActorCritic
+from uam_torchrl.algorithms.actor_critic import ActorCritic, mean_logs
 from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import UAMEnv
 
@@ -30,15 +30,12 @@ class CommNetMAPPO(ActorCritic):
             self.loss.value_estimator(batch, params=self.loss.critic_network_params,
                                       target_params=self.loss.target_critic_network_params)
         transitions = batch.reshape(-1)
-        sums: dict[str, float] = {}
-        steps = 0
+        steps_logs = []
         for _ in range(self.config.ppo_epochs):
             order = torch.randperm(transitions.numel(), device=transitions.device)
             for index in order.chunk(self.config.minibatches):
-                for name, value in self.optimize(self.loss(transitions[index])).items():
-                    sums[name] = sums.get(name, 0.0) + value
-                steps += 1
-        return {name: value / steps for name, value in sums.items()}
+                steps_logs.append(self.optimize(self.loss(transitions[index])))
+        return mean_logs(steps_logs)
 
 
 build = CommNetMAPPO

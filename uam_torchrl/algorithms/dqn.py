@@ -56,6 +56,7 @@ class IndependentDQN(Algorithm):
             losses["loss"].backward()
             norm = torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.max_grad_norm)
             self.optimizer.step()
+            self.updates += 1
             self.target_update.step()
             self.exploration.step()
             total += losses["loss"].item()

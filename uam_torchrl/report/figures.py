@@ -13,13 +13,16 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from uam_torchrl.env.map import MapError, load_map  # noqa: E402
+from uam_torchrl.evaluate import EPISODES_CSV  # noqa: E402
 from uam_torchrl.report import paper  # noqa: E402
 from uam_torchrl.report.runs import ReportError, Run, Setting  # noqa: E402
 from uam_torchrl.report.stats import mean_ci_curve, moving_average  # noqa: E402
 from uam_torchrl.report.tables import ordered_labels  # noqa: E402
 
 SMOOTHING_ITERATIONS = 5
-QUANTITIES = (("services", "services"), ("landings", "landings"), ("vertiport_types", "vertiport types"))
+# Per-agent quantities of Figs. 10–12 as the paper counts them: the start pad is one landing and one type.
+QUANTITIES = (("services", "services"), ("landings_incl_start", "landings (incl. start pad)"),
+              ("vertiport_types_incl_start", "vertiport types (incl. start pad)"))
 plt.rcParams.update({"figure.dpi": 100, "savefig.dpi": 120, "font.size": 9, "axes.grid": True, "grid.alpha": 0.3,
                      "pdf.fonttype": 42, "figure.constrained_layout.use": True})
 
@@ -185,11 +188,12 @@ def vertiport_types(settings, out_dir: Path, labels: list[str]) -> Figure:
     """Fig. 9: vertiport types each agent landed on, per algorithm (POMDP, mean over episodes and seeds)."""
     present = _pomdp_labels(settings, labels, "vertiport types", limit=2)
     fig, ax = plt.subplots(figsize=(7, 3))
-    _per_agent_bars(ax, settings, present, "vertiport_types")
-    ax.set(xlabel="agent", ylabel="vertiport types landed", title="Fig. 9: vertiport types landed per agent")
+    _per_agent_bars(ax, settings, present, "vertiport_types_incl_start")
+    ax.set(xlabel="agent", ylabel="vertiport types (incl. start pad)", title="Fig. 9: vertiport types landed per agent")
     ax.legend(fontsize=7)
     return _save(fig, out_dir, "fig09_vertiport_types", "Fig. 9: vertiport types landed per agent",
-                 "Distinct vertiports each agent landed on, mean over evaluation episodes and seeds (POMDP).")
+                 "Distinct vertiports each agent stood on, its start pad included as the paper counts, mean over "
+                 "evaluation episodes and seeds (POMDP).")
 
 
 def inference_bars(settings, out_dir: Path, key: str, group: tuple[str, ...], number: str) -> Figure:
@@ -202,7 +206,8 @@ def inference_bars(settings, out_dir: Path, key: str, group: tuple[str, ...], nu
     axes[0].legend(fontsize=7)
     title = f"Fig. {number}: per-agent inference performance"
     fig.suptitle(title + " (POMDP)", fontsize=9)
-    return _save(fig, out_dir, key, title, "Each agent's mean over evaluation episodes, then over seeds (POMDP).")
+    return _save(fig, out_dir, key, title, "Each agent's mean over evaluation episodes, then over seeds (POMDP). "
+                 "Landings and types count the start pad, as the paper does.")
 
 
 def box_plots(settings, out_dir: Path) -> Figure:
@@ -212,6 +217,10 @@ def box_plots(settings, out_dir: Path) -> Figure:
     for c, label in enumerate(labels):
         runs = settings[(label, "pomdp")].runs
         for r, (name, text) in enumerate(QUANTITIES):
+            for run in runs:
+                if name not in run.episodes:
+                    raise ReportError(f"{run.path / EPISODES_CSV} has no {name} column: it was written by an earlier "
+                                      "uam_torchrl.evaluate; evaluate the run again")
             values = np.concatenate([run.episodes[name] for run in runs], 0)  # (episodes × seeds, J)
             ax = axes[r, c]
             ax.boxplot([values[:, j] for j in range(values.shape[1])], tick_labels=[str(j + 1) for j in
@@ -220,8 +229,8 @@ def box_plots(settings, out_dir: Path) -> Figure:
             ax.title.set_fontsize(8)
     fig.suptitle("Fig. 12: per-agent service quality over evaluation episodes (POMDP)", fontsize=9)
     return _save(fig, out_dir, "fig12_box_plots", "Fig. 12: per-agent box plots",
-                 "Per-episode services, landings and vertiport types of each agent; all evaluation episodes of all "
-                 "seeds pooled (POMDP).")
+                 "Per-episode services, landings and vertiport types of each agent (the start pad counted as one "
+                 "landing and one type, as the paper does); all evaluation episodes of all seeds pooled (POMDP).")
 
 
 def energy(settings, out_dir: Path, label: str) -> Figure:

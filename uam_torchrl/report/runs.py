@@ -28,6 +28,11 @@ NOT_TRAINED_ACTORS = ("random", "greedy")
 _NOT_SETTING = ("seed", "threads", "device", "resume", "hydra", "logger", "eval.num_envs", "train.checkpoint_every")
 REQUIRED_METRICS = ("algo", "obs", "seed", "episodes", "services_per_episode", "reward_per_episode",
                     "landings_per_agent", "vertiport_types_per_agent", "per_agent", "per_agent_variance")
+# What the tables and figures beside the paper's numbers read: the paper's counting, the start pad
+# included. metrics.json files written before it was added lack these.
+PAPER_COUNTING_METRICS = ("landings_per_agent_incl_start", "vertiport_types_per_agent_incl_start",
+                          "per_agent.landings_incl_start", "per_agent.vertiport_types_incl_start",
+                          "per_agent_variance.landings_incl_start", "per_agent_variance.vertiport_types_incl_start")
 
 
 class ReportError(ValueError):
@@ -163,7 +168,23 @@ def _read_metrics(path: Path) -> dict:
     missing = [key for key in REQUIRED_METRICS if key not in metrics]
     if missing:
         raise ReportError(f"{path} lacks {', '.join(missing)}; it was not written by uam_torchrl.evaluate")
+    missing = [key for key in PAPER_COUNTING_METRICS if not _has(metrics, key)]
+    if missing:
+        raise ReportError(f"{path} lacks {', '.join(missing)} (the paper's counting, start pad included): it was "
+                          "written by an earlier uam_torchrl.evaluate. Evaluate the run again (move this file aside, "
+                          f"then python -m uam_torchrl.evaluate checkpoint={path.parent} out={path.parent}) "
+                          "or remove the run")
     return metrics
+
+
+def _has(metrics: dict, dotted_key: str) -> bool:
+    """Whether ``metrics`` holds ``dotted_key``; "per_agent.landings_incl_start" looks inside per_agent."""
+    value = metrics
+    for part in dotted_key.split("."):
+        if not isinstance(value, dict) or part not in value:
+            return False
+        value = value[part]
+    return True
 
 
 def _failure_reason(run_dir: Path) -> str:

@@ -14,6 +14,12 @@ from uam_torchrl.report.stats import Estimate
 
 FINAL_FRACTION = 0.1  # "reward convergence" = the mean episode reward over the last 10 % of training
 FIVE_FOLD = 4.0  # "about 5× Monte Carlo" holds from 4× (the paper's own ratio is 12.51 / 2.48 = 5.0)
+# metrics.json per_agent_variance names of the quantities of the paper's Table ④, in the paper's
+# counting (the start pad is one landing and one type: its DQN agents, never moving, show 1.000 and 1.000).
+PAPER_FAIRNESS = {"services": "services", "landings": "landings_incl_start",
+                  "vertiport_types": "vertiport_types_incl_start"}
+START_PAD_NOTE = ("Landings and vertiport types count the pad each aircraft starts on as one landing and one type, "
+                  "as the paper does (its DQN agents, which never move, show 1.000 and 1.000).")
 
 
 @dataclass
@@ -102,14 +108,16 @@ def service_table(settings) -> Table:
         ref = paper.SERVICE.get(label, {})
         rows.append([paper.display_name(label),
                      _estimate(settings, label, "pomdp", "services_per_episode").format(), _paper(ref.get("services"), 2),
-                     _estimate(settings, label, "pomdp", "landings_per_agent").format(3), _paper(ref.get("landings")),
-                     _estimate(settings, label, "pomdp", "vertiport_types_per_agent").format(3),
+                     _estimate(settings, label, "pomdp", "landings_per_agent_incl_start").format(3),
+                     _paper(ref.get("landings")),
+                     _estimate(settings, label, "pomdp", "vertiport_types_per_agent_incl_start").format(3),
                      _paper(ref.get("vertiport_types")), _seeds(settings, label, "pomdp")])
     return Table("table3", "Table ③: transportation service quality in inference (POMDP)",
-                 ["Algorithm", "services / episode (ours)", "(paper)", "landings / agent (ours)", "(paper)",
-                  "vertiport types / agent (ours)", "(paper)", "seeds"], rows,
+                 ["Algorithm", "services / episode (ours)", "(paper)", "landings / agent, incl. start pad (ours)",
+                  "(paper)", "vertiport types / agent, incl. start pad (ours)", "(paper)", "seeds"], rows,
                  "Each seed's value is the mean over its evaluation episodes (fixed evaluation seeds); mean ± 95 % "
-                 "CI over seeds. Services: passengers delivered by all agents in one episode.")
+                 "CI over seeds. Services: passengers delivered by all agents in one episode. " + START_PAD_NOTE
+                 + " metrics.json keeps the counts after the start too (landings_per_agent, vertiport_types_per_agent).")
 
 
 def variance_table(settings) -> Table:
@@ -120,16 +128,18 @@ def variance_table(settings) -> Table:
             continue
         ref = paper.VARIANCE.get(label, {})
         cells = [paper.display_name(label)]
-        for name in ("services", "landings", "vertiport_types"):
-            cells += [Estimate.of(setting.nested("per_agent_variance", name)).format(3), _paper(ref.get(name))]
+        for name, ours in PAPER_FAIRNESS.items():
+            cells += [Estimate.of(setting.nested("per_agent_variance", ours)).format(3), _paper(ref.get(name))]
         cells.append(Estimate.of(setting.nested("jain_index", "services")).format(3))
         cells.append(str(len(setting.runs)))
         rows.append(cells)
     return Table("table4", "Table ④: variance of service quality across agents (POMDP)",
-                 ["Algorithm", "services (ours)", "(paper)", "landings (ours)", "(paper)", "types (ours)", "(paper)",
-                  "Jain's index, services", "seeds"], rows,
+                 ["Algorithm", "services (ours)", "(paper)", "landings, incl. start pad (ours)", "(paper)",
+                  "types, incl. start pad (ours)", "(paper)", "Jain's index, services", "seeds"], rows,
                  "Variance across the 10 agents of each agent's mean over the evaluation episodes (lower = fairer); "
-                 "Jain's index (Σx)²/(n·Σx²) of the same per-agent services (1 = all equal; – when no one serves).")
+                 "Jain's index (Σx)²/(n·Σx²) of the same per-agent services (1 = all equal; – when no one serves). "
+                 + START_PAD_NOTE + " That adds one to every agent's landings (their variance is unchanged) but not "
+                 "always to its types (landing back on the start pad adds none), so the variance of types changes.")
 
 
 def safety_table(settings) -> Table:
@@ -220,7 +230,7 @@ def check_claims(settings) -> list[Claim]:
         claims.append(Claim(text, "not checked", "needs commnet_ctde and Hybrid or IAC POMDP runs"))
     else:
         variance = {label: {name: Estimate.of(settings[(label, "pomdp")].nested("per_agent_variance", name)).mean
-                            for name in ("services", "landings", "vertiport_types")} for label in present}
+                            for name in PAPER_FAIRNESS.values()} for label in present}
         lowest = all(variance["commnet_ctde"][name] <= variance[label][name]
                      for label in present for name in variance[label])
         detail = "; ".join(f"{label}: " + ", ".join(f"{v:.3f}" for v in variance[label].values()) for label in present)

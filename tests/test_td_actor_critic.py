@@ -1,0 +1,60 @@
+"""The TD actor-critic's hand-vectorised step is TorchRL's A2CLoss with TD(0), and Algorithm 1's
+schedule takes J gradient steps per finished episode."""
+
+import pytest
+import torch
+
+from uam_torchrl.algorithms import build_algorithm
+from uam_torchrl.config import AlgoConfig
+from uam_torchrl.env import GROUP, EnvConfig, UAMEnv
+
+
+def _collected(algo, env):
+    batch = env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False)
+    return algo.prepare(batch).reshape(-1)
+
+
+@pytest.mark.parametrize("critic,actor,entropy", [("centralized", "commnet", 0.0), ("independent", "commnet", 0.01),
+                                                   ("centralized", "mlp", 0.0), ("centralized", "hybrid", 0.01)])
+def test_step_equals_torchrls_a2c_loss_with_td0(critic, actor, entropy):
+    torch.manual_seed(0)
+    env = UAMEnv(EnvConfig(episode_length_s=600.0), num_envs=3, seed=0)
+    name = {"mlp": "dnn", "hybrid": "hybrid", "commnet": "commnet_ctde" if critic == "centralized" else "iac"}[actor]
+    algo = build_algorithm(AlgoConfig(name=name, actor=actor, critic=critic, entropy_coeff=entropy), env)
+    sample = _collected(algo, env)[torch.randperm(60)[:32]]
+    reference = algo.reference_loss(env)
+
+    expected_td = sample.clone()
+    with torch.no_grad():
+        reference.value_estimator(expected_td)
+    expected = reference(expected_td)
+    ours = algo.losses(sample.clone())
+    assert torch.allclose(ours["advantage"], expected_td[GROUP, "advantage"], atol=1e-5)
+    names = ["loss_objective", "loss_critic"] + (["loss_entropy"] if entropy else [])
+    for name in names:
+        assert torch.allclose(ours[name], expected[name], rtol=1e-5, atol=1e-6), name
+
+    params = list(algo.policy.parameters()) + list(algo.critic.parameters())
+    grads_expected = torch.autograd.grad(sum(expected[n] for n in names), params, allow_unused=True)
+    grads_ours = torch.autograd.grad(sum(ours[n] for n in names), params, allow_unused=True)
+    for a, b in zip(grads_ours, grads_expected):
+        assert (a is None) == (b is None)
+        if a is not None:
+            assert torch.allclose(a, b, rtol=1e-4, atol=1e-6)
+
+
+def test_algorithm_1_schedule_takes_j_updates_per_finished_episode():
+    env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=4, seed=0)
+    config = AlgoConfig(name="commnet_ctde", replay=True, updates_per_episode=env.num_agents, replay_batch_size=32)
+    algo = build_algorithm(config, env)
+    batch = env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False)
+    algo.update(batch)
+    assert algo.updates == 4 * env.num_agents
+    assert len(algo.replay) == 4 * env.num_steps
+    algo.update(batch)
+    assert algo.updates == 2 * 4 * env.num_agents
+
+
+def test_updates_per_episode_needs_the_replay():
+    with pytest.raises(ValueError, match="algo.updates_per_episode = 10 needs algo.replay = true"):
+        AlgoConfig(name="commnet_ctde", updates_per_episode=10).validate()
