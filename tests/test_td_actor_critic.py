@@ -58,3 +58,40 @@ def test_algorithm_1_schedule_takes_j_updates_per_finished_episode():
 def test_updates_per_episode_needs_the_replay():
     with pytest.raises(ValueError, match="algo.updates_per_episode = 10 needs algo.replay = true"):
         AlgoConfig(name="commnet_ctde", updates_per_episode=10).validate()
+
+
+def test_td_lambda_one_stores_the_discounted_return_to_go():
+    env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=2, seed=0)
+    config = AlgoConfig(name="commnet_ctde", replay=True, updates_per_episode=1, td_lambda=1.0, gamma=0.9)
+    algo = build_algorithm(config, env)
+    batch = env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False)
+    algo.update(batch)
+    stored = algo.replay[:]  # extended in collection order: env 0's steps, then env 1's
+    reward = algo.prepare(batch.clone())["next", GROUP, "reward"]
+    expected = torch.zeros_like(reward)
+    running = torch.zeros_like(reward[:, 0])
+    for t in reversed(range(env.num_steps)):  # the episode ends at T: nothing to bootstrap
+        running = reward[:, t] + 0.9 * running
+        expected[:, t] = running
+    assert torch.allclose(stored[GROUP, "value_target"], expected.reshape(-1, *expected.shape[2:]), atol=1e-4)
+    # The step learns from the stored return, not from r + γ V(s').
+    sample = stored[:8]
+    value = algo.critic.module(sample["state"])
+    assert torch.allclose(algo.losses(sample)["advantage"], sample[GROUP, "value_target"] - value.detach())
+
+
+def test_normalized_advantage_is_standardised_for_the_actor_only():
+    env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=2, seed=0)
+    plain = build_algorithm(AlgoConfig(name="commnet_ctde"), env)
+    torch.manual_seed(1)
+    normalized = build_algorithm(AlgoConfig(name="commnet_ctde", normalize_advantage=True), env)
+    normalized.actor_net.load_state_dict(plain.actor_net.state_dict())
+    normalized.critic.load_state_dict(plain.critic.state_dict())
+    sample = _collected(plain, env)[:16]
+    a, b = plain.losses(sample.clone()), normalized.losses(sample.clone())
+    assert torch.equal(a["loss_critic"], b["loss_critic"]) and torch.equal(a["advantage"], b["advantage"])
+    adv = a["advantage"]
+    standardised = (adv - adv.mean()) / adv.std()
+    logits = plain.actor_net(sample[GROUP, "observation"]).masked_fill(~sample[GROUP, "action_mask"], torch.finfo().min)
+    log_p = logits.log_softmax(-1).gather(-1, sample[GROUP, "action"][..., None])
+    assert torch.allclose(b["loss_objective"], -(log_p * standardised).mean(), atol=1e-6)

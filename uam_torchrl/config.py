@@ -31,6 +31,13 @@ class AlgoConfig:
     lr_actor: float = 1e-2
     lr_critic: float = 2.5e-3
     entropy_coeff: float = 0.0
+    # TD actor-critic: standardise δ over each mini-batch before the actor's step (the critic still
+    # fits the raw target), as PPO implementations do; a stabiliser, not in the paper.
+    normalize_advantage: bool = False
+    # TD actor-critic target: 0 is TD(0), the paper's δ = r + γV(s') − V(s); λ > 0 stores TD(λ)
+    # returns (TorchRL's TDLambdaEstimator over each collected episode, with the critic of that
+    # moment) beside each transition, so a replayed mini-batch learns from r_t … r_T, not r_t alone.
+    td_lambda: float = 0.0
     critic_coeff: float = 1.0
     max_grad_norm: float = 10.0
     hidden: int = 64
@@ -82,6 +89,8 @@ class AlgoConfig:
                              "are not allowed; expected 0 <= epsilon_end <= epsilon_init <= 1")
         for name in ("epsilon_decay", "target_tau", "clip_epsilon"):
             check_number(f"algo.{name}", getattr(self, name), low=0.0)
+        if not 0 <= self.td_lambda <= 1:
+            raise ValueError(f"algo.td_lambda = {self.td_lambda!r} is not allowed; expected a number in [0, 1]")
         if not 0 <= self.gae_lambda <= 1:
             raise ValueError(f"algo.gae_lambda = {self.gae_lambda!r} is not allowed; expected a number in [0, 1]")
         for name in ("ppo_epochs", "minibatches"):

@@ -134,19 +134,28 @@ class TDActorCritic(ActorCritic):
         self.mask_key = (GROUP, "action_mask")
         self.sample_keys = [self.critic_in_key, ("next", self.critic_in_key), ("next", GROUP, "terminated"),
                             ("next", *self.reward_key), *self.actor_in_keys, self.mask_key, self.action_key]
+        self.target_key = (GROUP, "value_target")
+        self.lambda_returns = None
+        if config.td_lambda > 0:
+            self.lambda_returns = self.reference_loss(env, ValueEstimators.TDLambda, lmbda=config.td_lambda)
+            self.sample_keys.append(self.target_key)
         if config.replay:
             self.replay = replay_buffer(config, env, fixed_batch=False)  # all of a batch's mini-batches at once
 
-    def reference_loss(self, env: UAMEnv) -> A2CLoss:
+    def reference_loss(self, env: UAMEnv, estimator: ValueEstimators = ValueEstimators.TD0, **hyperparams) -> A2CLoss:
         loss = A2CLoss(actor_network=self._policy, critic_network=self.critic,
                        entropy_bonus=self.config.entropy_coeff > 0, entropy_coeff=self.config.entropy_coeff,
                        critic_coeff=self.config.critic_coeff, loss_critic_type="l2")
         self.set_loss_keys(loss, env)
-        loss.make_value_estimator(ValueEstimators.TD0, gamma=self.config.gamma)
+        loss.make_value_estimator(estimator, gamma=self.config.gamma, **hyperparams)
         return loss
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
-        transitions = self.prepare(batch).reshape(-1)
+        batch = self.prepare(batch)
+        if self.lambda_returns is not None:
+            with torch.no_grad():  # over each environment's episode (time is the last batch dim)
+                self.lambda_returns.value_estimator(batch)
+        transitions = batch.reshape(-1)
         steps_logs: list[dict[str, torch.Tensor]] = []
         if self.replay is not None:
             self.replay.extend(transitions)
@@ -174,10 +183,16 @@ class TDActorCritic(ActorCritic):
         (a tensordict, or a dict of its ``sample_keys``)."""
         value = self.critic.module(sample.get(self.critic_in_key))  # (n, J, 1)
         with torch.no_grad():  # δ = r + γ V(s') − V(s), no gradient through the target
-            next_value = self.critic.module(sample.get(("next", self.critic_in_key)))
-            not_terminated = ~sample.get(("next", GROUP, "terminated"))
-            target = sample.get(("next", *self.reward_key)) + self.config.gamma * not_terminated * next_value
+            if self.lambda_returns is not None:
+                target = sample.get(self.target_key)
+            else:
+                next_value = self.critic.module(sample.get(("next", self.critic_in_key)))
+                not_terminated = ~sample.get(("next", GROUP, "terminated"))
+                target = sample.get(("next", *self.reward_key)) + self.config.gamma * not_terminated * next_value
             advantage = target - value.detach()
+            actor_advantage = advantage
+            if self.config.normalize_advantage:
+                actor_advantage = (advantage - advantage.mean()) / advantage.std().clamp_min(1e-6)
         inputs = [sample.get(key) for key in self.actor_in_keys]
         logits = self.actor_net(*inputs)
         # MaskedCategorical: invalid actions get probability 0 (their logits are replaced, not shifted).
@@ -185,7 +200,7 @@ class TDActorCritic(ActorCritic):
         log_p = logits.log_softmax(-1)
         action_log_p = log_p.gather(-1, sample.get(self.action_key)[..., None])  # (n, J, 1)
         out = {
-            "loss_objective": -(action_log_p * advantage).mean(),
+            "loss_objective": -(action_log_p * actor_advantage).mean(),
             "loss_critic": self.config.critic_coeff * (value - target).pow(2).mean(),
             "advantage": advantage,
         }
