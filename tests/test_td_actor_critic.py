@@ -95,3 +95,26 @@ def test_normalized_advantage_is_standardised_for_the_actor_only():
     logits = plain.actor_net(sample[GROUP, "observation"]).masked_fill(~sample[GROUP, "action_mask"], torch.finfo().min)
     log_p = logits.log_softmax(-1).gather(-1, sample[GROUP, "action"][..., None])
     assert torch.allclose(b["loss_objective"], -(log_p * standardised).mean(), atol=1e-6)
+
+
+def test_truncated_importance_weights_stop_pushing_actions_the_policy_no_longer_takes():
+    env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=2, seed=0)
+    algo = build_algorithm(AlgoConfig(name="commnet_ctde", importance_weight_clip=1.0), env)
+    plain = build_algorithm(AlgoConfig(name="commnet_ctde"), env)
+    plain.actor_net.load_state_dict(algo.actor_net.state_dict())
+    plain.critic.load_state_dict(algo.critic.state_dict())
+    with torch.no_grad():
+        sample = _collected(algo, env)[:16]
+    # On-policy (μ = π) the weights are 1: the paper's step.
+    assert torch.allclose(algo.losses(sample.clone())["loss_objective"], plain.losses(sample.clone())["loss_objective"],
+                          atol=1e-6)
+    # A behaviour policy far likelier than π to take the action: weight π/μ, here e^-5.
+    stale = sample.clone()
+    stale[GROUP, "action_log_prob"] = stale[GROUP, "action_log_prob"] + 5.0
+    ratio_loss = algo.losses(stale)["loss_objective"]
+    assert torch.allclose(ratio_loss, plain.losses(sample.clone())["loss_objective"] * torch.exp(torch.tensor(-5.0)),
+                          rtol=1e-4, atol=1e-7)
+    # A behaviour policy less likely than π: the weight is truncated at the clip.
+    rare = sample.clone()
+    rare[GROUP, "action_log_prob"] = rare[GROUP, "action_log_prob"] - 5.0
+    assert torch.allclose(algo.losses(rare)["loss_objective"], plain.losses(sample.clone())["loss_objective"], atol=1e-6)

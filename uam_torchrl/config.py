@@ -38,6 +38,11 @@ class AlgoConfig:
     # returns (TorchRL's TDLambdaEstimator over each collected episode, with the critic of that
     # moment) beside each transition, so a replayed mini-batch learns from r_t … r_T, not r_t alone.
     td_lambda: float = 0.0
+    # Off-policy correction of Algorithm 1's replayed actor step: weight δ·∇log π(a|o) by
+    # min(clip, π(a|o) / μ(a|o)), μ the policy that acted (truncated importance sampling, as ACER
+    # and V-trace do). None is the paper's step, which keeps pushing down the logit of a replayed
+    # action long after π gives it no probability: the policy collapses to one action.
+    importance_weight_clip: Optional[float] = None
     critic_coeff: float = 1.0
     max_grad_norm: float = 10.0
     hidden: int = 64
@@ -89,6 +94,8 @@ class AlgoConfig:
                              "are not allowed; expected 0 <= epsilon_end <= epsilon_init <= 1")
         for name in ("epsilon_decay", "target_tau", "clip_epsilon"):
             check_number(f"algo.{name}", getattr(self, name), low=0.0)
+        if self.importance_weight_clip is not None:
+            check_number("algo.importance_weight_clip", self.importance_weight_clip, low=0.0)
         if not 0 <= self.td_lambda <= 1:
             raise ValueError(f"algo.td_lambda = {self.td_lambda!r} is not allowed; expected a number in [0, 1]")
         if not 0 <= self.gae_lambda <= 1:

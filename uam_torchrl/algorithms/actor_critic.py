@@ -136,6 +136,9 @@ class TDActorCritic(ActorCritic):
                             ("next", *self.reward_key), *self.actor_in_keys, self.mask_key, self.action_key]
         self.target_key = (GROUP, "value_target")
         self.lambda_returns = None
+        self.behaviour_log_prob_key = (GROUP, "action_log_prob")
+        if config.importance_weight_clip is not None:
+            self.sample_keys.append(self.behaviour_log_prob_key)
         if config.td_lambda > 0:
             self.lambda_returns = self.reference_loss(env, ValueEstimators.TDLambda, lmbda=config.td_lambda)
             self.sample_keys.append(self.target_key)
@@ -199,6 +202,9 @@ class TDActorCritic(ActorCritic):
         logits = logits.masked_fill(~sample.get(self.mask_key), torch.finfo(logits.dtype).min)
         log_p = logits.log_softmax(-1)
         action_log_p = log_p.gather(-1, sample.get(self.action_key)[..., None])  # (n, J, 1)
+        if self.config.importance_weight_clip is not None:
+            ratio = (action_log_p.detach() - sample.get(self.behaviour_log_prob_key).detach()[..., None]).exp()
+            actor_advantage = actor_advantage * ratio.clamp_max(self.config.importance_weight_clip)
         out = {
             "loss_objective": -(action_log_p * actor_advantage).mean(),
             "loss_critic": self.config.critic_coeff * (value - target).pow(2).mean(),
