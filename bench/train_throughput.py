@@ -19,8 +19,8 @@ from pathlib import Path
 
 import torch
 
-from _presets import algo_preset
-from uam_torchrl.config import EvalConfig, LoggerConfig, RunConfig, TrainConfig
+from _presets import run_preset
+from uam_torchrl.config import EvalConfig, LoggerConfig, TrainConfig
 from uam_torchrl.train import train
 
 RESULTS = Path(__file__).parent / "results"
@@ -34,9 +34,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
-    run = RunConfig(algo=algo_preset(args.algo), train=TrainConfig(episodes=args.episodes, num_envs=args.num_envs,
-                                                                   checkpoint_every=10_000),
-                    logger=LoggerConfig(), eval=EvalConfig(episodes=10, num_envs=10), seed=args.seed)
+    run = run_preset([f"algo={args.algo}", f"seed={args.seed}"])
+    run.train = TrainConfig(episodes=args.episodes, num_envs=args.num_envs, checkpoint_every=10_000)
+    run.logger, run.eval = LoggerConfig(), EvalConfig(episodes=10, num_envs=10)
     with tempfile.TemporaryDirectory() as run_dir:
         start = time.perf_counter()
         train(run, run_dir)
@@ -60,6 +60,7 @@ def main() -> None:
         "wall_seconds": seconds,
         "collect_seconds": collect,
         "update_seconds": update,
+        "gradient_updates": int(rows[-1]["updates"]),
         "agent_frames_per_s": agent_frames / (collect + update),
         "target_seconds": 300.0,
         "meets_target": seconds <= 300.0 if episodes >= 5_500 else None,
@@ -68,7 +69,8 @@ def main() -> None:
     out = RESULTS / f"train_throughput_{args.algo}.json"
     out.write_text(json.dumps(report, indent=2) + "\n")
     print(f"{args.algo}: {episodes} episodes in {seconds:.1f} s wall ({collect:.1f} s collecting, {update:.1f} s "
-          f"updating), {report['agent_frames_per_s']:,.0f} agent-frames/s -> {out}")
+          f"updating, {report['gradient_updates']} gradient updates), {report['agent_frames_per_s']:,.0f} "
+          f"agent-frames/s -> {out}")
 
 
 if __name__ == "__main__":

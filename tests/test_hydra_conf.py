@@ -59,7 +59,7 @@ def test_experiment_presets_sweep_the_paper_groups(name):
             if name == "paper_extended":
                 assert run.label == f"{algo} (potential)" and run.env.reward.shaping == "potential"
             else:  # the paper's setting: the defaults, labelled by the algorithm alone
-                assert run.label is None and run.env.reward.shaping == "paper"
+                assert run.label is None and run.env == to_run_config(compose("config")).env
 
 
 def test_the_launcher_configs_compose():
@@ -70,3 +70,32 @@ def test_the_launcher_configs_compose():
         assert slurm._target_.endswith("SlurmLauncher") and slurm.cpus_per_task == 2
         joblib = compose("config", overrides=["hydra/launcher=joblib"], return_hydra_config=True).hydra.launcher
         assert joblib._target_.endswith("JoblibLauncher")
+
+
+def _composed(*overrides):
+    from hydra import compose, initialize_config_dir
+
+    from uam_torchrl.config import register_configs, to_run_config
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):
+        return to_run_config(compose("config", overrides=list(overrides)))
+
+
+@pytest.mark.parametrize("algo", ["commnet_ctde", "commnet_ctde_literal", "hybrid", "dnn", "iac"])
+def test_td_presets_run_algorithm_1s_schedule(algo):
+    run = _composed(f"algo={algo}", "env.num_agents=7")
+    assert run.algo.replay and run.algo.replay_size == 50_000 and run.algo.replay_batch_size == 32
+    assert run.algo.updates_per_episode == 7  # J, one update per UAM per finished episode
+    assert run.algo.gamma == 0.98 and run.algo.lr_critic == 2.5e-3
+
+
+def test_the_literal_preset_is_table_iv_and_the_stabilised_one_differs_in_three_switches():
+    literal, preset = _composed("algo=commnet_ctde_literal"), _composed("algo=commnet_ctde")
+    assert literal.algo.name == preset.algo.name == "commnet_ctde"
+    assert literal.label == "commnet_ctde (literal)" and preset.label is None
+    assert (literal.algo.lr_actor, literal.algo.importance_weight_clip, literal.env.reward.shaping) == (1e-2, None, "paper")
+    assert (preset.algo.lr_actor, preset.algo.importance_weight_clip, preset.env.reward.shaping) == (1e-4, 1.0, "potential")
+    literal.algo.lr_actor, literal.algo.importance_weight_clip = preset.algo.lr_actor, preset.algo.importance_weight_clip
+    literal.env.reward.shaping = preset.env.reward.shaping
+    assert literal.algo == preset.algo and literal.env == preset.env

@@ -18,7 +18,10 @@ def info(td, name):
 
 
 def test_scripted_flight_dfw_to_love_field(dfw_love_map):
-    env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin"), seed=3)
+    # The paper's per-step reward, so the landing step's reward below is the paper's sum of terms.
+    config = EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin",
+                       reward=RewardWeights(shaping="paper"))
+    env = UAMEnv(config, seed=3)
     td = env.reset()
     # At DFW, the aircraft boards the first four of the waiting passengers (all bound for Love Field).
     waiting_before_boarding = td["info", "passengers_waiting"][0].item() + td["info", "passengers_aboard"][0].item()
@@ -48,7 +51,7 @@ def test_scripted_flight_dfw_to_love_field(dfw_love_map):
     expected_kwh = 150.0 - 2 * HOVER_STEP_KWH - len(route) * CRUISE_STEP_KWH
     assert info(td, "energy_kwh").item() == pytest.approx(expected_kwh, abs=0.02)
     # The landing step pays 4 services, a first visit and the common reward 4 / J.
-    w = RewardWeights()
+    w = config.reward
     expected_reward = w.service * 4 + w.vertiport_visit + w.energy * expected_kwh / 150.0 + w.common * 4
     assert reward()[0].item() == pytest.approx(expected_reward, abs=1e-3)
     # Love Field has no demand, so nobody boards; charging adds 3 kWh per step, 30 kWh in 5 minutes.
@@ -63,7 +66,7 @@ def test_scripted_flight_dfw_to_love_field(dfw_love_map):
 
 
 def _three_aircraft_two_pads(dfw_love_map, **reward):
-    weights = RewardWeights(**reward)
+    weights = RewardWeights(**{"shaping": "paper", **reward})  # the per-step terms show the collision gate
     # Round robin: aircraft 0 and 2 stand at DFW, aircraft 1 at Love Field.
     env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=3, reward=weights, initial_pads="round_robin"), seed=0)
     return env, env.reset()
@@ -221,7 +224,8 @@ def test_potential_shaping_telescopes_to_the_change_of_the_state_terms():
     assert rollout["next", "agents", "info", "services"][:, -1].sum() > 0  # passengers were flown home
     assert torch.allclose(total, expected, atol=1e-3)
     # The paper's reading pays the state terms every step instead.
-    paper = UAMEnv(EnvConfig(reward=RewardWeights(service=0.0, vertiport_visit=0.0, common=0.0, lost_penalty=0.0),
+    paper = UAMEnv(EnvConfig(reward=RewardWeights(service=0.0, vertiport_visit=0.0, common=0.0, lost_penalty=0.0,
+                                                  shaping="paper"),
                              collision_distance_m=0.0), num_envs=4, seed=0)
     rollout = paper.rollout(40, policy=dispatcher)
     steps = [potential(rollout["next"][:, t]) for t in range(40)]

@@ -47,4 +47,4 @@ reward:
   energy: 1.0
   common: 1.0
   lost_penalty: 10.0
-  shaping: paper            # or potential: pay the energy and seat-distance terms as differences
+  shaping: potential        # or paper: pay the energy and seat-distance terms every step, as written

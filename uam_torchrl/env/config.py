@@ -79,7 +79,10 @@ class RewardWeights:
     # "paper": the seat-distance and energy terms are paid every step, as the paper writes them.
     # "potential": they form a potential Φ = energy − seat distance and each step pays Φ(s') − Φ(s)
     # (potential-based shaping): flying passengers home and charging still pay, idling no longer does.
-    shaping: str = "paper"
+    # The default is "potential" (docs/environment.md §7): the paper's reported rewards are small and
+    # positive for every algorithm, which the literal per-step reading (−500 for standing still) cannot
+    # give, and that reading ranks a dispatcher serving 74 passengers below random flight.
+    shaping: str = "potential"
     lost_penalty: float = 10.0  # subtracted once, on the step an aircraft runs out of energy airborne
 
     def validate(self, where: str = "EnvConfig.reward") -> None:
@@ -90,7 +93,8 @@ class RewardWeights:
 
 # The simulator's first rules (SPEC's readings before the Monte Carlo calibration), kept one switch
 # away: `env=spec_v1` in Hydra (conf/env/spec_v1.yaml holds the same values), EnvConfig(**SPEC_V1_RULES).
-SPEC_V1_RULES = {"landing_radius_m": 1_600.0, "depletion": "lost", "airborne_hold": True, "land_at_departure": True}
+SPEC_V1_RULES = {"landing_radius_m": 1_600.0, "depletion": "lost", "airborne_hold": True, "land_at_departure": True,
+                 "reward": {"shaping": "paper"}}
 
 
 @dataclass
