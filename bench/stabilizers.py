@@ -43,6 +43,7 @@ VARIANTS: list[tuple[str, str, list[str]]] = [
     ("plus_entropy", "the preset with an entropy bonus of 0.01", ["algo.entropy_coeff=0.01"]),
 ]
 BASELINE = "monte_carlo"
+REFERENCE = "greedy"  # the rule-based dispatcher: how far from a good dispatcher (issue's goal: 50 %)
 PRESET = "commnet_ctde"
 
 
@@ -97,13 +98,18 @@ def main() -> None:
     # The preset and its yardstick first: they carry the claim.
     jobs = {(PRESET, seed): [f"algo={PRESET}", f"seed={seed}"] for seed in args.preset_seeds}
     jobs.update({(BASELINE, seed): [f"algo={BASELINE}", f"seed={seed}"] for seed in all_seeds})
-    for rung in args.rungs:
-        for seed in args.seeds:
-            jobs[(RUNGS[rung][0], seed)] = ["algo=commnet_ctde_literal", f"seed={seed}", *overrides_for(rung)]
+    jobs[(REFERENCE, 0)] = [f"algo={REFERENCE}", "seed=0"]  # deterministic: one seed is all seeds
+    # Then what each stabiliser does alone (leave one out), the ladder, and the extra levers.
     variants = {name: (lever, overrides) for name, lever, overrides in VARIANTS if name in args.variants}
-    for name, (_, overrides) in variants.items():
+    ordered = [v for v in variants if v.startswith("without_")] + [("rung", r) for r in args.rungs] + [
+        v for v in variants if not v.startswith("without_")]
+    for item in ordered:
         for seed in args.seeds:
-            jobs[(name, seed)] = [f"algo={PRESET}", f"seed={seed}", *overrides]
+            if isinstance(item, tuple):
+                rung = item[1]
+                jobs[(RUNGS[rung][0], seed)] = ["algo=commnet_ctde_literal", f"seed={seed}", *overrides_for(rung)]
+            else:
+                jobs[(item, seed)] = [f"algo={PRESET}", f"seed={seed}", *variants[item][1]]
     with ThreadPoolExecutor(args.jobs) as pool:
         futures = {key: pool.submit(run_one, args.out, f"{key[0]}_seed{key[1]}", argv) for key, argv in jobs.items()}
         metrics = {key: future.result() for key, future in futures.items()}
@@ -123,17 +129,20 @@ def main() -> None:
             "aircraft_lost_per_seed": [m["aircraft_lost_per_episode"] for m in per_seed],
             "landings_incl_start": [m["landings_per_agent_incl_start"] for m in per_seed],
             "types_incl_start": [m["vertiport_types_per_agent_incl_start"] for m in per_seed],
+            "min_soc": [m["min_soc"] for m in per_seed],
         })
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "stabilizers.json").write_text(json.dumps(
-        {"seeds": args.seeds, "monte_carlo_services": baseline, "rows": rows}, indent=2) + "\n")
+    greedy = metrics[(REFERENCE, 0)]["services_per_episode"]
+    preset_mean = sum(rows[len(args.rungs)]["services_per_seed"]) / len(args.preset_seeds)
     lines = [
         "commnet_ctde, POMDP, the paper's budget (5 500 episodes), 100 evaluation episodes. Monte Carlo serves "
-        + ", ".join(f"{baseline[s]:.2f} (seed {s})" for s in all_seeds) + " on the same evaluation episodes.",
+        + ", ".join(f"{baseline[s]:.2f} (seed {s})" for s in all_seeds) + " on the same evaluation episodes; "
+        f"the greedy dispatcher {greedy:.2f}, and the preset's mean ({preset_mean:.2f}) is "
+        f"{100 * preset_mean / greedy:.0f} % of it.",
         "",
         "| rung | setting | change | seeds | services / episode per seed | × Monte Carlo per seed "
-        "| ≥ 5× in every seed | landings / agent (incl. start) | types / agent (incl. start) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| ≥ 5× in every seed | landings / agent (incl. start) | types / agent (incl. start) | lowest SoC "
+        "| aircraft lost / episode |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         mean = lambda values: sum(values) / len(values)  # noqa: E731
@@ -142,7 +151,12 @@ def main() -> None:
             f"| {', '.join(f'{s:.2f}' for s in row['services_per_seed'])} "
             f"| {', '.join(f'{x:.1f}' for x in row['times_monte_carlo'])} "
             f"| {'yes' if min(row['times_monte_carlo']) >= 5 else 'no'} "
-            f"| {mean(row['landings_incl_start']):.3f} | {mean(row['types_incl_start']):.3f} |")
+            f"| {mean(row['landings_incl_start']):.3f} | {mean(row['types_incl_start']):.3f} "
+            f"| {mean(row['min_soc']):.2f} | {mean(row['aircraft_lost_per_seed']):.1f} |")
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "stabilizers.json").write_text(json.dumps(
+        {"seeds": args.seeds, "monte_carlo_services": baseline, "greedy_services": greedy, "rows": rows},
+        indent=2) + "\n")
     (RESULTS / "stabilizers.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
