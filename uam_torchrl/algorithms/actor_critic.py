@@ -54,7 +54,7 @@ def mean_logs(steps_logs: list[dict[str, torch.Tensor]]) -> dict[str, float]:
 
 
 class ActorCritic(Algorithm):
-    """Masked actors and a critic with their own Adam optimizers; subclasses supply ``self.loss``."""
+    """Masked actors and a critic with their own Adam optimizers; subclasses supply ``update``."""
 
     def __init__(self, config: AlgoConfig, env: UAMEnv):
         super().__init__(config, env)
