@@ -247,8 +247,9 @@ def test_runs_of_different_settings_never_share_a_row(smoke_sweep, tmp_path):
     shutil.copytree(smoke_sweep, copy)
     run_dir = next(copy.glob("*_commnet_ctde_pomdp_seed1"))
     config = run_dir / "config.yaml"
-    config.write_text(config.read_text().replace("lr_actor: 0.01", "lr_actor: 0.5"))
-    with pytest.raises(ReportError, match=r"differ in algo.lr_actor \(0.01 vs 0.5\)"):
+    assert "lr_actor: 0.0001" in config.read_text()
+    config.write_text(config.read_text().replace("lr_actor: 0.0001", "lr_actor: 0.5"))
+    with pytest.raises(ReportError, match=r"differ in algo.lr_actor \(0.0001 vs 0.5\)"):
         build_report(copy, tmp_path / "r")
 
 
