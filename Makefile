@@ -29,7 +29,8 @@ bench: $(STAMP)
 	$(BIN)/python bench/profile_env.py
 
 # The paper's evaluation end to end (docs/results.md): both benchmark groups and the extended one,
-# POMDP and FOMDP, 3 seeds, two jobs at a time, then the report. 41 min measured on 2 CPU cores (docs/results.md).
+# POMDP and FOMDP, 3 seeds, two jobs at a time, then the report. 41 min measured on 2 CPU cores with the first
+# presets; not yet rerun with Algorithm 1's schedule, whose TD runs take about 5 min each, two at a time.
 # A failed job does not stop the others; the report names it and make still exits non-zero.
 PAPER_STAMP := $(shell date +%Y%m%d-%H%M%S)
 PAPER_DIR ?= multirun/paper-$(PAPER_STAMP)
