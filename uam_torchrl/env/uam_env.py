@@ -384,9 +384,14 @@ class UAMEnv(EnvBase):
             can_land = can_land & (self._nearest_pad != self.departure_pad)
         on_pad = self._standing()
         can_take_off = on_pad & (self.energy_kwh >= self.takeoff_reserve_kwh[self.pad.clamp_min(0)] - 1e-4)
+        # Without hover, HOLD stays valid on a pad and for a lost aircraft. In the air a move toward
+        # the centre always stays inside [-Γ, Γ]² when a move is at most Γ long, so no mask row is
+        # empty; only longer moves need HOLD kept where nothing else is allowed.
         hold = always
-        if not self.config.airborne_hold:  # hover only where nothing else is allowed (never happens in [-Γ, Γ]²)
-            hold = ~flying | ~(torch.stack(moves, -1).any(-1) | can_land)
+        if not self.config.airborne_hold:
+            hold = ~flying
+            if self.step_m > self.half_width_m:
+                hold = hold | ~(torch.stack(moves, -1).any(-1) | can_land)
         return torch.stack([hold, *moves, can_take_off, can_land], -1)
 
     def _observe(self, reward: torch.Tensor | None, geometry: dict[str, torch.Tensor]) -> TensorDictBase:
