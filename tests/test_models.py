@@ -122,3 +122,24 @@ def test_masked_policies_never_emit_an_invalid_action(name):
     assert torch.isfinite(rollout["agents", "action_log_prob"]).all()
     # The rollout crossed states where most actions are masked (aircraft on pads).
     assert (mask.sum(-1) <= 2).any()
+
+
+def test_per_agent_mlp_computes_what_multi_agent_mlp_does():
+    """The batched IAC critic is MultiAgentMLP(share_params=False) with the same weights."""
+    from torchrl.modules import MultiAgentMLP
+
+    from uam_torchrl.models import PerAgentMLP
+
+    reference = MultiAgentMLP(n_agent_inputs=F, n_agent_outputs=2, n_agents=J, centralized=False, share_params=False,
+                              depth=2, num_cells=8, activation_class=torch.nn.ReLU)
+    batched = PerAgentMLP(in_features=F, out_features=2, n_agents=J, hidden=8, depth=2)
+    weights = [value for key, value in sorted(reference.params.flatten_keys().items()) if key.endswith("weight")]
+    biases = [value for key, value in sorted(reference.params.flatten_keys().items()) if key.endswith("bias")]
+    with torch.no_grad():
+        for k, (weight, bias) in enumerate(zip(weights, biases)):
+            batched.weights[k].copy_(weight.transpose(-1, -2))
+            batched.biases[k].copy_(bias.unsqueeze(-2))
+    x = torch.randn(5, 3, J, F)
+    torch.testing.assert_close(batched(x), reference(x))
+    with pytest.raises(ValueError, match=f"shape\\[-2\\] = {J} agents"):
+        batched(torch.randn(5, J + 1, F))

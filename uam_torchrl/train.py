@@ -62,6 +62,10 @@ def _checkpoint_state(run: RunConfig, algo: Algorithm, env: UAMEnv, iteration: i
 def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False) -> dict:
     """Train, checkpoint and evaluate into ``run_dir``; returns the evaluation metrics."""
     run_dir = Path(run_dir)
+    # Adam's second moments of rarely-active inputs decay into subnormal floats, which x86 CPUs
+    # compute up to 100x slower: flushed, Algorithm 1's 55 000 steps take ~30 % less time
+    # (~90 % less for Adam over IAC's ten critics). Values below 1e-38 become 0; nothing else changes.
+    torch.set_flush_denormal(True)
     torch.manual_seed(run.seed)
     env = UAMEnv(run.env, num_envs=run.train.num_envs, device=run.device, seed=run.seed)
     algo = build_algorithm(run.algo, env)

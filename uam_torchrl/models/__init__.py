@@ -2,9 +2,9 @@
 
 from uam_torchrl.models.actors import masked_policy, mlp_actor_net
 from uam_torchrl.models.commnet import CommNet, CommNetCore, HybridActorNet, mean_of_others
-from uam_torchrl.models.critics import CentralizedCritic, independent_critics, q_network
+from uam_torchrl.models.critics import CentralizedCritic, PerAgentMLP, independent_critics, q_network
 
 __all__ = [
     "CentralizedCritic", "CommNet", "CommNetCore", "HybridActorNet", "independent_critics", "masked_policy",
-    "mean_of_others", "mlp_actor_net", "q_network",
+    "mean_of_others", "mlp_actor_net", "PerAgentMLP", "q_network",
 ]

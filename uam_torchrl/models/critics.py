@@ -26,12 +26,50 @@ class CentralizedCritic(nn.Module):
         return value.unsqueeze(-2).expand(*value.shape[:-1], self.n_agents, 1)
 
 
+class PerAgentMLP(nn.Module):
+    """One MLP per agent, parameters not shared, over inputs (..., n_agents, in_features).
+
+    What ``MultiAgentMLP(centralized=False, share_params=False)`` computes, with each layer's
+    weights stacked as (n_agents, in, out) and applied as one batched matmul (``baddbmm``) instead
+    of a ``vmap`` over per-agent modules: IAC's ten 256-wide critics take 55 000 small steps over
+    the paper's budget, and at 32 transitions the vmap machinery costs more than the arithmetic.
+    Each agent's layer starts as ``nn.Linear`` would (uniform in ±1/sqrt(in)).
+    """
+
+    def __init__(self, *, in_features: int, out_features: int, n_agents: int, hidden: int = 256, depth: int = 2,
+                 activation_class: type[nn.Module] = nn.ReLU, device=None):
+        super().__init__()
+        if depth < 0:
+            raise ValueError(f"depth = {depth} is not allowed; expected an integer >= 0 (hidden layers)")
+        self.n_agents = n_agents
+        widths = [in_features, *([hidden] * depth), out_features]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in zip(widths[:-1], widths[1:]):
+            bound = fan_in ** -0.5
+            self.weights.append(nn.Parameter(torch.empty(n_agents, fan_in, fan_out, device=device).uniform_(-bound, bound)))
+            self.biases.append(nn.Parameter(torch.empty(n_agents, 1, fan_out, device=device).uniform_(-bound, bound)))
+        self.activation = activation_class()
+
+    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
+        if inputs.shape[-2] != self.n_agents:
+            raise ValueError(f"PerAgentMLP expected inputs with shape[-2] = {self.n_agents} agents, "
+                             f"got shape {tuple(inputs.shape)}")
+        batch_shape = inputs.shape[:-2]
+        h = inputs.reshape(-1, self.n_agents, inputs.shape[-1]).transpose(0, 1)  # (J, N, F)
+        last = len(self.weights) - 1
+        for k, (weight, bias) in enumerate(zip(self.weights, self.biases)):
+            h = torch.baddbmm(bias, h, weight)
+            if k < last:
+                h = self.activation(h)
+        return h.transpose(0, 1).reshape(*batch_shape, self.n_agents, h.shape[-1])
+
+
 def independent_critics(*, obs_dim: int, n_agents: int, hidden: int = 256, depth: int = 2,
-                        activation_class: type[nn.Module] = nn.ReLU, device=None) -> MultiAgentMLP:
+                        activation_class: type[nn.Module] = nn.ReLU, device=None) -> PerAgentMLP:
     """IAC: one critic per agent on its own observation, parameters not shared."""
-    return MultiAgentMLP(n_agent_inputs=obs_dim, n_agent_outputs=1, n_agents=n_agents, centralized=False,
-                         share_params=False, depth=depth, num_cells=hidden, activation_class=activation_class,
-                         device=device)
+    return PerAgentMLP(in_features=obs_dim, out_features=1, n_agents=n_agents, hidden=hidden, depth=depth,
+                       activation_class=activation_class, device=device)
 
 
 def q_network(*, obs_dim: int, n_actions: int, n_agents: int, hidden: int = 64, depth: int = 3,
