@@ -28,18 +28,25 @@ bench: $(STAMP)
 	$(BIN)/python bench/env_throughput.py
 	$(BIN)/python bench/profile_env.py
 
-# The paper's evaluation end to end (docs/results.md): both benchmark groups and the extended one,
-# POMDP and FOMDP, 3 seeds, two jobs at a time, then the report. 41 min measured on 2 CPU cores with the first
-# presets; not yet rerun with Algorithm 1's schedule, whose TD runs take about 5 min each, two at a time.
-# A failed job does not stop the others; the report names it and make still exits non-zero.
+# The paper's evaluation end to end (docs/results.md), two jobs at a time, then the report:
+#   paper          POMDP, 5 seeds: commnet_ctde, hybrid, dnn, iac, dqn, monte_carlo, greedy, commnet_mappo
+#   paper_learners POMDP, 3 seeds: the architectural claims under PPO (hybrid_mappo, dnn_mappo, commnet_ippo)
+#   paper_fomdp    FOMDP, 3 seeds: every paper algorithm and commnet_mappo
+# docs/results.md says how long each took on 2 CPU cores. A failed job does not stop the others; the
+# report names it and make still exits non-zero. One sweep alone: PAPER_SWEEPS=paper_fomdp make paper.
 PAPER_STAMP := $(shell date +%Y%m%d-%H%M%S)
 PAPER_DIR ?= multirun/paper-$(PAPER_STAMP)
 PAPER_JOBS ?= 2
+PAPER_SWEEPS ?= paper paper_learners paper_fomdp
 PAPER_SWEEP = hydra/launcher=joblib hydra.launcher.n_jobs=$(PAPER_JOBS) threads=1 logger.tensorboard=true
 paper: $(STAMP)
 	@status=0; \
-	$(BIN)/python run.py -m +experiment=paper $(PAPER_SWEEP) hydra.sweep.dir=$(PAPER_DIR)/paper || status=1; \
-	$(BIN)/python run.py -m +experiment=paper_extended $(PAPER_SWEEP) hydra.sweep.dir=$(PAPER_DIR)/paper_extended || status=1; \
+	mkdir -p $(PAPER_DIR); \
+	for sweep in $(PAPER_SWEEPS); do \
+	  start=$$(date +%s); \
+	  $(BIN)/python run.py -m +experiment=$$sweep $(PAPER_SWEEP) hydra.sweep.dir=$(PAPER_DIR)/$$sweep || status=1; \
+	  echo "$$sweep: $$(( $$(date +%s) - start )) s" >> $(PAPER_DIR)/wall_time.txt; \
+	done; \
 	$(BIN)/python -m uam_torchrl.report $(PAPER_DIR) --out docs/paper || status=1; \
 	exit $$status
 

@@ -8,7 +8,8 @@ from uam_torchrl.algorithms.base import Algorithm
 from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import UAMEnv
 
-ALGORITHMS = ("commnet_ctde", "hybrid", "dnn", "iac", "dqn", "monte_carlo", "greedy", "commnet_mappo")
+ALGORITHMS = ("commnet_ctde", "hybrid", "dnn", "iac", "dqn", "monte_carlo", "greedy", "commnet_mappo", "hybrid_mappo",
+              "dnn_mappo", "commnet_ippo")
 
 
 def algorithm_module(name: str):
