@@ -33,11 +33,14 @@ def test_mistyped_keys_and_values_are_named():
         env_config_from_mapping({"obs_mode": "full"})
 
 
+# name -> (algorithms, observabilities, seeds)
 EXPERIMENTS = {
-    "paper_commnet": ["commnet_ctde", "hybrid", "dnn", "monte_carlo"],
-    "paper_ctde": ["commnet_ctde", "iac", "dqn", "monte_carlo"],
-    "paper": ["commnet_ctde", "hybrid", "dnn", "iac", "dqn", "monte_carlo"],
-    "paper_extended": ["greedy", "commnet_mappo", "monte_carlo"],
+    "paper_commnet": (["commnet_ctde", "hybrid", "dnn", "monte_carlo"], ["pomdp", "fomdp"], 3),
+    "paper_ctde": (["commnet_ctde", "iac", "dqn", "monte_carlo"], ["pomdp", "fomdp"], 3),
+    # make paper: the headline comparisons in POMDP over 5 seeds, the rest over 3 (issue #8)
+    "paper": (["iac", "commnet_ctde", "hybrid", "dnn", "commnet_mappo", "dqn", "greedy", "monte_carlo"], ["pomdp"], 5),
+    "paper_learners": (["commnet_ippo", "hybrid_mappo", "dnn_mappo"], ["pomdp"], 3),
+    "paper_fomdp": (["iac", "commnet_ctde", "hybrid", "dnn", "commnet_mappo", "dqn", "monte_carlo"], ["fomdp"], 3),
 }
 
 
@@ -47,19 +50,23 @@ def test_experiment_presets_sweep_the_paper_groups(name):
 
     from uam_torchrl.config import register_configs, to_run_config
 
+    algos, observabilities, seeds = EXPERIMENTS[name]
     register_configs()
     with initialize_config_dir(config_dir=str(CONF), version_base=None):
         cfg = compose("config", overrides=[f"+experiment={name}"], return_hydra_config=True)
         params = cfg.hydra.sweeper.params
-        assert params.algo.split(",") == EXPERIMENTS[name]
-        assert params.obs.split(",") == ["pomdp", "fomdp"] and params.seed.split(",") == ["0", "1", "2"]
-        for algo in EXPERIMENTS[name]:
+        assert params.algo.split(",") == algos
+        assert str(params.obs).split(",") == observabilities
+        assert str(params.seed).split(",") == [str(seed) for seed in range(seeds)]
+        for algo in algos:  # every sweep runs the presets as users get them: defaults, labelled by the algorithm
             run = to_run_config(compose("config", overrides=[f"+experiment={name}", f"algo={algo}"]))
             assert run.algo.name == algo
-            if name == "paper_extended":
-                assert run.label == f"{algo} (potential)" and run.env.reward.shaping == "potential"
-            else:  # the paper's setting: the defaults, labelled by the algorithm alone
-                assert run.label is None and run.env == to_run_config(compose("config")).env
+            assert run.label is None and run.env == to_run_config(compose("config")).env
+
+
+def test_make_paper_runs_the_three_sweeps():
+    makefile = (CONF.parent / "Makefile").read_text()
+    assert "PAPER_SWEEPS ?= paper paper_learners paper_fomdp" in makefile
 
 
 def test_the_launcher_configs_compose():

@@ -44,7 +44,7 @@ def report(smoke_sweep, tmp_path_factory):
 
 def test_report_writes_every_table_and_figure(report, smoke_sweep):
     text = report.results_md.read_text()
-    for title in ("Table ①", "Table ②", "Table ③", "Table ④", "Table ⑤", "headline claims"):
+    for title in ("Table ①", "Table ②", "Table ③", "Table ④", "Table ⑤", "Table ⑥", "## Claims"):
         assert title in text
     keys = {figure.key for figure in report.figures}
     for number in ("fig04", "fig05", "fig06", "fig07", "fig08", "fig09", "fig10", "fig11", "fig12", "fig13"):
@@ -98,7 +98,7 @@ def test_results_md_values_match_the_runs_metrics(report, smoke_sweep):
 def test_claims_are_each_given_a_verdict(report):
     verdicts = {claim.claim: claim.verdict for claim in report.claims}
     assert len(verdicts) >= 5
-    assert set(verdicts.values()) <= {"holds", "does not hold", "not checked"}
+    assert set(verdicts.values()) <= {"holds", "does not hold", "inconclusive", "not checked"}
     # hybrid, dnn, iac and dqn are not in this sweep: the ordering cannot be checked, and says so.
     ordering = next(c for c in report.claims if c.claim.startswith("Ordering"))
     assert ordering.verdict == "not checked" and "hybrid" in ordering.evidence
@@ -289,11 +289,3 @@ def test_a_trained_setting_beyond_the_paper_gets_its_own_trajectories(smoke_swee
     report = build_report(copy, tmp_path / "r")
     assert "fig07x_trajectories_commnet_ctde_variant" in {figure.key for figure in report.figures}
     assert "| CommNet + CTDE (proposed) (variant) |" in report.results_md.read_text()
-
-
-def test_overlapping_intervals_are_pointed_out():
-    from uam_torchrl.report.tables import _overlap_note
-
-    wide, other, far = Estimate.of([0.0, 10.0]), Estimate.of([6.0, 8.0]), Estimate.of([100.0, 101.0])
-    assert _overlap_note([(wide, other)]) == " (the 95 % CIs overlap in 1 of 1 comparisons)"
-    assert _overlap_note([(other, far), (Estimate.of([1.0, 1.0]), Estimate.of([1.0, 1.0]))]) == ""

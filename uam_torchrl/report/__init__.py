@@ -13,7 +13,8 @@ from pathlib import Path
 from uam_torchrl.report.dashboard import write_dashboard
 from uam_torchrl.report.figures import Figure, all_figures
 from uam_torchrl.report.runs import FailedRun, ReportError, Run, discover, group_settings
-from uam_torchrl.report.tables import Claim, Table, all_tables, check_claims, claims_table
+from uam_torchrl.report.claims import Claim, check_claims
+from uam_torchrl.report.tables import Table, all_tables, claims_table, final_rewards
 
 __all__ = ["Report", "ReportError", "build_report"]
 RESULTS_MD = "results.md"
@@ -42,7 +43,7 @@ def results_markdown(sources: list[Path], runs, failed, notes, claims, tables, f
         lines += ["**Failed or unfinished runs** (left out of every table):", ""]
         lines += [f"- `{f.name}`: {f.reason}" for f in failed] + [""]
     lines += [f"- {note}" for note in notes] + ([""] if notes else [])
-    lines += ["## Headline claims", "", claims_table(claims).markdown(), "## Tables", ""]
+    lines += ["## Claims", "", claims_table(claims).markdown(), "## Tables", ""]
     lines += [t.markdown() for t in tables]
     lines += ["## Figures", ""]
     for figure in figures:
@@ -72,7 +73,7 @@ def build_report(sources: list[str | Path] | str | Path, out_dir: str | Path | N
     for stale in (*(out_dir / "figures").glob("fig*.p[nd][gf]"), *(out_dir / "runs").glob("*.html")):
         stale.unlink()  # the report's own files from an earlier report of other runs
     tables = all_tables(settings)
-    claims = check_claims(settings)
+    claims = check_claims(settings, final_rewards)
     figures, figure_notes = all_figures(settings, out_dir / "figures")
     notes = notes + figure_notes
     results_md = out_dir / RESULTS_MD

@@ -17,7 +17,8 @@ import numpy as np
 from uam_torchrl.report import paper
 from uam_torchrl.report.figures import Figure, vertiport_map
 from uam_torchrl.report.runs import FailedRun, ReportError, Run
-from uam_torchrl.report.tables import Claim, Table
+from uam_torchrl.report.claims import Claim
+from uam_torchrl.report.tables import Table
 
 CSS = """
 body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;margin:0 auto;max-width:1200px;padding:1rem 2rem;

@@ -16,6 +16,9 @@ NAMES = {
     "monte_carlo": "Monte Carlo",
     "greedy": "Greedy dispatcher",
     "commnet_mappo": "CommNet + CTDE, PPO",
+    "hybrid_mappo": "Hybrid, PPO",
+    "dnn_mappo": "DNN, PPO",
+    "commnet_ippo": "CommNet + independent critics, PPO",
 }
 
 # Tables ① and ②: reward convergence (the paper's normalisation of reward is not stated).
@@ -45,6 +48,6 @@ VARIANCE = {
 
 
 def display_name(label: str) -> str:
-    """'commnet_mappo (potential)' -> 'CommNet + CTDE, PPO (potential)'."""
+    """'commnet_ctde (literal)' -> 'CommNet + CTDE (proposed) (literal)'."""
     algo, _, rest = label.partition(" ")
     return f"{NAMES.get(algo, algo)}{(' ' + rest) if rest else ''}"

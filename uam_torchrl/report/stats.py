@@ -71,3 +71,95 @@ def moving_average(values: np.ndarray, window: int) -> np.ndarray:
     kernel = np.ones(window) / window
     padded = np.concatenate([np.full(window - 1, values[0]), values]) if len(values) else values
     return np.convolve(padded, kernel, mode="valid")
+
+
+# The claims (report/claims.py) follow Agarwal et al. (2021), "Deep RL at the edge of the statistical
+# precipice": the interquartile mean over seeds with a bootstrap 95 % CI, and for "A beats B" the
+# probability of improvement P(X_A > X_B) over all pairs of their seeds, with a CI from resampling
+# each algorithm's seeds on its own (stratified: the strata are the algorithms, whose seeds are
+# independent). TorchRL's `paired_comparison` assumes paired samples (two policies evaluated on the
+# same conditions), which runs of two algorithms with the same seed number are not.
+BOOTSTRAP_RESAMPLES = 2000
+BOOTSTRAP_SEED = 2023  # the report is a pure function of the runs: the same files give the same CIs
+
+
+def _generator(offset: int = 0):
+    import torch
+
+    return torch.Generator().manual_seed(BOOTSTRAP_SEED + offset)
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A point estimate and its bootstrap 95 % CI (NaN where there are no values)."""
+
+    estimate: float
+    low: float
+    high: float
+    n: int
+
+    def format(self, digits: int = 2) -> str:
+        if self.n == 0:
+            return "–"
+        if self.n == 1:
+            return f"{self.estimate:.{digits}f} (1 seed)"
+        return f"{self.estimate:.{digits}f} [{self.low:.{digits}f}, {self.high:.{digits}f}]"
+
+
+def _finite(values) -> np.ndarray:
+    values = np.asarray(values, dtype=float)
+    return values[np.isfinite(values)]
+
+
+def iqm_interval(values) -> Interval:
+    """Interquartile mean over seeds with a percentile-bootstrap 95 % CI (TorchRL's bootstrap_estimate)."""
+    import torch
+    from torchrl.collectors import bootstrap_estimate
+
+    values = _finite(values)
+    if values.size == 0:
+        return Interval(math.nan, math.nan, math.nan, 0)
+    summary = bootstrap_estimate(torch.as_tensor(values, dtype=torch.float64), statistic="iqm",
+                                 num_resamples=BOOTSTRAP_RESAMPLES, generator=_generator())
+    return Interval(float(summary["estimate"]), float(summary["ci_low"]), float(summary["ci_high"]), int(values.size))
+
+
+def _pairwise_win_rate(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """P(X > Y) + P(X = Y) / 2 over all pairs, for x (..., n) and y (..., m)."""
+    diff = x[..., :, None] - y[..., None, :]
+    return ((diff > 0) + 0.5 * (diff == 0)).mean((-2, -1))
+
+
+def probability_of_improvement(first, second) -> Interval:
+    """P(first > second) over all pairs of seeds (ties count half), with a stratified-bootstrap 95 % CI."""
+    x, y = _finite(first), _finite(second)
+    if x.size == 0 or y.size == 0:
+        return Interval(math.nan, math.nan, math.nan, 0)
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    xs = x[rng.integers(x.size, size=(BOOTSTRAP_RESAMPLES, x.size))]
+    ys = y[rng.integers(y.size, size=(BOOTSTRAP_RESAMPLES, y.size))]
+    low, high = np.quantile(_pairwise_win_rate(xs, ys), [0.025, 0.975])
+    return Interval(float(_pairwise_win_rate(x, y)), float(low), float(high), int(min(x.size, y.size)))
+
+
+def iqm_ratio(numerator, denominator) -> Interval:
+    """IQM(numerator) / IQM(denominator) with a stratified-bootstrap 95 % CI (NaN where the denominator is 0)."""
+    x, y = _finite(numerator), _finite(denominator)
+    if x.size == 0 or y.size == 0:
+        return Interval(math.nan, math.nan, math.nan, 0)
+    rng = np.random.default_rng(BOOTSTRAP_SEED + 1)
+    xs = np.sort(x[rng.integers(x.size, size=(BOOTSTRAP_RESAMPLES, x.size))], -1)
+    ys = np.sort(y[rng.integers(y.size, size=(BOOTSTRAP_RESAMPLES, y.size))], -1)
+
+    def iqm(sorted_values: np.ndarray) -> np.ndarray:  # as TorchRL's: drop int(n/4) from each end
+        cut = int(0.25 * sorted_values.shape[-1])
+        return sorted_values[..., cut: sorted_values.shape[-1] - cut].mean(-1)
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = iqm(xs) / iqm(ys)
+        point = float(iqm(np.sort(x)) / iqm(np.sort(y)))
+    ratios = ratios[np.isfinite(ratios)]
+    if ratios.size == 0:
+        return Interval(point, math.nan, math.nan, int(min(x.size, y.size)))
+    low, high = np.quantile(ratios, [0.025, 0.975])
+    return Interval(point, float(low), float(high), int(min(x.size, y.size)))

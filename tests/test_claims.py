@@ -1,0 +1,87 @@
+"""The claims' statistics (report/claims.py, report/stats.py) on synthetic seeds: a claim that the
+seeds settle gets holds or does not hold, one they cannot settle is inconclusive."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uam_torchrl.report.claims import (
+    FAILS, HOLDS, INCONCLUSIVE, NOT_CHECKED, Evidence, check_claims, combine, compare, greedy_share,
+    per_seed_fold_claim, verdict_of)
+from uam_torchrl.report.runs import Run, Setting
+from uam_torchrl.report.stats import iqm_interval, iqm_ratio, probability_of_improvement
+
+
+def setting(label: str, services: list[float], obs: str = "pomdp", lost: float = 0.0) -> Setting:
+    runs = [Run(Path(f"/{label}_{seed}"), f"{label}_{seed}", {
+        "algo": label, "obs": obs, "seed": seed, "services_per_episode": value, "aircraft_lost_per_episode": lost,
+        "per_agent_variance": {key: 1.0 / (1 + value) for key in ("services", "landings_incl_start",
+                                                                "vertiport_types_incl_start")}})
+        for seed, value in enumerate(services)]
+    return Setting(label, obs, runs)
+
+
+def evidence(**services: list[float]) -> Evidence:
+    settings = {(label, "pomdp"): setting(label, values) for label, values in services.items()}
+    return Evidence(settings, final_rewards=lambda s: s.values("services_per_episode"))
+
+
+def test_probability_of_improvement_counts_pairs_and_ties():
+    assert probability_of_improvement([5, 6, 7], [1, 2, 3]).estimate == 1.0
+    assert probability_of_improvement([1, 2, 3], [5, 6, 7]).estimate == 0.0
+    assert probability_of_improvement([1, 1], [1, 1]).estimate == 0.5
+    assert probability_of_improvement([3, 1], [2, 2]).estimate == 0.5  # one win, one loss per pair
+
+
+def test_interquartile_mean_drops_one_seed_of_five_at_each_end():
+    interval = iqm_interval([0.0, 10.0, 11.0, 12.0, 1000.0])
+    assert interval.estimate == pytest.approx(11.0)
+    assert interval.low <= interval.estimate <= interval.high and interval.n == 5
+    assert iqm_ratio([10.0, 10.0, 10.0], [2.0, 2.0, 2.0]).estimate == pytest.approx(5.0)
+
+
+def test_verdicts_follow_the_interval_of_p():
+    separated = evidence(a=[20, 21, 22, 23, 24], b=[1, 2, 3, 4, 5])
+    assert compare(separated, "a", "b", "pomdp", "services_per_episode")[0] == HOLDS
+    assert compare(separated, "b", "a", "pomdp", "services_per_episode")[0] == FAILS
+    overlapping = evidence(a=[1, 5, 9, 3, 7], b=[2, 6, 8, 4, 6])
+    assert compare(overlapping, "a", "b", "pomdp", "services_per_episode")[0] == INCONCLUSIVE
+    equal = evidence(a=[0, 0, 0], b=[0, 0, 0])  # both serve no one: "a beats b" is false, not open
+    assert compare(equal, "a", "b", "pomdp", "services_per_episode")[0] == FAILS
+    verdict, line = compare(separated, "a", "missing", "pomdp", "services_per_episode")
+    assert verdict == NOT_CHECKED and "missing" in line
+    assert combine([HOLDS, INCONCLUSIVE]) == INCONCLUSIVE and combine([HOLDS, FAILS, INCONCLUSIVE]) == FAILS
+    assert combine([HOLDS, HOLDS]) == HOLDS and combine([HOLDS, NOT_CHECKED]) == NOT_CHECKED
+    assert verdict_of(probability_of_improvement([], [1.0])) == NOT_CHECKED
+
+
+def test_per_seed_fold_fails_on_one_weak_seed():
+    good = evidence(commnet_ctde=[30, 25, 20], monte_carlo=[2, 2, 2])
+    assert per_seed_fold_claim(good).verdict == HOLDS
+    weak = evidence(commnet_ctde=[30, 25, 9], monte_carlo=[2, 2, 2])  # seed 2: 4.5×
+    claim = per_seed_fold_claim(weak)
+    assert claim.verdict == FAILS and "seed 2: 9.00 vs 2.00 (4.5×)" in claim.evidence
+
+
+def test_greedy_share_reads_the_best_learned_policy():
+    claim = greedy_share(evidence(a=[10, 10, 10], b=[40, 41, 39], greedy=[70, 70, 70]), ["a", "b"])
+    assert claim.verdict == HOLDS and claim.evidence.startswith("best: b")
+    assert greedy_share(evidence(a=[10, 11, 12], greedy=[70, 70, 70]), ["a"]).verdict == FAILS
+
+
+def test_every_claim_gets_a_verdict_from_a_full_set_of_settings():
+    rng = np.random.default_rng(0)
+    means = {"commnet_ctde": 25, "iac": 30, "hybrid": 20, "dnn": 15, "dqn": 20, "monte_carlo": 2.4,
+             "greedy": 70, "commnet_mappo": 45, "hybrid_mappo": 40, "dnn_mappo": 35, "commnet_ippo": 44}
+    settings = {}
+    for label, mean in means.items():
+        for obs in ("pomdp", "fomdp"):
+            settings[(label, obs)] = setting(label, list(mean + rng.normal(0, 1, 5)), obs)
+    claims = check_claims(settings, lambda s: s.values("services_per_episode"))
+    verdicts = {claim.claim: claim.verdict for claim in claims}
+    assert NOT_CHECKED not in verdicts.values(), verdicts
+    ordering = next(c for c in claims if c.claim.startswith("Ordering"))
+    assert ordering.verdict == FAILS and "iac" in ordering.evidence  # IAC (30) beats the proposed (25)

@@ -1,0 +1,218 @@
+"""The paper's claims, each measured so that it can fail: holds, does not hold, or inconclusive.
+
+A claim "A beats B" is read from the probability of improvement P(X_A > X_B) over the two
+algorithms' seeds (report/stats.py): it **holds** when the whole 95 % CI lies above 1/2, **does not
+hold** when the whole CI lies at or below 1/2 (B is at least as good), and is **inconclusive** when
+the CI straddles 1/2, i.e. the seeds cannot settle it. A claim made of several comparisons holds when
+every part holds, does not hold when any part does not, and is inconclusive otherwise. Every claim
+names the setting it reads (algorithm labels, observability, metric) and the interquartile means.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from uam_torchrl.report.runs import Setting
+from uam_torchrl.report.stats import Interval, iqm_interval, iqm_ratio, probability_of_improvement
+
+HOLDS, FAILS, INCONCLUSIVE, NOT_CHECKED = "holds", "does not hold", "inconclusive", "not checked"
+SERVICES = "services_per_episode"
+FIVE_FOLD = 4.0  # "about 5× Monte Carlo" holds from 4× (the paper's own ratio is 12.51 / 2.48 = 5.0)
+PER_SEED_FOLD = 5.0  # issue #8: the proposed method serves ≥ 5× Monte Carlo in each seed
+GREEDY_SHARE_GOAL = 0.5
+# Table ④'s quantities in the paper's counting (report/tables.py says why the start pad counts).
+FAIRNESS_KEYS = {"services": "services", "landings": "landings_incl_start", "types": "vertiport_types_incl_start"}
+
+
+@dataclass
+class Claim:
+    claim: str
+    verdict: str  # holds | does not hold | inconclusive | not checked
+    evidence: str
+
+
+def verdict_of(p: Interval) -> str:
+    if p.n == 0 or math.isnan(p.low):
+        return NOT_CHECKED
+    if p.low > 0.5:
+        return HOLDS
+    if p.high <= 0.5:
+        return FAILS
+    return INCONCLUSIVE
+
+
+def combine(verdicts: list[str]) -> str:
+    if not verdicts or NOT_CHECKED in verdicts:
+        return NOT_CHECKED
+    if FAILS in verdicts:
+        return FAILS
+    return HOLDS if all(v == HOLDS for v in verdicts) else INCONCLUSIVE
+
+
+class Evidence:
+    """Per-seed values of the settings a report holds, by (label, obs, metric)."""
+
+    def __init__(self, settings: dict[tuple[str, str], Setting], final_rewards):
+        self.settings = settings
+        self.final_rewards = final_rewards  # Setting -> per-seed final training reward
+
+    def values(self, label: str, obs: str, metric: str):
+        setting = self.settings.get((label, obs))
+        if setting is None:
+            return None
+        if metric == "final_reward":
+            return self.final_rewards(setting)
+        if metric.startswith("variance."):
+            return setting.nested("per_agent_variance", metric.split(".", 1)[1])
+        return setting.values(metric)
+
+    def missing(self, needed: list[tuple[str, str]]) -> list[str]:
+        return [f"{label} ({obs.upper()})" for label, obs in needed if (label, obs) not in self.settings]
+
+
+def compare(evidence: Evidence, better: str, worse: str, obs: str, metric: str, *,
+            lower_is_better: bool = False) -> tuple[str, str]:
+    """One "better beats worse" comparison: its verdict and a line of evidence."""
+    a, b = evidence.values(better, obs, metric), evidence.values(worse, obs, metric)
+    if a is None or b is None:
+        return NOT_CHECKED, f"no {obs.upper()} runs of {better if a is None else worse}"
+    p = probability_of_improvement(-a, -b) if lower_is_better else probability_of_improvement(a, b)
+    relation = "<" if lower_is_better else ">"
+    return verdict_of(p), (f"{better} {iqm_interval(a).format()} {relation} {worse} {iqm_interval(b).format()}: "
+                           f"P = {p.format()}")
+
+
+def pairwise_claim(text: str, evidence: Evidence, pairs: list[tuple[str, str]], obs: str, metric: str, *,
+                   lower_is_better: bool = False) -> Claim:
+    parts = [compare(evidence, a, b, obs, metric, lower_is_better=lower_is_better) for a, b in pairs]
+    return Claim(text, combine([v for v, _ in parts]), join_parts(parts))
+
+
+def join_parts(parts: list[tuple[str, str]]) -> str:
+    """Each comparison's line and verdict; a missing setting is named once."""
+    lines = [line if verdict == NOT_CHECKED else f"{line} ({verdict})" for verdict, line in parts]
+    return "; ".join(dict.fromkeys(lines))
+
+
+def fold_claim(evidence: Evidence, label: str = "commnet_ctde") -> Claim:
+    text = f"{label} serves about 5× Monte Carlo (POMDP services; holds when the 95 % CI of the IQM ratio is ≥ {FIVE_FOLD:g}×)"
+    a, b = evidence.values(label, "pomdp", SERVICES), evidence.values("monte_carlo", "pomdp", SERVICES)
+    if a is None or b is None:
+        return Claim(text, NOT_CHECKED, "needs POMDP runs of " + ", ".join(evidence.missing(
+            [(label, "pomdp"), ("monte_carlo", "pomdp")])))
+    ratio = iqm_ratio(a, b)
+    if math.isnan(ratio.low):
+        verdict = NOT_CHECKED
+    else:
+        verdict = HOLDS if ratio.low >= FIVE_FOLD else FAILS if ratio.high < FIVE_FOLD else INCONCLUSIVE
+    return Claim(text, verdict, f"{label} {iqm_interval(a).format()} vs Monte Carlo {iqm_interval(b).format()} "
+                                f"services per episode: ratio of IQMs {ratio.format(1)}×")
+
+
+def per_seed_fold_claim(evidence: Evidence, label: str = "commnet_ctde") -> Claim:
+    """Issue #8's bar for the command users run: ≥ 5× Monte Carlo in every seed, and no more aircraft lost."""
+    text = (f"{label} serves ≥ {PER_SEED_FOLD:g}× Monte Carlo in each seed and loses no more aircraft "
+            "(POMDP, same seed)")
+    learned, random = evidence.settings.get((label, "pomdp")), evidence.settings.get(("monte_carlo", "pomdp"))
+    if learned is None or random is None:
+        return Claim(text, NOT_CHECKED, "needs POMDP runs of " + ", ".join(evidence.missing(
+            [(label, "pomdp"), ("monte_carlo", "pomdp")])))
+    by_seed = {run.seed: run.metrics for run in random.runs}
+    rows, ok = [], True
+    for run in sorted(learned.runs, key=lambda r: r.seed):
+        other = by_seed.get(run.seed)
+        if other is None:
+            continue
+        served, base = run.metrics[SERVICES], other[SERVICES]
+        lost, base_lost = run.metrics["aircraft_lost_per_episode"], other["aircraft_lost_per_episode"]
+        fold = served / base if base > 0 else math.inf
+        ok &= fold >= PER_SEED_FOLD and lost <= base_lost
+        rows.append(f"seed {run.seed}: {served:.2f} vs {base:.2f} ({fold:.1f}×), lost {lost:.2f} vs {base_lost:.2f}")
+    if not rows:
+        return Claim(text, NOT_CHECKED, "no seed run by both")
+    return Claim(text, HOLDS if ok else FAILS, "; ".join(rows))
+
+
+def observability_claims(evidence: Evidence) -> list[Claim]:
+    text = "The proposed method earns more reward in POMDP than in FOMDP (final training reward)"
+    verdict, line = compare_across_obs(evidence, "commnet_ctde")
+    claims = [Claim(text, verdict, line)]
+    # The paper: "among DRL algorithms that successfully trained policies, only CTDE results in higher
+    # reward values in POMDP than in FOMDP"; its DQN (0.131 vs 0.111) is the failed exception.
+    text = "…and only it: Hybrid, DNN and IAC earn less in POMDP than in FOMDP"
+    parts = [compare_across_obs(evidence, label, pomdp_better=False) for label in ("hybrid", "dnn", "iac")]
+    claims.append(Claim(text, combine([v for v, _ in parts]), join_parts(parts)))
+    return claims
+
+
+def compare_across_obs(evidence: Evidence, label: str, *, pomdp_better: bool = True) -> tuple[str, str]:
+    pomdp, fomdp = evidence.values(label, "pomdp", "final_reward"), evidence.values(label, "fomdp", "final_reward")
+    if pomdp is None or fomdp is None:
+        return NOT_CHECKED, f"needs {label} runs in both observabilities"
+    p = probability_of_improvement(pomdp, fomdp) if pomdp_better else probability_of_improvement(fomdp, pomdp)
+    relation = ">" if pomdp_better else "<"
+    return verdict_of(p), (f"{label} POMDP {iqm_interval(pomdp).format()} {relation} FOMDP "
+                           f"{iqm_interval(fomdp).format()}: P = {p.format()}")
+
+
+def fairness_claim(evidence: Evidence) -> Claim:
+    text = ("The proposed method has the lowest per-agent variance of services, landings and types among "
+            "proposed, Hybrid, IAC (POMDP)")
+    parts = [compare(evidence, "commnet_ctde", other, "pomdp", f"variance.{key}", lower_is_better=True)
+             for other in ("hybrid", "iac") for key in FAIRNESS_KEYS.values()]
+    verdict = combine([v for v, _ in parts])
+    served = evidence.values("commnet_ctde", "pomdp", SERVICES)
+    evidence_text = join_parts(parts)
+    if verdict == HOLDS and served is not None and not (served > 0).any():
+        return Claim(text, FAILS, "lowest only because the proposed method serves no one (variance 0); " + evidence_text)
+    return Claim(text, verdict, evidence_text)
+
+
+def greedy_share(evidence: Evidence, learned_labels: list[str]) -> Claim:
+    """How far the best learned policy (highest IQM services, POMDP) is from the greedy dispatcher."""
+    text = f"The best learned policy serves ≥ {GREEDY_SHARE_GOAL:.0%} of the greedy dispatcher's passengers (POMDP)"
+    greedy = evidence.values("greedy", "pomdp", SERVICES)
+    candidates = {label: values for label in learned_labels
+                  if (values := evidence.values(label, "pomdp", SERVICES)) is not None}
+    if greedy is None or not candidates:
+        return Claim(text, NOT_CHECKED, "needs POMDP runs of greedy and of a learned policy")
+    best = max(candidates, key=lambda label: iqm_interval(candidates[label]).estimate)
+    share = iqm_ratio(candidates[best], greedy)
+    if math.isnan(share.low):
+        verdict = NOT_CHECKED
+    else:
+        verdict = (HOLDS if share.low >= GREEDY_SHARE_GOAL else FAILS if share.high < GREEDY_SHARE_GOAL
+                   else INCONCLUSIVE)
+    return Claim(text, verdict, f"best: {best} {iqm_interval(candidates[best]).format()} vs greedy "
+                                f"{iqm_interval(greedy).format()}: share of IQMs {share.format(2)}")
+
+
+def check_claims(settings: dict[tuple[str, str], Setting], final_rewards) -> list[Claim]:
+    evidence = Evidence(settings, final_rewards)
+    claims = [
+        pairwise_claim("Ordering by services (POMDP): proposed > IAC > Hybrid > Monte Carlo > DNN, DQN", evidence,
+                       [("commnet_ctde", "iac"), ("iac", "hybrid"), ("hybrid", "monte_carlo"),
+                        ("monte_carlo", "dnn"), ("monte_carlo", "dqn")], "pomdp", SERVICES),
+        fold_claim(evidence),
+        per_seed_fold_claim(evidence),
+        *observability_claims(evidence),
+        fairness_claim(evidence),
+    ]
+    # The architectural claims, under each learner, so that one learner's collapse cannot decide them.
+    for learner, (commnet, hybrid, dnn, independent) in LEARNERS.items():
+        claims.append(pairwise_claim(f"Communication helps, {learner}: CommNet > Hybrid > DNN (POMDP services)",
+                                     evidence, [(commnet, hybrid), (hybrid, dnn)], "pomdp", SERVICES))
+        claims.append(pairwise_claim(f"The centralized critic helps, {learner}: CommNet + centralized critic > "
+                                     "CommNet + independent critics (POMDP services)",
+                                     evidence, [(commnet, independent)], "pomdp", SERVICES))
+    learned = [label for label, _ in settings if label not in ("greedy", "monte_carlo")]
+    claims.append(greedy_share(evidence, sorted(set(learned))))
+    return claims
+
+
+# learner -> (CommNet + centralized critic, Hybrid, DNN, CommNet + independent critics)
+LEARNERS = {
+    "TD actor-critic (the paper's)": ("commnet_ctde", "hybrid", "dnn", "iac"),
+    "PPO (beyond the paper)": ("commnet_mappo", "hybrid_mappo", "dnn_mappo", "commnet_ippo"),
+}
