@@ -200,6 +200,15 @@ def test_evaluate_cli_writes_metrics_next_to_the_run(tmp_path):
     again = subprocess.run(cmd, capture_output=True, text=True)
     assert again.returncode != 0 and "never overwritten" in again.stderr
     assert json.loads(out.read_text()) == metrics
+    assert metrics["eval_exploration"] == "deterministic"
+    # Sampled actions, as in training: a directory of their own beside the first evaluation.
+    from uam_torchrl.evaluate import evaluate_checkpoint
+
+    sampled, target = evaluate_checkpoint(tmp_path, {"eval": {"episodes": 3, "num_envs": 3, "exploration": "random"}})
+    assert target.name == "iter000002_seed2023_episodes3_random" and sampled["eval_exploration"] == "random"
+    with pytest.raises(ValueError, match=r"eval.exploration = 'greedy' is not allowed; expected one of "
+                                         r"\['deterministic', 'random'\]"):
+        evaluate_checkpoint(tmp_path, {"eval": {"exploration": "greedy"}})
 
 
 def test_offline_loggers_write_their_files(tmp_path, monkeypatch):

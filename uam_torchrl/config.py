@@ -129,15 +129,24 @@ class LoggerConfig:
     project: str = "uam_torchrl"
 
 
+EVAL_EXPLORATION = ("deterministic", "random")
+
+
 @dataclass
 class EvalConfig:
     episodes: int = 100
     seed: int = 2023  # evaluation episodes use their own seeds, apart from training's
     num_envs: int = 100  # evaluation episodes run in parallel (at most `episodes`)
+    # TorchRL's exploration type during evaluation: "deterministic" takes each policy's most likely
+    # valid action (the paper's inference), "random" samples it as in training (DQN: ε-greedy).
+    exploration: str = "deterministic"
 
     def validate(self) -> None:
         check_int("eval.episodes", self.episodes, low=1)
         check_int("eval.num_envs", self.num_envs, low=1)
+        if self.exploration not in EVAL_EXPLORATION:
+            raise ValueError(f"eval.exploration = {self.exploration!r} is not allowed; expected one of "
+                             f"{sorted(EVAL_EXPLORATION)}")
 
 
 @dataclass

@@ -57,7 +57,7 @@ def run_episodes(policy, env_config: EnvConfig, eval_config: EvalConfig, device:
     capacity_kwh = env_config.battery.capacity_kwh
     rounds = math.ceil(eval_config.episodes / num_envs)
     chunks: dict[str, list[torch.Tensor]] = {}
-    with set_exploration_type(ExplorationType.DETERMINISTIC):
+    with set_exploration_type(ExplorationType[eval_config.exploration.upper()]):
         for _ in range(rounds):
             rollout = env.rollout(env.num_steps, policy=policy, break_when_any_done=False)
             last = rollout["next"][:, -1]
@@ -178,35 +178,52 @@ def evaluate_to(directory: str | Path, policy, run: RunConfig) -> dict:
     directory.mkdir(parents=True, exist_ok=True)
     raw = run_episodes(policy, run.env, run.eval, run.device)
     metrics = summarize(raw, algo=run.algo.name, obs=run.env.obs_mode, seed=run.seed, label=run.label)
+    metrics["eval_exploration"] = run.eval.exploration
     write_episodes_csv(directory / EPISODES_CSV, raw)
     write_steps_csv(directory / STEPS_CSV, raw)
     write_json_atomic(directory / METRICS_JSON, metrics)  # last: its presence marks a finished evaluation
     return metrics
 
 
-def main(argv: list[str]) -> None:
-    from uam_torchrl.algorithms import build_algorithm
-
-    overrides = OmegaConf.from_dotlist(argv)
-    if "checkpoint" not in overrides:
-        raise SystemExit("usage: python -m uam_torchrl.evaluate checkpoint=<run dir or .pt file> "
-                         "[eval.episodes=N] [eval.seed=S] [out=<dir>]")
-    checkpoint_path = Path(str(overrides.pop("checkpoint")))
-    out = overrides.pop("out", None)
-    state = load_checkpoint(checkpoint_path)
-    config = OmegaConf.merge(OmegaConf.create(state["config"]), overrides)
-    run = to_run_config(config)
-    env = UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed)
-    algo = build_algorithm(run.algo, env)
-    algo.load_state_dict(state["algo"])
+def evaluation_dir(checkpoint_path: Path, state: dict, run: RunConfig) -> Path:
+    """Where an evaluation of a checkpoint goes by default: <run dir>/evaluations/<what was evaluated>."""
     run_dir = checkpoint_path if checkpoint_path.is_dir() else checkpoint_path.parent
     if run_dir.name == "checkpoints":
         run_dir = run_dir.parent
-    target = Path(out) if out is not None else (
-        run_dir / "evaluations" / f"iter{state['iteration']:06d}_seed{run.eval.seed}_episodes{run.eval.episodes}")
-    if (target / "metrics.json").exists():
-        raise SystemExit(f"{target / 'metrics.json'} exists already; choose another out=<dir> (results are never overwritten)")
-    metrics = evaluate_to(target, algo.policy, run)
+    suffix = "" if run.eval.exploration == "deterministic" else f"_{run.eval.exploration}"
+    return run_dir / "evaluations" / f"iter{state['iteration']:06d}_seed{run.eval.seed}_episodes{run.eval.episodes}{suffix}"
+
+
+def evaluate_checkpoint(checkpoint_path: str | Path, overrides: dict | None = None,
+                        out: str | Path | None = None) -> tuple[dict, Path]:
+    """Evaluate a saved policy (``overrides``: config keys, e.g. {"eval": {"exploration": "random"}})
+    into ``out`` (default ``evaluation_dir``); an existing evaluation there is never overwritten."""
+    from uam_torchrl.algorithms import build_algorithm
+
+    checkpoint_path = Path(checkpoint_path)
+    state = load_checkpoint(checkpoint_path)
+    run = to_run_config(OmegaConf.merge(OmegaConf.create(state["config"]), OmegaConf.create(overrides or {})))
+    env = UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed)
+    algo = build_algorithm(run.algo, env)
+    algo.load_state_dict(state["algo"])
+    target = Path(out) if out is not None else evaluation_dir(checkpoint_path, state, run)
+    if (target / METRICS_JSON).exists():
+        raise FileExistsError(f"{target / METRICS_JSON} exists already; choose another out=<dir> "
+                              "(results are never overwritten)")
+    return evaluate_to(target, algo.policy, run), target
+
+
+def main(argv: list[str]) -> None:
+    overrides = OmegaConf.from_dotlist(argv)
+    if "checkpoint" not in overrides:
+        raise SystemExit("usage: python -m uam_torchrl.evaluate checkpoint=<run dir or .pt file> "
+                         "[eval.episodes=N] [eval.seed=S] [eval.exploration=deterministic|random] [out=<dir>]")
+    checkpoint_path = Path(str(overrides.pop("checkpoint")))
+    out = overrides.pop("out", None)
+    try:
+        metrics, target = evaluate_checkpoint(checkpoint_path, OmegaConf.to_container(overrides), out)
+    except FileExistsError as error:
+        raise SystemExit(str(error)) from None
     print(json.dumps({k: metrics[k] for k in ("algo", "obs", "episodes", "services_per_episode",
                                                "reward_per_episode")}, indent=2))
     print(f"wrote {target / 'metrics.json'}")
