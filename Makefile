@@ -30,14 +30,14 @@ bench: $(STAMP)
 
 # The paper's evaluation end to end (docs/results.md), two jobs at a time, then the report:
 #   paper          POMDP, 5 seeds: commnet_ctde, hybrid, dnn, iac, dqn, monte_carlo, greedy, commnet_mappo
-#   paper_learners POMDP, 3 seeds: the architectural claims under PPO (hybrid_mappo, dnn_mappo, commnet_ippo)
 #   paper_fomdp    FOMDP, 3 seeds: every paper algorithm and commnet_mappo
+#   paper_learners POMDP, 3 seeds: the architectural claims under PPO (hybrid_mappo, dnn_mappo, commnet_ippo)
 # docs/results.md says how long each took on 2 CPU cores. A failed job does not stop the others; the
 # report names it and make still exits non-zero. One sweep alone: PAPER_SWEEPS=paper_fomdp make paper.
 PAPER_STAMP := $(shell date +%Y%m%d-%H%M%S)
 PAPER_DIR ?= multirun/paper-$(PAPER_STAMP)
 PAPER_JOBS ?= 2
-PAPER_SWEEPS ?= paper paper_learners paper_fomdp
+PAPER_SWEEPS ?= paper paper_fomdp paper_learners
 PAPER_SWEEP = hydra/launcher=joblib hydra.launcher.n_jobs=$(PAPER_JOBS) threads=1 logger.tensorboard=true
 paper: $(STAMP)
 	@status=0; \

@@ -66,7 +66,7 @@ def test_experiment_presets_sweep_the_paper_groups(name):
 
 def test_make_paper_runs_the_three_sweeps():
     makefile = (CONF.parent / "Makefile").read_text()
-    assert "PAPER_SWEEPS ?= paper paper_learners paper_fomdp" in makefile
+    assert "PAPER_SWEEPS ?= paper paper_fomdp paper_learners" in makefile
 
 
 def test_the_launcher_configs_compose():
