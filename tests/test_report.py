@@ -258,6 +258,14 @@ def test_overlapping_sources_read_each_run_once(smoke_sweep, tmp_path):
     assert len(report.runs) == 8 and len({run.path for run in report.runs}) == 8
 
 
+def test_relative_sources_are_named_from_their_common_parent(smoke_sweep, tmp_path, monkeypatch):
+    """`python -m uam_torchrl.report multirun/x/a multirun/x/b`: relative paths, as users type them."""
+    monkeypatch.chdir(smoke_sweep.parent)
+    runs = sorted(smoke_sweep.glob("*_seed0"))[:2]
+    report = build_report([Path(smoke_sweep.name) / run.name for run in runs], tmp_path / "r")
+    assert sorted(run.name for run in report.runs) == sorted(run.name for run in runs)  # relative to the sweep
+
+
 def test_a_missing_step_file_leaves_a_placeholder_and_a_note(smoke_sweep, tmp_path):
     copy = tmp_path / "sweep"
     shutil.copytree(smoke_sweep, copy)

@@ -220,7 +220,8 @@ def discover(root: str | Path, name_from: Path | None = None) -> tuple[list[Run]
                          and is_run_dir(p))
     base = name_from or root
     for run_dir in candidates:
-        name = str(run_dir.relative_to(base)) if run_dir != base else run_dir.name
+        # resolved: several sources are named from their common (absolute) parent
+        name = str(run_dir.resolve().relative_to(base.resolve())) if run_dir != base else run_dir.name
         metrics_path = run_dir / METRICS_JSON
         if metrics_path.is_file():
             runs.append(Run(run_dir, name, _read_metrics(metrics_path)))
