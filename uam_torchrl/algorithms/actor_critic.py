@@ -9,7 +9,8 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from torchrl.objectives import A2CLoss, ValueEstimators
 
-from uam_torchrl.algorithms.base import Algorithm, as_team_reward, replay_buffer, with_agent_done
+from uam_torchrl.algorithms.base import (Algorithm, as_team_reward, load_replay_state, replay_buffer, replay_state,
+                                         with_agent_done)
 from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.models import CentralizedCritic, CommNet, HybridActorNet, independent_critics, masked_policy
@@ -106,7 +107,7 @@ class ActorCritic(Algorithm):
             "critic_optimizer": self.critic_optimizer.state_dict(),
         }
         if self.replay is not None and len(self.replay) <= 5_000:  # a small buffer is cheap to keep
-            state["replay"] = self.replay.state_dict()
+            state["replay"] = replay_state(self.replay)
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -115,7 +116,7 @@ class ActorCritic(Algorithm):
         self.actor_optimizer.load_state_dict(state["actor_optimizer"])
         self.critic_optimizer.load_state_dict(state["critic_optimizer"])
         if self.replay is not None and "replay" in state:
-            self.replay.load_state_dict(state["replay"])
+            load_replay_state(self.replay, state["replay"])
 
 
 class TDActorCritic(ActorCritic):

@@ -49,6 +49,27 @@ def replay_buffer(config: AlgoConfig, env: UAMEnv, *, fixed_batch: bool = True) 
                                   batch_size=config.replay_batch_size if fixed_batch else None)
 
 
+def replay_state(replay: TensorDictReplayBuffer) -> dict:
+    """The stored transitions and the write position, without the unfilled rest of the storage
+    (TorchRL's own state_dict saves all ``replay_size`` slots: 177 MB for 500 transitions)."""
+    filled = len(replay)
+    return {"transitions": replay.storage[:filled].clone() if filled else None,
+            "cursor": replay._writer._cursor, "write_count": replay._writer._write_count}
+
+
+def load_replay_state(replay: TensorDictReplayBuffer, state: dict) -> None:
+    """Refill ``replay`` from :func:`replay_state`: the same transitions in the same slots, and the
+    next write goes where it would have gone."""
+    replay.empty()
+    if state["transitions"] is not None:
+        if len(state["transitions"]) > replay.storage.max_size:
+            raise ValueError(f"the checkpoint's replay holds {len(state['transitions'])} transitions, "
+                             f"more than algo.replay_size = {replay.storage.max_size}")
+        replay.extend(state["transitions"].to(replay.storage.device))
+    replay._writer._cursor = state["cursor"]
+    replay._writer._write_count = state["write_count"]
+
+
 def with_agent_done(batch: TensorDictBase, reward_key) -> TensorDictBase:
     """Copy the root done flags to the agent group, shaped like the reward (TorchRL's multi-agent convention)."""
     shape = batch.get(("next", *reward_key)).shape
