@@ -203,13 +203,13 @@ def evaluate_checkpoint(checkpoint_path: str | Path, overrides: dict | None = No
     checkpoint_path = Path(checkpoint_path)
     state = load_checkpoint(checkpoint_path)
     run = to_run_config(OmegaConf.merge(OmegaConf.create(state["config"]), OmegaConf.create(overrides or {})))
+    target = Path(out) if out is not None else evaluation_dir(checkpoint_path, state, run)
+    if (target / METRICS_JSON).exists():  # refused before anything is built
+        raise FileExistsError(f"{target / METRICS_JSON} exists already; choose another out=<dir> "
+                              "(results are never overwritten)")
     env = UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed)
     algo = build_algorithm(run.algo, env)
     algo.load_state_dict(state["algo"])
-    target = Path(out) if out is not None else evaluation_dir(checkpoint_path, state, run)
-    if (target / METRICS_JSON).exists():
-        raise FileExistsError(f"{target / METRICS_JSON} exists already; choose another out=<dir> "
-                              "(results are never overwritten)")
     return evaluate_to(target, algo.policy, run), target
 
 
