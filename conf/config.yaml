@@ -15,6 +15,7 @@ eval:
   episodes: 100
   seed: 2023
   num_envs: 100
+  video: true  # eval_episode0.gif beside metrics.json
 
 hydra:
   run:

@@ -54,7 +54,10 @@ def test_report_writes_every_table_and_figure(report, smoke_sweep):
         assert figure.pdf.read_bytes()[:5] == b"%PDF-"
         assert f"({figure.png.relative_to(report.out_dir).as_posix()})" in text
     assert len(report.runs) == 8 and not report.failed
-    assert len(list((report.out_dir / "runs").glob("*.html"))) == 8
+    pages = list((report.out_dir / "runs").glob("*.html"))
+    assert len(pages) == 8
+    for html in pages:  # each run page shows its evaluation episode 0 as a GIF
+        assert "<img alt='evaluation episode 0' src='data:image/gif;base64,R0lGOD" in html.read_text(), html.name
     assert report.index_html.is_file()
 
 

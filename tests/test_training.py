@@ -47,10 +47,12 @@ def run_py(cwd: Path, *args: str) -> subprocess.CompletedProcess:
 @pytest.mark.parametrize("algo,obs", [(a, "pomdp") for a in ALGORITHMS] + [("commnet_ctde", "fomdp")])
 def test_every_algorithm_trains_and_evaluates_through_run_py(tmp_path, algo, obs):
     run_dir = tmp_path / "run"
+    video = algo == "commnet_ctde" and obs == "pomdp"  # one run draws its video (tests/test_render.py: the rest)
     done = run_py(tmp_path, f"algo={algo}", f"obs={obs}", "train=smoke", "logger=csv", "eval.episodes=2",
-                  "eval.num_envs=2", f"hydra.run.dir={run_dir}")
+                  "eval.num_envs=2", f"eval.video={str(video).lower()}", f"hydra.run.dir={run_dir}")
     assert done.returncode == 0, done.stderr[-3000:]
     check_metrics(run_dir / "metrics.json", algo, obs)
+    assert (run_dir / "eval_episode0.gif").is_file() == video
     assert (run_dir / "checkpoints" / "latest.pt").is_file()
     assert (run_dir / "eval_episodes.csv").read_text().count("\n") == 1 + 2 * 10
     learned = {"dqn": ("loss_q", "grad_norm_q", "epsilon"), "monte_carlo": None, "greedy": None}.get(

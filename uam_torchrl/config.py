@@ -140,9 +140,13 @@ class EvalConfig:
     # TorchRL's exploration type during evaluation: "deterministic" takes each policy's most likely
     # valid action (the paper's inference), "random" samples it as in training (DQN: ε-greedy).
     exploration: str = "deterministic"
+    # Evaluation episode 0 as a GIF beside metrics.json (eval_episode0.gif, the dashboard shows it).
+    video: bool = True
 
     def validate(self) -> None:
         check_int("eval.episodes", self.episodes, low=1)
+        if not isinstance(self.video, bool):
+            raise ValueError(f"eval.video = {self.video!r} is not allowed; expected true or false")
         check_int("eval.num_envs", self.num_envs, low=1)
         if self.exploration not in EVAL_EXPLORATION:
             raise ValueError(f"eval.exploration = {self.exploration!r} is not allowed; expected one of "

@@ -9,7 +9,9 @@ It writes, next to each other:
 - ``metrics.json``: the summary the report reads (per agent and in total; fairness);
 - ``eval_episodes.csv``: one row per (episode, agent) with every per-episode raw value;
 - ``eval_steps.csv.gz``: one row per (episode, step, agent): position, altitude, battery energy and
-  action, so trajectories and energy over time can be redrawn without rerunning.
+  action, so trajectories and energy over time can be redrawn without rerunning;
+- ``eval_episode0.gif`` (``eval.video=true``, the default): episode 0 drawn step by step
+  (``uam_torchrl.render``), the video the dashboard shows.
 """
 
 from __future__ import annotations
@@ -44,39 +46,51 @@ COUNTED_AFTER_START = ("landings", "vertiport_types")
 EPISODES_CSV = "eval_episodes.csv"
 STEPS_CSV = "eval_steps.csv.gz"
 METRICS_JSON = "metrics.json"
+VIDEO_GIF = "eval_episode0.gif"
 
 
 @torch.no_grad()
-def run_episodes(policy, env_config: EnvConfig, eval_config: EvalConfig, device: str = "cpu") -> dict[str, torch.Tensor]:
+def evaluation_rollouts(policy, env_config: EnvConfig, eval_config: EvalConfig, device: str = "cpu"):
+    """Yield (env, rollout) per round: ``eval_config.num_envs`` episodes at a time (at most
+    ``episodes``) on one env seeded with ``eval_config.seed``; the rollouts have shape (num_envs, T).
+    Episode k is environment k % num_envs of round k // num_envs."""
+    num_envs = min(eval_config.num_envs, eval_config.episodes)
+    env = UAMEnv(env_config, num_envs=num_envs, device=device, seed=eval_config.seed)
+    with set_exploration_type(ExplorationType[eval_config.exploration.upper()]):
+        for _ in range(math.ceil(eval_config.episodes / num_envs)):
+            yield env, env.rollout(env.num_steps, policy=policy, break_when_any_done=False)
+
+
+@torch.no_grad()
+def run_episodes(policy, env_config: EnvConfig, eval_config: EvalConfig, device: str = "cpu",
+                 record=None) -> dict[str, torch.Tensor]:
     """Raw values: (episodes, J) per agent, (episodes,) per episode, (episodes, T + 1, J) per step.
 
     Step 0 of the per-step values is the state after reset; its action is -1 (none taken yet).
+    ``record(round_index, env, rollout)``, if given, sees each round's rollout.
     """
-    num_envs = min(eval_config.num_envs, eval_config.episodes)
-    env = UAMEnv(env_config, num_envs=num_envs, device=device, seed=eval_config.seed)
     capacity_kwh = env_config.battery.capacity_kwh
-    rounds = math.ceil(eval_config.episodes / num_envs)
     chunks: dict[str, list[torch.Tensor]] = {}
-    with set_exploration_type(ExplorationType[eval_config.exploration.upper()]):
-        for _ in range(rounds):
-            rollout = env.rollout(env.num_steps, policy=policy, break_when_any_done=False)
-            last = rollout["next"][:, -1]
-            values = {name: last["agents", "info", name] for name in PER_AGENT}
-            values["reward"] = rollout["next", "agents", "reward"].sum(1)[..., 0]
-            position_m = torch.cat([rollout["agents", "info", "position_m"][:, :1],
-                                    rollout["next", "agents", "info", "position_m"]], 1)
-            energy_kwh = torch.cat([rollout["agents", "info", "energy_kwh"][:, :1],
-                                    rollout["next", "agents", "info", "energy_kwh"]], 1)
-            values["min_energy_kwh"] = energy_kwh.amin(1)
-            values["min_soc"] = values["min_energy_kwh"] / capacity_kwh
-            values.update({name: last["info", name] for name in PER_EPISODE})
-            values["share_of_demand_served"] = last["info", "passengers_served"] / last["info", "passengers_arrived"].clamp_min(1)
-            action = rollout["agents", "action"].float()
-            values.update(x_m=position_m[..., 0], y_m=position_m[..., 1], altitude_m=position_m[..., 2],
-                          energy_kwh=energy_kwh,
-                          action=torch.cat([torch.full_like(action[:, :1], -1.0), action], 1))
-            for name, value in values.items():
-                chunks.setdefault(name, []).append(value.cpu())
+    for round_index, (env, rollout) in enumerate(evaluation_rollouts(policy, env_config, eval_config, device)):
+        if record is not None:
+            record(round_index, env, rollout)
+        last = rollout["next"][:, -1]
+        values = {name: last["agents", "info", name] for name in PER_AGENT}
+        values["reward"] = rollout["next", "agents", "reward"].sum(1)[..., 0]
+        position_m = torch.cat([rollout["agents", "info", "position_m"][:, :1],
+                                rollout["next", "agents", "info", "position_m"]], 1)
+        energy_kwh = torch.cat([rollout["agents", "info", "energy_kwh"][:, :1],
+                                rollout["next", "agents", "info", "energy_kwh"]], 1)
+        values["min_energy_kwh"] = energy_kwh.amin(1)
+        values["min_soc"] = values["min_energy_kwh"] / capacity_kwh
+        values.update({name: last["info", name] for name in PER_EPISODE})
+        values["share_of_demand_served"] = last["info", "passengers_served"] / last["info", "passengers_arrived"].clamp_min(1)
+        action = rollout["agents", "action"].float()
+        values.update(x_m=position_m[..., 0], y_m=position_m[..., 1], altitude_m=position_m[..., 2],
+                      energy_kwh=energy_kwh,
+                      action=torch.cat([torch.full_like(action[:, :1], -1.0), action], 1))
+        for name, value in values.items():
+            chunks.setdefault(name, []).append(value.cpu())
     return {name: torch.cat(parts)[: eval_config.episodes] for name, parts in chunks.items()}
 
 
@@ -176,11 +190,23 @@ def write_steps_csv(path: str | Path, raw: dict[str, torch.Tensor]) -> None:
 def evaluate_to(directory: str | Path, policy, run: RunConfig) -> dict:
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    raw = run_episodes(policy, run.env, run.eval, run.device)
+    episode_0 = {}
+
+    def keep_episode_0(round_index, env, rollout):
+        if round_index == 0 and run.eval.video:
+            from uam_torchrl.render import episode_snapshots
+
+            episode_0.update(env=env, snapshots=episode_snapshots(env, rollout, 0))
+
+    raw = run_episodes(policy, run.env, run.eval, run.device, record=keep_episode_0)
     metrics = summarize(raw, algo=run.algo.name, obs=run.env.obs_mode, seed=run.seed, label=run.label)
     metrics["eval_exploration"] = run.eval.exploration
     write_episodes_csv(directory / EPISODES_CSV, raw)
     write_steps_csv(directory / STEPS_CSV, raw)
+    if episode_0:
+        from uam_torchrl.render import render_episode
+
+        render_episode(episode_0["env"], episode_0["snapshots"], directory / VIDEO_GIF)
     write_json_atomic(directory / METRICS_JSON, metrics)  # last: its presence marks a finished evaluation
     return metrics
 

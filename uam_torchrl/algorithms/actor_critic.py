@@ -10,7 +10,7 @@ from tensordict.nn import TensorDictModule
 from torchrl.objectives import A2CLoss, ValueEstimators
 
 from uam_torchrl.algorithms.base import (Algorithm, as_team_reward, load_replay_state, replay_buffer, replay_state,
-                                         with_agent_done)
+                                         spec_sizes, with_agent_done)
 from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.models import CentralizedCritic, CommNet, HybridActorNet, independent_critics, masked_policy
@@ -19,28 +19,32 @@ from uam_torchrl.models import mlp_actor_net
 VALUE_KEY = (GROUP, "state_value")
 
 
-def actor_network(config: AlgoConfig, env: UAMEnv) -> torch.nn.Module:
-    common = dict(n_agents=env.num_agents, n_agent_inputs=env.obs_layout.size, n_agent_outputs=env.action_spec[
-        env.action_key].space.n, hidden=config.hidden, comm_steps=config.comm_steps, device=env.device)
+def actor_network(config: AlgoConfig, env) -> torch.nn.Module:
+    sizes = spec_sizes(env)
+    common = dict(n_agents=sizes.num_agents, n_agent_inputs=sizes.obs_dim, n_agent_outputs=sizes.num_actions,
+                  hidden=config.hidden, comm_steps=config.comm_steps, device=env.device)
     if config.actor == "commnet":
         return CommNet(comm_range_m=config.comm_range_m, **common)
     if config.actor == "hybrid":
         return HybridActorNet(**common)
     if config.actor == "mlp":
-        return mlp_actor_net(obs_dim=common["n_agent_inputs"], n_actions=common["n_agent_outputs"],
-                             n_agents=env.num_agents, hidden=config.hidden, comm_steps=config.comm_steps,
-                             device=env.device)
+        return mlp_actor_net(obs_dim=sizes.obs_dim, n_actions=sizes.num_actions, n_agents=sizes.num_agents,
+                             hidden=config.hidden, comm_steps=config.comm_steps, device=env.device)
     raise ValueError(f"algo.actor = {config.actor!r} has no network; expected 'commnet', 'hybrid' or 'mlp'")
 
 
-def critic_module(config: AlgoConfig, env: UAMEnv) -> TensorDictModule:
+def critic_module(config: AlgoConfig, env) -> TensorDictModule:
+    sizes = spec_sizes(env)
     if config.critic == "centralized":
-        net = CentralizedCritic(state_dim=env.state_layout.size, n_agents=env.num_agents,
-                                hidden=config.critic_hidden, device=env.device)
+        if sizes.state_dim is None:
+            raise ValueError("algo.critic = 'centralized' needs a global \"state\" in the env's observation spec "
+                             "(TorchRL's PettingZooWrapper: return_state=True)")
+        net = CentralizedCritic(state_dim=sizes.state_dim, n_agents=sizes.num_agents, hidden=config.critic_hidden,
+                                device=env.device)
         return TensorDictModule(net, in_keys=["state"], out_keys=[VALUE_KEY])
     if config.critic == "independent":
-        net = independent_critics(obs_dim=env.obs_layout.size, n_agents=env.num_agents,
-                                  hidden=config.critic_hidden, device=env.device)
+        net = independent_critics(obs_dim=sizes.obs_dim, n_agents=sizes.num_agents, hidden=config.critic_hidden,
+                                  device=env.device)
         return TensorDictModule(net, in_keys=[(GROUP, "observation")], out_keys=[VALUE_KEY])
     raise ValueError(f"algo.critic = {config.critic!r} has no network; expected 'centralized' or 'independent'")
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import abc
+from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
@@ -40,6 +41,26 @@ class Algorithm(abc.ABC):
     def load_state_dict(self, state: dict) -> None:
         if state:
             raise ValueError(f"{type(self).__name__} has no state to load, got keys {sorted(state)}")
+
+
+@dataclass(frozen=True)
+class SpecSizes:
+    """The sizes a network needs, read from an env's specs (any EnvBase with the agent group's
+    ("agents", "observation") of shape (..., J, F), a "state" of shape (..., S) and a categorical
+    ``action_key``: ``UAMEnv``, or the PettingZoo adapter wrapped back by TorchRL)."""
+
+    num_agents: int
+    obs_dim: int
+    state_dim: int | None
+    num_actions: int
+
+
+def spec_sizes(env) -> SpecSizes:
+    observation = env.observation_spec[GROUP, "observation"]
+    state = env.observation_spec.get("state", None)
+    return SpecSizes(num_agents=observation.shape[-2], obs_dim=observation.shape[-1],
+                     state_dim=None if state is None else state.shape[-1],
+                     num_actions=env.full_action_spec_unbatched[env.action_key].space.n)
 
 
 def replay_buffer(config: AlgoConfig, env: UAMEnv, *, fixed_batch: bool = True) -> TensorDictReplayBuffer:

@@ -11,7 +11,7 @@ from torchrl.data import Categorical
 from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, SoftUpdate, ValueEstimators
 
-from uam_torchrl.algorithms.base import Algorithm, replay_buffer, with_agent_done
+from uam_torchrl.algorithms.base import Algorithm, replay_buffer, spec_sizes, with_agent_done
 from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.models import q_network
@@ -25,7 +25,8 @@ class IndependentDQN(Algorithm):
     def __init__(self, config: AlgoConfig, env: UAMEnv):
         super().__init__(config, env)
         action_spec = env.full_action_spec_unbatched[env.action_key]
-        net = q_network(obs_dim=env.obs_layout.size, n_actions=action_spec.space.n, n_agents=env.num_agents,
+        sizes = spec_sizes(env)
+        net = q_network(obs_dim=sizes.obs_dim, n_actions=sizes.num_actions, n_agents=sizes.num_agents,
                         hidden=config.hidden, depth=config.comm_steps + 1, device=env.device)
         values = TensorDictModule(net, in_keys=[(GROUP, "observation")], out_keys=[ACTION_VALUE])
         # Masked argmax: invalid actions are never the greedy choice.

@@ -7,6 +7,7 @@ batched tensor operations: no Python loop runs over environments, agents, passen
 from __future__ import annotations
 
 import functools
+import math
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -179,6 +180,46 @@ class UAMEnv(EnvBase):
              for key in ("done", "terminated", "truncated")},
             shape=(b,), device=dev,
         )
+
+    def field_bounds(self) -> dict[str, tuple[float, float]]:
+        """The range every entry of an observation or state field can take, by field name.
+
+        Aircraft stay inside [-Γ, Γ]² (moves that would leave are masked) at altitude 0 or the cruise
+        altitude, and pads lie inside the area, so no 3-D distance exceeds the box's diagonal. In POMDP a
+        distance beyond D_th reads −1. An aircraft delivers at most one full cabin per step.
+        """
+        cfg = self.config
+        farthest = math.sqrt(8.0 + (cfg.aircraft.cruise_altitude_m / self.half_width_m) ** 2)
+        if cfg.obs_mode == "pomdp":
+            seen = (-1.0, min(farthest, cfg.observation_range_m / self.half_width_m))
+        else:
+            seen = (0.0, farthest)
+        unit, share = (0.0, 1.0), (0.0, 1.0)
+        return {
+            "aircraft_distance": seen, "vertiport_distance": seen, "seat_destination": unit, "energy": share,
+            "airborne": unit, "time_left": share, "pad_queue": share, "services": (0.0, float(self.num_steps)),
+            "visited": unit, "seat_distance": (-1.0, farthest), "lost": unit, "queue_length": share,
+        }
+
+    def _layout_bounds(self, layout) -> tuple[torch.Tensor, torch.Tensor]:
+        bounds = self.field_bounds()
+        low, high = torch.empty(layout.size), torch.empty(layout.size)
+        for field in layout.fields:
+            if field.name == "position":  # x/Γ, y/Γ, z/cruise altitude for each aircraft of the field
+                low[layout[field.name]] = torch.tensor([-1.0, -1.0, 0.0]).repeat(field.size // 3)
+                high[layout[field.name]] = 1.0
+            else:
+                low[layout[field.name]], high[layout[field.name]] = bounds[field.name]
+        # float32 rounding of a distance on the diagonal must not leave the range
+        return low, torch.nextafter(high, torch.tensor(math.inf))
+
+    def observation_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(low, high) of one agent's observation vector, each of shape (obs_layout.size,)."""
+        return self._layout_bounds(self.obs_layout)
+
+    def state_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(low, high) of the global state vector, each of shape (state_layout.size,)."""
+        return self._layout_bounds(self.state_layout)
 
     def _allocate_state(self) -> None:
         b, j, n, s, dev = self.num_envs, self.num_agents, self.num_vertiports, self.num_seats, self.device

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from uam_torchrl.evaluate import VIDEO_GIF
 from uam_torchrl.report import paper
 from uam_torchrl.report.figures import Figure, vertiport_map
 from uam_torchrl.report.runs import FailedRun, ReportError, Run
@@ -169,10 +170,17 @@ def run_page(run: Run) -> str:
         script = VIEWER_JS
     except ReportError as error:
         viewer, script = f"<p class='note'>No episode viewer: {_esc(error)}</p>", ""
+    gif = run.path / VIDEO_GIF
+    video = (f"<h2>Evaluation episode 0 as a video</h2><img alt='evaluation episode 0' "
+             f"src='data:image/gif;base64,{base64.b64encode(gif.read_bytes()).decode()}'><p class='note'>Pads with "
+             "their queues; aircraft coloured by state of charge (triangle: airborne, dot: on a pad, grey cross: "
+             "lost) with seats taken; red ring: separation lost in that step.</p>" if gif.is_file() else
+             "<p class='note'>No video of an evaluation episode: the run has no eval_episode0.gif "
+             "(eval.video=false, or a run from before videos).</p>")
     config = (run.path / "config.yaml").read_text() if (run.path / "config.yaml").is_file() else "(no config.yaml)"
     body = (f"<nav><a href='../index.html'>← all runs</a></nav><h1>{_esc(paper.display_name(run.label))} · "
             f"{_esc(run.obs.upper())} · seed {run.seed}</h1><p class='note'>run directory: {_esc(run.name)}</p>"
-            f"<h2>Training reward</h2>{curve}{viewer}"
+            f"<h2>Training reward</h2>{curve}{video}{viewer}"
             f"<h2>Per agent (mean over evaluation episodes)</h2><table><tr><th>agent</th>{head}</tr>{agent_rows}</table>"
             f"<h2>Metrics</h2><table>{scalars}</table><h2>Configuration</h2><pre>{_esc(config)}</pre>")
     return page(f"{run.label} {run.obs} seed {run.seed}", body, script)

@@ -14,6 +14,7 @@ import numpy as np  # noqa: E402
 
 from uam_torchrl.env.map import MapError, load_map  # noqa: E402
 from uam_torchrl.evaluate import EPISODES_CSV  # noqa: E402
+from uam_torchrl.render import draw_map  # noqa: E402
 from uam_torchrl.report import paper  # noqa: E402
 from uam_torchrl.report.runs import ReportError, Run, Setting  # noqa: E402
 from uam_torchrl.report.stats import mean_ci_curve, moving_average  # noqa: E402
@@ -126,17 +127,6 @@ def vertiport_map(run: Run):
         raise ReportError(f"{run.path / 'config.yaml'}: its map {map_file!r} cannot be loaded ({error})") from None
 
 
-def _draw_map(ax, vmap) -> None:
-    half = vmap.area_half_width_m / 1000
-    for v in vmap.vertiports:
-        ax.scatter(v.x_m / 1000, v.y_m / 1000, marker="s", s=40, color="black", zorder=3)
-        ax.annotate(f"{v.id}", (v.x_m / 1000, v.y_m / 1000), textcoords="offset points", xytext=(4, 4), fontsize=8,
-                    weight="bold")
-    ax.set_xlim(-half, half)
-    ax.set_ylim(-half, half)
-    ax.set_aspect("equal")
-
-
 def trajectories(settings, out_dir: Path, label: str, number: str, key: str) -> Figure:
     """Figs. 7–8: each agent's path over one evaluation episode on the vertiport map."""
     run = _representative(settings, label)
@@ -150,7 +140,7 @@ def trajectories(settings, out_dir: Path, label: str, number: str, key: str) -> 
         if j >= agents:
             ax.axis("off")
             continue
-        _draw_map(ax, vmap)
+        draw_map(ax, vmap)
         x, y = steps["x_m"][:, j] / 1000, steps["y_m"][:, j] / 1000
         ax.plot(x, y, color=plt.get_cmap("tab10")(j % 10), lw=1.2)
         ax.scatter(x[0], y[0], marker="o", s=25, color="green", zorder=4)

@@ -1,0 +1,248 @@
+"""Drawing the simulator on its map: the report's figures, the PettingZoo adapter's ``render()`` and
+episode videos all use the functions here.
+
+    python -m uam_torchrl.render checkpoint=<run dir or .pt> [episode=0] [fps=4] out=<file.gif|file.mp4>
+
+writes one evaluation episode of a saved policy as a video: the episode ``episode`` of the
+evaluation that ``eval.*`` of the checkpoint's config describes (same seed, same batching), so with
+deterministic exploration it is exactly the episode whose numbers ``eval_episodes.csv`` holds. A
+frame shows the pads with their queues, each aircraft coloured by state of charge with its seats
+taken, a red ring where separation was lost in that step, and lost aircraft as grey crosses.
+A GIF needs nothing beyond Pillow; an MP4 uses the ffmpeg that ``imageio-ffmpeg`` ships.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from uam_torchrl.env import GROUP, UAMEnv
+
+VIDEO_SUFFIXES = (".gif", ".mp4")
+GIF_COLORS = 64
+
+
+def draw_map(ax, vmap) -> None:
+    """The vertiports (black squares, labelled by id) on axes in km about the map centre."""
+    half = vmap.area_half_width_m / 1000
+    for v in vmap.vertiports:
+        ax.scatter(v.x_m / 1000, v.y_m / 1000, marker="s", s=40, color="black", zorder=3)
+        ax.annotate(f"{v.id}", (v.x_m / 1000, v.y_m / 1000), textcoords="offset points", xytext=(4, 4), fontsize=8,
+                    weight="bold")
+    ax.set_xlim(-half, half)
+    ax.set_ylim(-half, half)
+    ax.set_aspect("equal")
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """What one frame shows of one environment at one step (numpy, SI units)."""
+
+    step: int
+    position_m: np.ndarray  # (J, 3)
+    airborne: np.ndarray  # (J,) bool
+    lost: np.ndarray  # (J,) bool
+    state_of_charge: np.ndarray  # (J,) in [0, 1]
+    seats_taken: np.ndarray  # (J,) int
+    separation_lost: np.ndarray  # (J,) bool: separation lost in the step that led here
+    queue: np.ndarray  # (N,) passengers waiting at each pad
+    passengers_served: int
+
+
+def snapshot(env: UAMEnv, out, previous=None, index: int = 0) -> Snapshot:
+    """The frame content of environment ``index`` from one of ``env``'s output tensordicts (batch
+    (num_envs,)); ``previous`` is the output before it (None at reset), for what changed in the step."""
+    obs_layout, state_layout = env.obs_layout, env.state_layout
+    observation = out[GROUP, "observation"][index].cpu().numpy()
+    state = out["state"][index].cpu().numpy()
+    info = out[GROUP, "info"][index]
+    separation = info["separation_losses"].cpu().numpy()
+    if previous is not None:
+        separation = separation - previous[GROUP, "info", "separation_losses"][index].cpu().numpy()
+    seats = observation[:, obs_layout["seat_destination"]].reshape(env.num_agents, env.num_seats, env.num_vertiports)
+    time_left = float(state[state_layout["time_left"]][0])
+    return Snapshot(
+        step=round((1.0 - time_left) * env.num_steps),
+        position_m=info["position_m"].cpu().numpy(),
+        airborne=observation[:, obs_layout["airborne"]][:, 0] > 0.5,
+        lost=info["lost"].cpu().numpy() > 0.5,
+        state_of_charge=observation[:, obs_layout["energy"]][:, 0],
+        seats_taken=seats.sum((-1, -2)).round().astype(int),
+        separation_lost=separation > 0,
+        queue=np.rint(state[state_layout["queue_length"]] * env.config.demand.queue_capacity).astype(int),
+        passengers_served=int(round(float(out["info", "passengers_served"][index]))),
+    )
+
+
+class FrameRenderer:
+    """Draws :class:`Snapshot` s of one env's map as H×W×3 uint8 frames; the artists are made once
+    and moved each frame (a video of 121 frames takes a few seconds)."""
+
+    def __init__(self, env: UAMEnv, *, size_px: int = 480, dpi: int = 100):
+        self.env = env
+        self.figure = Figure(figsize=(size_px / dpi, size_px / dpi), dpi=dpi)
+        self.canvas = FigureCanvasAgg(self.figure)
+        ax = self.axes = self.figure.add_axes((0.08, 0.07, 0.78, 0.84))
+        vmap = env.vertiport_map
+        draw_map(ax, vmap)
+        ax.tick_params(labelsize=7)
+        ax.set_xlabel("km", fontsize=7)
+        # Everything that changes is "animated": drawn over a saved background each frame (blitting).
+        moving = dict(animated=True, zorder=5)
+        colors = dict(c=np.zeros(0), cmap="RdYlGn", vmin=0.0, vmax=1.0, edgecolors="black", linewidths=0.6, **moving)
+        self.flying = ax.scatter([], [], marker="^", s=70, **colors)
+        self.parked = ax.scatter([], [], marker="o", s=35, **colors)
+        self.lost = ax.scatter([], [], marker="x", s=50, color="gray", **moving)
+        self.rings = ax.scatter([], [], marker="o", s=260, facecolors="none", edgecolors="red", linewidths=1.2,
+                                **moving)
+        self.queue_labels = [ax.annotate("", (v.x_m / 1000, v.y_m / 1000), textcoords="offset points",
+                                         xytext=(4, -11), fontsize=7, color="dimgray", **moving)
+                             for v in vmap.vertiports]
+        self.seat_labels = [ax.annotate("", (0, 0), textcoords="offset points", xytext=(5, 3), fontsize=6, **moving)
+                            for _ in range(env.num_agents)]
+        self.title = self.figure.text(0.47, 0.95, "", ha="center", fontsize=8, **moving)
+        colorbar_axes = self.figure.add_axes((0.88, 0.07, 0.025, 0.84))
+        self.figure.colorbar(self.flying, cax=colorbar_axes).set_label("state of charge", fontsize=7)
+        colorbar_axes.tick_params(labelsize=6)
+        self.canvas.draw()
+        self.background = self.canvas.copy_from_bbox(self.figure.bbox)
+        self.moving = [self.rings, self.parked, self.flying, self.lost, *self.queue_labels, *self.seat_labels,
+                       self.title]
+
+    def frame(self, snap: Snapshot) -> np.ndarray:
+        xy_km = snap.position_m[:, :2] / 1000
+        for artist, chosen in ((self.flying, snap.airborne & ~snap.lost), (self.parked, ~snap.airborne & ~snap.lost)):
+            artist.set_offsets(xy_km[chosen].reshape(-1, 2))
+            artist.set_array(snap.state_of_charge[chosen])
+        self.lost.set_offsets(xy_km[snap.lost].reshape(-1, 2))
+        self.rings.set_offsets(xy_km[snap.separation_lost & ~snap.lost].reshape(-1, 2))
+        for j, label in enumerate(self.seat_labels):
+            label.xy = tuple(xy_km[j])
+            label.set_text(f"{j}:{snap.seats_taken[j]}/{self.env.num_seats}")
+        for label, waiting in zip(self.queue_labels, snap.queue):
+            label.set_text(f"{waiting} waiting")
+        self.title.set_text(f"step {snap.step}/{self.env.num_steps} ({snap.step * self.env.config.dt_s / 60:.1f} min), "
+                            f"{snap.passengers_served} served")
+        self.canvas.restore_region(self.background)
+        for artist in self.moving:
+            self.figure.draw_artist(artist)
+        return np.asarray(self.canvas.buffer_rgba())[..., :3].copy()
+
+    def close(self) -> None:
+        self.figure.clear()
+
+
+def episode_snapshots(env: UAMEnv, rollout, index: int) -> list[Snapshot]:
+    """Steps 0 (after reset) … T of environment ``index`` of a rollout of shape (num_envs, T)."""
+    outputs = [rollout[:, 0]] + [rollout["next"][:, t] for t in range(rollout.shape[1])]
+    return [snapshot(env, out, outputs[t - 1] if t else None, index) for t, out in enumerate(outputs)]
+
+
+def check_video_target(path: str | Path, fps) -> Path:
+    path = Path(path)
+    if path.suffix.lower() not in VIDEO_SUFFIXES:
+        raise ValueError(f"out = {str(path)!r} is not allowed; expected a file ending in {' or '.join(VIDEO_SUFFIXES)}")
+    if not isinstance(fps, int) or isinstance(fps, bool) or fps < 1:
+        raise ValueError(f"fps = {fps!r} is not allowed; expected an integer >= 1")
+    return path
+
+
+def write_video(path: str | Path, frames: list[np.ndarray], fps: int = 4) -> Path:
+    """Write ``frames`` to ``path`` (.gif with Pillow, .mp4 with imageio-ffmpeg's ffmpeg)."""
+    import imageio.v3 as iio
+
+    path = check_video_target(path, fps)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{path.suffix}")  # written whole, then renamed: never a half video
+    try:
+        if path.suffix.lower() == ".gif":
+            _write_gif(tmp, frames, fps)
+        else:
+            iio.imwrite(tmp, np.stack(frames), extension=".mp4", plugin="FFMPEG", fps=fps, macro_block_size=1)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def _write_gif(path: Path, frames: list[np.ndarray], fps: int, colors: int = GIF_COLORS) -> None:
+    """One palette for the whole video, taken from a sample of its frames: a frame is mostly white
+    map, so 64 colours keep every marker and label, and the file is about a third of a GIF with a
+    palette per frame (about 0.4 MB for an hour's 121 frames)."""
+    from PIL import Image
+
+    sample = np.concatenate(frames[:: max(1, len(frames) // 8)], axis=0)
+    palette = Image.fromarray(sample).quantize(colors=colors, method=Image.Quantize.MEDIANCUT)
+    images = [Image.fromarray(frame).quantize(palette=palette, dither=Image.Dither.NONE) for frame in frames]
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0,
+                   optimize=True)
+
+
+def render_episode(env: UAMEnv, snapshots: list[Snapshot], path: str | Path, fps: int = 4,
+                   progress: bool = False) -> Path:
+    renderer = FrameRenderer(env)
+    if progress:
+        from tqdm import tqdm
+
+        snapshots = tqdm(snapshots, desc=f"frames of {Path(path).name}", unit="frame")
+    frames = [renderer.frame(snap) for snap in snapshots]
+    renderer.close()
+    return write_video(path, frames, fps)
+
+
+def evaluation_episode(checkpoint_path: str | Path, episode: int = 0):
+    """(env, snapshots) of evaluation episode ``episode`` of a saved policy, replayed as evaluation
+    ran it: the checkpoint's ``eval`` settings, its seed and its batching of episodes."""
+    import math
+    from contextlib import closing
+
+    from omegaconf import OmegaConf
+
+    from uam_torchrl.algorithms import build_algorithm
+    from uam_torchrl.checkpoint import load_checkpoint
+    from uam_torchrl.config import to_run_config
+    from uam_torchrl.evaluate import evaluation_rollouts
+
+    state = load_checkpoint(checkpoint_path)
+    run = to_run_config(OmegaConf.create(state["config"]))
+    if isinstance(episode, bool) or not isinstance(episode, int) or not 0 <= episode < run.eval.episodes:
+        raise ValueError(f"episode = {episode!r} is not allowed; the evaluation has episodes 0..{run.eval.episodes - 1}")
+    policy_env = UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed)
+    algo = build_algorithm(run.algo, policy_env)
+    algo.load_state_dict(state["algo"])
+    num_envs = min(run.eval.num_envs, run.eval.episodes)
+    wanted_round, index = divmod(episode, num_envs)
+    with closing(evaluation_rollouts(algo.policy, run.env, run.eval, run.device)) as rounds:
+        for k, (env, rollout) in enumerate(rounds):
+            if k == wanted_round:
+                return env, episode_snapshots(env, rollout, index)
+    raise AssertionError(f"evaluation ran fewer than {math.ceil(run.eval.episodes / num_envs)} rounds")
+
+
+def main(argv: list[str]) -> None:
+    from omegaconf import OmegaConf
+
+    overrides = OmegaConf.to_container(OmegaConf.from_dotlist(argv))
+    usage = "usage: python -m uam_torchrl.render checkpoint=<run dir or .pt file> [episode=0] [fps=4] out=<file.gif|file.mp4>"
+    unknown = sorted(set(overrides) - {"checkpoint", "episode", "out", "fps"})
+    if unknown or "checkpoint" not in overrides or "out" not in overrides:
+        raise SystemExit(f"unknown argument(s) {unknown}; {usage}" if unknown else usage)
+    out, fps = Path(str(overrides["out"])), overrides.get("fps", 4)
+    if out.exists():
+        raise SystemExit(f"{out} exists already; choose another out=<file> (results are never overwritten)")
+    try:
+        check_video_target(out, fps)  # before the episode is replayed
+        env, snapshots = evaluation_episode(Path(str(overrides["checkpoint"])), overrides.get("episode", 0))
+        render_episode(env, snapshots, out, fps, progress=True)
+    except (ValueError, FileNotFoundError) as error:
+        raise SystemExit(str(error)) from None
+    print(f"wrote {out} ({len(snapshots)} frames)")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
