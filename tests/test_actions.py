@@ -5,7 +5,8 @@ import pytest
 import torch
 
 from uam_torchrl.env import EnvConfig, UAMEnv, load_map
-from uam_torchrl.env.actions import MOVE_ACTIONS, NUM_ACTIONS, Action, move_table_m, random_valid_action, shortest_route
+from uam_torchrl.env.actions import (MOVE_ACTIONS, NUM_ACTIONS, Action, move_table_m, random_valid_action,
+                                     route_search_limit, shortest_route)
 
 from conftest import write_map
 
@@ -68,3 +69,13 @@ def test_random_valid_action_only_picks_valid_actions_uniformly():
     assert (action[:5_000] == 7).all()
     counts = torch.bincount(action[5_000:], minlength=NUM_ACTIONS)[[0, 3, 10]].float()
     assert (counts / 15_000 - 1 / 3).abs().max() < 0.02
+
+
+def test_small_steps_are_not_rejected_by_the_route_search_limit():
+    # dt_s = 5: moves of 369 m; the longest fewest-moves route (149 moves) needs ~400 000 expansions,
+    # twenty times the old fixed limit of 20 000, which refused this valid config.
+    env = UAMEnv(EnvConfig(dt_s=5.0, episode_length_s=600.0, landing_radius_m=10_000.0), seed=0)
+    steps = [s for i, row in enumerate(env.route_steps) for j, s in enumerate(row) if i != j]
+    assert None not in steps and max(steps) == 149 and len(steps) == 20
+    assert route_search_limit(env.step_m, 32_000.0) > 400_000
+    assert route_search_limit(STEP_M, 32_000.0) == max(20_000, 32 * math.ceil(64_000 / STEP_M) ** 2)

@@ -41,6 +41,14 @@ def move_table_m(step_m: float, dtype=torch.float32, device="cpu") -> torch.Tens
     return table.to(dtype=dtype, device=device)
 
 
+def route_search_limit(step_m: float, half_width_m: float) -> int:
+    """Positions A* may expand before it gives up: 32 per step-sized cell of [-Γ, Γ]² (at least
+    20 000). Axis and diagonal moves mix into many distinct positions per cell, so the reachable set
+    grows with (2Γ / step)²; a fixed limit rejected valid small steps (dt_s = 5 s: a 149-move route
+    needs about 400 000 expansions, the limit is 969 000)."""
+    return max(20_000, 32 * math.ceil(2 * half_width_m / step_m) ** 2)
+
+
 def shortest_route(
     start_xy: tuple[float, float],
     goal_xy: tuple[float, float],
@@ -48,14 +56,17 @@ def shortest_route(
     step_m: float,
     landing_radius_m: float,
     half_width_m: float,
-    max_expansions: int = 20_000,
+    max_expansions: int | None = None,
 ) -> list[Action] | None:
     """Fewest horizontal moves from ``start_xy`` to within ``landing_radius_m`` of ``goal_xy``.
 
     A* over the positions reachable by the eight moves, never leaving [-Γ, Γ]². Each move covers
     exactly ``step_m``, so ceil((distance - radius) / step) is an admissible, consistent heuristic.
-    Returns the move list, or None if no route is found within ``max_expansions`` expanded positions.
+    Returns the move list, or None if no route is found within ``max_expansions`` expanded positions
+    (default :func:`route_search_limit`: it grows with the number of step-sized cells of the area).
     """
+    if max_expansions is None:
+        max_expansions = route_search_limit(step_m, half_width_m)
 
     def remaining_steps(x: float, y: float) -> int:
         gap = math.hypot(goal_xy[0] - x, goal_xy[1] - y) - landing_radius_m
