@@ -19,7 +19,7 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from uam_torchrl.checkpoint import load_checkpoint
+from uam_torchrl.checkpoint import atomic_write, load_checkpoint
 from uam_torchrl.config import register_configs, to_run_config
 from uam_torchrl.evaluate import METRICS_JSON
 from uam_torchrl.loggers import TRAIN_LOG
@@ -47,7 +47,16 @@ def run_one(cfg: DictConfig) -> float:
         torch.set_num_threads(run.threads)
     if run.resume is not None:
         run_dir = Path(run.resume)
-        run = to_run_config(load_checkpoint(run_dir)["config"])  # the run continues with its own config
+        try:
+            run = to_run_config(load_checkpoint(run_dir)["config"])  # the run continues with its own config
+        except FileNotFoundError:
+            # Killed before its first checkpoint: it starts again from the beginning, with its own config
+            # (ours, or Hydra's record of it when killed before ours was written).
+            saved = [p for p in (run_dir / "config.yaml", run_dir / ".hydra" / "config.yaml") if p.is_file()]
+            if not saved:
+                raise FileNotFoundError(f"resume={run_dir}: no checkpoint and no config.yaml there, so not a run "
+                                        "directory of this project") from None
+            run = to_run_config(OmegaConf.load(saved[0]))
         print(f"resuming {run.algo.name} ({run.env.obs_mode}) in {run_dir}")
         metrics = train(run, run_dir, resume=True)
         (run_dir / ERROR_FILE).unlink(missing_ok=True)  # an earlier failed attempt's, now outdated
@@ -57,7 +66,8 @@ def run_one(cfg: DictConfig) -> float:
             if (run_dir / earlier).exists():
                 raise FileExistsError(f"{run_dir} already holds another run's {earlier}; it is never overwritten "
                                       f"(use resume={run_dir} to continue it)")
-        (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(run)))
+        text = OmegaConf.to_yaml(OmegaConf.structured(run)).encode()
+        atomic_write(run_dir / "config.yaml", lambda f: f.write(text))  # a kill never leaves half a config
         metrics = train(run, run_dir)
     print(f"{run.algo.name} ({run.env.obs_mode}, seed {run.seed}): {metrics['services_per_episode']:.2f} "
           f"services per episode over {metrics['episodes']} evaluation episodes -> {run_dir / 'metrics.json'}")

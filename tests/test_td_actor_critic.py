@@ -126,22 +126,22 @@ def test_a_checkpointed_replay_holds_only_its_transitions_and_refills_the_same_s
                         replay_batch_size=8)
     algo = build_algorithm(config, env)
     algo.update(env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False))  # 2·10 of 25 slots
-    state = algo.state_dict()
-    assert len(state["replay"]["transitions"]) == 2 * env.num_steps
+    state = algo.replay_state_dict()
+    assert len(state["transitions"]) == 2 * env.num_steps and "replay" not in algo.state_dict()
 
     torch.save(state, tmp_path / "small.pt")
     big = build_algorithm(AlgoConfig(name="commnet_ctde", replay=True, replay_size=50_000, updates_per_episode=1,
                                      replay_batch_size=8), env)
-    big.load_state_dict(state)
-    torch.save(big.state_dict(), tmp_path / "big.pt")  # the capacity's unfilled slots are not saved
+    big.load_replay_state_dict(state)
+    torch.save(big.replay_state_dict(), tmp_path / "big.pt")  # the capacity's unfilled slots are not saved
     assert (tmp_path / "big.pt").stat().st_size < 1.2 * (tmp_path / "small.pt").stat().st_size
 
     more = env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False)
     algo.update(more)  # wraps around: 40 transitions into 25 slots
     restored = build_algorithm(config, env)
-    restored.load_state_dict(algo.state_dict())
+    restored.load_replay_state_dict(algo.replay_state_dict())
     assert (restored.replay[:] == algo.replay[:]).all()
-    extra = algo.prepare(more.clone()).reshape(-1)[:3]
+    extra = algo.prepare(more.clone()).reshape(-1)[:3].select(*algo.sample_keys)
     algo.replay.extend(extra.clone())
     restored.replay.extend(extra.clone())
     assert (restored.replay[:] == algo.replay[:]).all()  # the next write went to the same slots
@@ -155,4 +155,4 @@ def test_a_replay_larger_than_the_configured_one_is_refused():
     small = build_algorithm(AlgoConfig(name="commnet_ctde", replay=True, replay_size=5, updates_per_episode=1,
                                        replay_batch_size=2), env)
     with pytest.raises(ValueError, match="holds 20 transitions, more than algo.replay_size = 5"):
-        small.load_state_dict(algo.state_dict())
+        small.load_replay_state_dict(algo.replay_state_dict())

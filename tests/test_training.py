@@ -178,14 +178,14 @@ def test_checkpoint_round_trip_and_resume(tmp_path):
 
 
 def test_checkpoints_are_written_atomically(tmp_path, monkeypatch):
-    save_checkpoint(tmp_path, {"value": 1}, 1)
+    save_checkpoint(tmp_path, {"iteration": 1, "value": 1}, 1)
 
     def crash(*args, **kwargs):
         raise OSError("disk full")
 
     monkeypatch.setattr(torch, "save", crash)
     with pytest.raises(OSError, match="disk full"):
-        save_checkpoint(tmp_path, {"value": 2}, 2)
+        save_checkpoint(tmp_path, {"iteration": 2, "value": 2}, 2)
     assert load_checkpoint(tmp_path)["value"] == 1  # the previous checkpoint survives intact
     assert sorted(p.name for p in tmp_path.iterdir()) == ["iter_000001.pt", "latest.pt"]  # no temp files left
 

@@ -12,14 +12,28 @@ import torch
 LATEST = "latest.pt"
 
 
-def save_checkpoint(directory: str | Path, state: dict, iteration: int) -> Path:
-    """Write ``state`` to ``directory/iter_XXXXXX.pt`` and point ``latest.pt`` at the same content."""
+def save_checkpoint(directory: str | Path, state: dict, iteration: int, *, latest_only: dict | None = None) -> Path:
+    """Write ``state`` and ``latest_only`` to ``directory/latest.pt``, then ``state`` alone to
+    ``directory/iter_XXXXXX.pt``.
+
+    ``latest_only`` holds what only a resume needs and is too large to keep for every iteration (the
+    replay memory). latest.pt is written first: a run killed while writing it still has the previous
+    latest.pt (each file is replaced atomically), and one killed while writing its first has nothing
+    to lose, so an exact resume is always possible from latest.pt or from the start.
+    """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
+    _atomic_save({**state, **(latest_only or {})}, directory / LATEST)
     target = directory / f"iter_{iteration:06d}.pt"
     _atomic_save(state, target)
-    _atomic_save(state, directory / LATEST)
     return target
+
+
+def drop_resume_only(directory: str | Path, iteration: int) -> None:
+    """A finished run needs no replay memory: latest.pt becomes a copy of its last iteration file."""
+    directory = Path(directory)
+    source = directory / f"iter_{iteration:06d}.pt"
+    atomic_write(directory / LATEST, lambda f: f.write(source.read_bytes()))
 
 
 def atomic_write(target: str | Path, write: Callable[[IO[bytes]], None]) -> None:
@@ -47,10 +61,52 @@ def _atomic_save(state: dict, target: Path) -> None:
     atomic_write(target, lambda f: torch.save(state, f))
 
 
+class CheckpointError(ValueError):
+    """A checkpoint file that exists but cannot be read (truncated, corrupt, not a checkpoint)."""
+
+
+def _load_file(path: Path) -> dict:
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as error:  # torch raises RuntimeError, UnpicklingError, EOFError, ... for a bad file
+        raise CheckpointError(f"{path}: not a readable checkpoint ({type(error).__name__}: "
+                              f"{str(error).splitlines()[0] if str(error) else 'empty'})") from None
+    if not isinstance(state, dict) or "iteration" not in state:
+        raise CheckpointError(f"{path}: not a checkpoint of this project (no 'iteration' entry)")
+    return state
+
+
+def checkpoint_candidates(directory: Path) -> list[Path]:
+    """Where a run's state may be, best first: latest.pt, then iter_*.pt from the newest."""
+    iterations = sorted(directory.glob("iter_*.pt"), key=lambda p: p.name, reverse=True)
+    return [p for p in [directory / LATEST, *iterations] if p.is_file()]
+
+
 def load_checkpoint(path: str | Path) -> dict:
-    """Load a checkpoint file, or the latest one of a run directory or checkpoints directory."""
+    """Load a checkpoint file, or the newest complete one of a run directory or checkpoints directory:
+    ``latest.pt``, else the newest ``iter_*.pt`` that loads (a run killed while writing its first
+    ``latest.pt`` still resumes). A file given by name must load; its error names it."""
     path = Path(path)
-    for candidate in (path, path / LATEST, path / "checkpoints" / LATEST):
-        if candidate.is_file():
-            return torch.load(candidate, map_location="cpu", weights_only=False)
-    raise FileNotFoundError(f"no checkpoint at {path} (looked for the file, {LATEST} and checkpoints/{LATEST})")
+    if path.is_file():
+        return _load_file(path)
+    directory = path / "checkpoints" if (path / "checkpoints").is_dir() else path
+    unreadable = []
+    for candidate in checkpoint_candidates(directory):
+        try:
+            return _load_file(candidate)
+        except CheckpointError as error:
+            unreadable.append(str(error))
+    if unreadable:
+        raise CheckpointError(f"no checkpoint in {directory} loads: " + "; ".join(unreadable))
+    raise FileNotFoundError(f"no checkpoint at {path} (looked for the file, {LATEST} and iter_*.pt, also under "
+                            "checkpoints/)")
+
+
+def remove_interrupted_writes(directory: str | Path) -> list[Path]:
+    """Delete the temporary files that writes killed midway left in ``directory`` (atomic_write's
+    ``.<name>.*.tmp``); returns what was removed."""
+    directory = Path(directory)
+    stale = sorted(directory.glob(".*.tmp")) if directory.is_dir() else []
+    for tmp in stale:
+        tmp.unlink(missing_ok=True)
+    return stale

@@ -28,7 +28,7 @@ import torch
 from omegaconf import OmegaConf
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from uam_torchrl.checkpoint import atomic_write, load_checkpoint
+from uam_torchrl.checkpoint import CheckpointError, atomic_write, load_checkpoint
 from uam_torchrl.config import EvalConfig, RunConfig, to_run_config
 from uam_torchrl.env import EnvConfig, UAMEnv
 
@@ -248,7 +248,7 @@ def main(argv: list[str]) -> None:
     out = overrides.pop("out", None)
     try:
         metrics, target = evaluate_checkpoint(checkpoint_path, OmegaConf.to_container(overrides), out)
-    except FileExistsError as error:
+    except (FileExistsError, FileNotFoundError, CheckpointError) as error:
         raise SystemExit(str(error)) from None
     print(json.dumps({k: metrics[k] for k in ("algo", "obs", "episodes", "services_per_episode",
                                                "reward_per_episode")}, indent=2))

@@ -13,7 +13,8 @@ TRAIN_LOG = "train_log.csv"
 
 
 class CSVLog:
-    """One row per iteration; appends on resume, and widens the header if new columns appear."""
+    """One row per iteration; appends on resume (after ``cut_after`` the checkpoint's iteration), and
+    widens the header if new columns appear."""
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
@@ -34,6 +35,27 @@ class CSVLog:
         with self.path.open("a", newline="") as f:
             csv.DictWriter(f, fieldnames=self.columns).writerow(row)
 
+    def cut_after(self, iteration: int) -> int:
+        """Drop the rows of iterations after ``iteration`` (logged after the checkpoint a run resumes
+        from, so they would appear twice); returns how many were dropped."""
+        rows = self.read()
+        kept = [row for row in rows if int(float(row["iteration"])) <= iteration]
+        if len(kept) < len(rows):
+            from uam_torchrl.checkpoint import atomic_write
+
+            def write(f):
+                import io
+
+                text = io.TextIOWrapper(f, encoding="utf-8", newline="")
+                writer = csv.DictWriter(text, fieldnames=self.columns)
+                writer.writeheader()
+                writer.writerows(kept)
+                text.flush()
+                text.detach()
+
+            atomic_write(self.path, write)
+        return len(rows) - len(kept)
+
     def read(self) -> list[dict[str, str]]:
         if not self.path.is_file():
             return []
@@ -41,15 +63,34 @@ class CSVLog:
             return list(csv.DictReader(f))
 
 
+def _tensorboard(experiment_name: str, log_dir: str, purge_step: int | None):
+    """TorchRL's TensorboardLogger whose writer drops the events at and after ``purge_step`` (a
+    resumed run logs those iterations again)."""
+    from torchrl.record.loggers import TensorboardLogger
+
+    class ResumedTensorboardLogger(TensorboardLogger):
+        def _create_experiment(self):
+            from torch.utils.tensorboard import SummaryWriter
+
+            return SummaryWriter(log_dir=str(Path(self.log_dir) / self.exp_name), purge_step=purge_step)
+
+    return ResumedTensorboardLogger(exp_name=experiment_name, log_dir=log_dir)
+
+
 class RunLogger:
-    def __init__(self, run_dir: str | Path, config: LoggerConfig, experiment_name: str, hparams: dict):
+    """CSV always, TensorBoard and wandb on request. ``resumed_at``: the iteration of the checkpoint
+    a resumed run starts from; the CSV rows and TensorBoard events after it are dropped first."""
+
+    def __init__(self, run_dir: str | Path, config: LoggerConfig, experiment_name: str, hparams: dict,
+                 resumed_at: int | None = None):
         run_dir = Path(run_dir)
         self.csv = CSVLog(run_dir / TRAIN_LOG)
+        if resumed_at is not None:
+            self.csv.cut_after(resumed_at)
         self.backends = []
         if config.tensorboard:
-            from torchrl.record.loggers import TensorboardLogger
-
-            self.backends.append(TensorboardLogger(exp_name=experiment_name, log_dir=str(run_dir / "tensorboard")))
+            self.backends.append(_tensorboard(experiment_name, str(run_dir / "tensorboard"),
+                                              None if resumed_at is None else resumed_at + 1))
         if config.wandb:
             from torchrl.record.loggers import WandbLogger
 

@@ -16,7 +16,7 @@ from torchrl.collectors import Collector
 from tqdm import tqdm
 
 from uam_torchrl.algorithms import Algorithm, build_algorithm
-from uam_torchrl.checkpoint import load_checkpoint, save_checkpoint
+from uam_torchrl.checkpoint import drop_resume_only, load_checkpoint, remove_interrupted_writes, save_checkpoint
 from uam_torchrl.config import RunConfig
 from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.evaluate import evaluate_to
@@ -55,7 +55,9 @@ def _checkpoint_state(run: RunConfig, algo: Algorithm, env: UAMEnv, iteration: i
         "episodes": episodes,
         "env_frames": episodes * env.num_steps,
         "updates": algo.updates,
-        "rng": {"torch": torch.get_rng_state(), "env": env._generator.get_state()},
+        # The env generator as it was before the reset that ended the last batch: the next collector
+        # resets again, and must draw the same fresh episodes as the uninterrupted run did.
+        "rng": {"torch": torch.get_rng_state(), "env": env.rng_state_before_last_reset},
     }
 
 
@@ -70,9 +72,16 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False) -> dict:
     env = UAMEnv(run.env, num_envs=run.train.num_envs, device=run.device, seed=run.seed)
     algo = build_algorithm(run.algo, env)
     start_iteration, episodes_done = 0, 0
+    state = None
     if resume:
-        state = load_checkpoint(run_dir)
+        remove_interrupted_writes(run_dir / CHECKPOINTS)
+        try:
+            state = load_checkpoint(run_dir)
+        except FileNotFoundError:  # killed before its first checkpoint: from the start
+            state = None
+    if state is not None:
         algo.load_state_dict(state["algo"])
+        algo.load_replay_state_dict(state.get("replay"))
         start_iteration, episodes_done = state["iteration"], state["episodes"]
         algo.updates = state.get("updates", 0)
         torch.set_rng_state(state["rng"]["torch"])
@@ -83,13 +92,17 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False) -> dict:
     if resume and not remaining and (run_dir / "metrics.json").exists():
         raise ValueError(f"{run_dir} is a finished run ({start_iteration} of {iterations} iterations, metrics.json "
                          "written): nothing to resume")
+    # Resumed: what was logged after the checkpoint is logged again by the resumed iterations.
     logger = RunLogger(run_dir, run.logger, experiment_name=run_dir.name,
-                       hparams=OmegaConf.to_container(OmegaConf.structured(run)))
+                       hparams=OmegaConf.to_container(OmegaConf.structured(run)),
+                       resumed_at=start_iteration if resume else None)
     if remaining:
         frames_per_batch = run.train.num_envs * env.num_steps
         collector = Collector(env, algo.policy, frames_per_batch=frames_per_batch,
                               total_frames=remaining * frames_per_batch, device=run.device,
                               auto_register_policy_transforms=False)
+        if state is not None:  # again: building the collector runs the policy once (DQN draws ε-greedy there)
+            torch.set_rng_state(state["rng"]["torch"])
         progress = tqdm(total=iterations, initial=start_iteration, desc=f"{run.algo.name} ({run.env.obs_mode})",
                         unit="iter", dynamic_ncols=True)
         started = time.perf_counter()
@@ -111,7 +124,7 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False) -> dict:
                                  fps=f"{row['agent_frames_per_s']:.0f}")
             if iteration % run.train.checkpoint_every == 0 or iteration == iterations:
                 save_checkpoint(run_dir / CHECKPOINTS, _checkpoint_state(run, algo, env, iteration, episodes_done),
-                                iteration)
+                                iteration, latest_only={"replay": algo.replay_state_dict()})
             started = time.perf_counter()
         progress.close()
         collector.shutdown()
@@ -119,4 +132,6 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False) -> dict:
     if not algo.trainable or not remaining:
         save_checkpoint(run_dir / CHECKPOINTS, _checkpoint_state(run, algo, env, start_iteration, episodes_done),
                         start_iteration)
-    return evaluate_to(run_dir, algo.policy, run)
+    metrics = evaluate_to(run_dir, algo.policy, run)
+    drop_resume_only(run_dir / CHECKPOINTS, iterations if remaining else start_iteration)
+    return metrics

@@ -9,8 +9,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from torchrl.objectives import A2CLoss, ValueEstimators
 
-from uam_torchrl.algorithms.base import (Algorithm, as_team_reward, load_replay_state, replay_buffer, replay_state,
-                                         spec_sizes, with_agent_done)
+from uam_torchrl.algorithms.base import Algorithm, as_team_reward, replay_buffer, spec_sizes, with_agent_done
 from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.models import CentralizedCritic, CommNet, HybridActorNet, independent_critics, masked_policy
@@ -110,8 +109,6 @@ class ActorCritic(Algorithm):
             "actor_optimizer": self.actor_optimizer.state_dict(),
             "critic_optimizer": self.critic_optimizer.state_dict(),
         }
-        if self.replay is not None and len(self.replay) <= 5_000:  # a small buffer is cheap to keep
-            state["replay"] = replay_state(self.replay)
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -119,8 +116,6 @@ class ActorCritic(Algorithm):
         self.critic.load_state_dict(state["critic"])
         self.actor_optimizer.load_state_dict(state["actor_optimizer"])
         self.critic_optimizer.load_state_dict(state["critic_optimizer"])
-        if self.replay is not None and "replay" in state:
-            load_replay_state(self.replay, state["replay"])
 
 
 class TDActorCritic(ActorCritic):
@@ -166,7 +161,7 @@ class TDActorCritic(ActorCritic):
         transitions = batch.reshape(-1)
         steps_logs: list[dict[str, torch.Tensor]] = []
         if self.replay is not None:
-            self.replay.extend(transitions)
+            self.replay.extend(transitions.select(*self.sample_keys))  # only what a step reads
             episodes = batch.shape[0]  # one finished episode per environment
             steps = (self.config.updates_per_batch if self.config.updates_per_episode is None
                      else self.config.updates_per_episode * episodes)

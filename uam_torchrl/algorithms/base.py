@@ -42,6 +42,17 @@ class Algorithm(abc.ABC):
         if state:
             raise ValueError(f"{type(self).__name__} has no state to load, got keys {sorted(state)}")
 
+    # The replay memory is kept apart from ``state_dict``: it is large (up to 5·10⁴ transitions), so
+    # only latest.pt carries it, which is what an exact resume needs (docs/training.md).
+    replay = None
+
+    def replay_state_dict(self) -> dict | None:
+        return None if self.replay is None else replay_state(self.replay)
+
+    def load_replay_state_dict(self, state: dict | None) -> None:
+        if self.replay is not None and state is not None:
+            load_replay_state(self.replay, state)
+
 
 @dataclass(frozen=True)
 class SpecSizes:

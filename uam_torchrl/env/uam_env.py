@@ -243,9 +243,11 @@ class UAMEnv(EnvBase):
         if seed is None:
             seed = int(torch.empty((), dtype=torch.int64).random_())
         self._generator.manual_seed(int(seed) % (2**63))
+        self.rng_state_before_last_reset = self._generator.get_state()
 
     # ------------------------------------------------------------------ reset
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        self.rng_state_before_last_reset = self._generator.get_state()  # for exact resumes (train.py)
         reset = None if tensordict is None else tensordict.get("_reset", None)
         if reset is None:
             mask = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)

@@ -1,0 +1,192 @@
+"""Resuming a run that was cut short: from latest.pt, else the newest iter_*.pt that loads, else from
+the start; log rows after the checkpoint are not repeated; temp files of killed writes go away;
+unreadable checkpoints are named."""
+
+from __future__ import annotations
+
+import csv
+import json
+import random
+import time
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
+
+ROOT = Path(__file__).resolve().parents[1]
+FOUR_ITERATIONS = ["algo=commnet_ctde", "train=smoke", "train.episodes=8", "train.num_envs=2",
+                   "train.checkpoint_every=2", "logger=csv", "eval.episodes=2", "eval.num_envs=2", "eval.video=false"]
+
+
+def _run_py(cwd: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(ROOT / "run.py"), *args], capture_output=True, text=True, cwd=cwd)
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory) -> Path:
+    run_dir = tmp_path_factory.mktemp("resume") / "finished"
+    done = _run_py(run_dir.parent, *FOUR_ITERATIONS, f"hydra.run.dir={run_dir}")
+    assert done.returncode == 0, done.stderr[-3000:]
+    return run_dir
+
+
+@pytest.fixture
+def cut_short(finished, tmp_path) -> Path:
+    """A copy of the finished run without its metrics.json: as if killed after its last log row."""
+    run_dir = tmp_path / "run"
+    shutil.copytree(finished, run_dir)
+    (run_dir / "metrics.json").unlink()
+    return run_dir
+
+
+def _iterations(run_dir: Path) -> list[int]:
+    with open(run_dir / "train_log.csv") as f:
+        return [int(row["iteration"]) for row in csv.DictReader(f)]
+
+
+def _resume(run_dir: Path) -> subprocess.CompletedProcess:
+    done = _run_py(run_dir.parent, f"resume={run_dir}")
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert (run_dir / "metrics.json").is_file()
+    return done
+
+
+def test_rows_after_the_checkpoint_are_not_logged_twice(cut_short):
+    checkpoints = cut_short / "checkpoints"
+    shutil.copy(checkpoints / "iter_000002.pt", checkpoints / "latest.pt")  # killed after iteration 2's checkpoint
+    assert _iterations(cut_short) == [1, 2, 3, 4]
+    _resume(cut_short)
+    assert _iterations(cut_short) == [1, 2, 3, 4]
+    assert load_checkpoint(cut_short)["iteration"] == 4
+
+
+def test_without_latest_pt_the_newest_iteration_checkpoint_is_used_and_temp_files_go(cut_short):
+    checkpoints = cut_short / "checkpoints"
+    (checkpoints / "latest.pt").unlink()  # killed while writing it: only its temporary file is left
+    (checkpoints / "iter_000004.pt").unlink()
+    stale = checkpoints / ".latest.pt.k1ll3d.tmp"
+    stale.write_bytes(b"")
+    _resume(cut_short)
+    assert not stale.exists()
+    assert _iterations(cut_short) == [1, 2, 3, 4]
+    assert sorted(p.name for p in checkpoints.iterdir()) == ["iter_000002.pt", "iter_000004.pt", "latest.pt"]
+
+
+def test_an_unreadable_latest_pt_falls_back_to_an_iteration_checkpoint(cut_short):
+    checkpoints = cut_short / "checkpoints"
+    (checkpoints / "latest.pt").write_bytes(b"\x80\x02truncated")
+    (checkpoints / "iter_000004.pt").unlink()
+    assert load_checkpoint(cut_short)["iteration"] == 2
+    _resume(cut_short)
+    assert _iterations(cut_short) == [1, 2, 3, 4]
+
+
+def test_a_run_killed_before_its_first_checkpoint_starts_again(cut_short):
+    shutil.rmtree(cut_short / "checkpoints")
+    _resume(cut_short)
+    assert _iterations(cut_short) == [1, 2, 3, 4]
+    assert load_checkpoint(cut_short)["iteration"] == 4
+
+
+def test_a_directory_that_is_no_run_is_refused(tmp_path):
+    done = _run_py(tmp_path, f"resume={tmp_path}")
+    assert done.returncode != 0 and f"resume={tmp_path}: no checkpoint and no config.yaml" in done.stderr
+
+
+@pytest.mark.parametrize("content,reason", [(b"", "EOFError"), (b"not a checkpoint", "UnpicklingError"),
+                                            (b"PK\x03\x04broken zip", "RuntimeError")])
+def test_an_unreadable_checkpoint_file_is_named(tmp_path, content, reason):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(content)
+    with pytest.raises(CheckpointError, match=rf"{bad}: not a readable checkpoint \({reason}"):
+        load_checkpoint(bad)
+    (tmp_path / "latest.pt").write_bytes(content)
+    with pytest.raises(CheckpointError, match=rf"no checkpoint in {tmp_path} loads: .*latest.pt: not a readable"):
+        load_checkpoint(tmp_path)
+    done = subprocess.run([sys.executable, "-m", "uam_torchrl.evaluate", f"checkpoint={bad}"], capture_output=True,
+                          text=True, cwd=tmp_path)
+    assert done.returncode != 0 and done.stderr.strip().splitlines() == [
+        f"{bad}: not a readable checkpoint " + done.stderr.strip().split("not a readable checkpoint ", 1)[1]]
+
+
+TIMING = ("agent_frames_per_s", "collect_s", "update_s")
+
+
+def _log_without_timing(run_dir: Path) -> list[dict]:
+    with open(run_dir / "train_log.csv") as f:
+        return [{k: v for k, v in row.items() if k not in TIMING} for row in csv.DictReader(f)]
+
+
+def _newest_checkpoint(run_dir: Path) -> int:
+    names = sorted((run_dir / "checkpoints").glob("iter_*.pt")) if (run_dir / "checkpoints").is_dir() else []
+    return int(names[-1].stem[5:]) if names else 0
+
+
+def _kill(proc: subprocess.Popen, run_dir: Path, rng: random.Random, mode: str) -> None:
+    """SIGKILL ``proc``: at a random moment ("random"), while it writes a checkpoint ("write": a
+    temporary file exists), or just after its next checkpoint ("after")."""
+    start, done_before = time.monotonic(), _newest_checkpoint(run_dir)
+    deadline = start + rng.uniform(0.3, 4.0)
+    while proc.poll() is None and time.monotonic() < start + 60:
+        if mode == "random" and time.monotonic() >= deadline:
+            break
+        if mode == "write" and (run_dir / "checkpoints").is_dir() and any((run_dir / "checkpoints").glob(".*.tmp")):
+            break
+        if mode == "after" and _newest_checkpoint(run_dir) > done_before:
+            time.sleep(rng.uniform(0.0, 0.2))
+            break
+        time.sleep(0.002)
+    proc.kill()
+    proc.wait()
+
+
+def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_run(tmp_path):
+    """12 SIGKILLs (at random moments, while a checkpoint is written, just after one), a resume after
+    each: the same train_log.csv (timing columns aside) and the same metrics.json as the run that was
+    never killed."""
+    args = ["algo=commnet_ctde", "train=smoke", "train.episodes=48", "train.num_envs=2", "train.checkpoint_every=1",
+            "logger=csv", "eval.episodes=2", "eval.num_envs=2", "eval.video=false", "env.episode_length_s=900"]
+    reference = tmp_path / "reference"
+    assert _run_py(tmp_path, *args, f"hydra.run.dir={reference}").returncode == 0
+
+    run_dir, rng, kills = tmp_path / "killed", random.Random(0), 0
+    command = [sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={run_dir}"]
+    while kills < 12 and not (run_dir / "metrics.json").exists():
+        with open(tmp_path / "stderr.txt", "w") as stderr:
+            proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr, cwd=tmp_path)
+            _kill(proc, run_dir, rng, ("random", "write", "after")[kills % 3])
+        assert proc.returncode in (0, -9), (tmp_path / "stderr.txt").read_text()[-3000:]
+        kills += proc.returncode == -9
+        if (run_dir / "config.yaml").is_file():  # else killed before the run wrote its config: start it again
+            command = [sys.executable, str(ROOT / "run.py"), f"resume={run_dir}"]
+    if not (run_dir / "metrics.json").exists():
+        assert _run_py(tmp_path, f"resume={run_dir}").returncode == 0
+    assert kills >= 10
+    assert _log_without_timing(run_dir) == _log_without_timing(reference)
+    assert json.loads((run_dir / "metrics.json").read_text()) == json.loads((reference / "metrics.json").read_text())
+    assert not list((run_dir / "checkpoints").glob(".*.tmp"))
+
+
+def test_a_resumed_logger_drops_what_was_logged_after_the_checkpoint(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from uam_torchrl.config import LoggerConfig
+    from uam_torchrl.loggers import RunLogger
+
+    first = RunLogger(tmp_path, LoggerConfig(tensorboard=True), experiment_name="run", hparams={})
+    for iteration in (1, 2, 3, 4):  # killed after iteration 4, its checkpoint at 2
+        first.log(iteration, {"iteration": iteration, "services": float(iteration)})
+    first.close()
+    resumed = RunLogger(tmp_path, LoggerConfig(tensorboard=True), experiment_name="run", hparams={}, resumed_at=2)
+    for iteration in (3, 4, 5):
+        resumed.log(iteration, {"iteration": iteration, "services": 10.0 * iteration})
+    resumed.close()
+    assert [int(row["iteration"]) for row in resumed.csv.read()] == [1, 2, 3, 4, 5]
+    events = EventAccumulator(str(tmp_path / "tensorboard" / "run"))
+    events.Reload()
+    assert [(e.step, e.value) for e in events.Scalars("services")] == [(1, 1.0), (2, 2.0), (3, 30.0), (4, 40.0),
+                                                                       (5, 50.0)]
