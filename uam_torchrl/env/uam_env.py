@@ -253,6 +253,11 @@ class UAMEnv(EnvBase):
             mask = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
         else:
             mask = reset.reshape(self.num_envs).to(self.device)
+            if not bool(mask.all()) and (GROUP, "observation") not in tensordict.keys(True):
+                # TorchRL fills the sub-environments not reset from the tensordict passed in.
+                raise ValueError('a partial reset ("_reset" not all True) needs the current tensordict: '
+                                 'td.set("_reset", mask); td = env.reset(td), where td is the last step\'s output '
+                                 "(or let env.step_and_maybe_reset(td) reset finished sub-environments)")
         self._reset_state(mask)
         geometry = self._geometry()
         self._potential = torch.where(mask[:, None], self._state_terms(geometry), self._potential)
@@ -294,19 +299,12 @@ class UAMEnv(EnvBase):
 
     # ------------------------------------------------------------------ step
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get((GROUP, "action"))
-        if action.shape != (self.num_envs, self.num_agents):
-            if action.shape == (self.num_envs, self.num_agents, NUM_ACTIONS):
-                action = action.argmax(-1)  # one-hot actions
-            else:
-                raise ValueError(
-                    f"('{GROUP}', 'action') has shape {tuple(action.shape)}; expected "
-                    f"({self.num_envs}, {self.num_agents}) action indices in [0, {NUM_ACTIONS})"
-                )
-        action = action.to(device=self.device, dtype=torch.long)
-        if bool(((action < 0) | (action >= NUM_ACTIONS)).any()):
-            bad = action[(action < 0) | (action >= NUM_ACTIONS)][0].item()
-            raise ValueError(f"('{GROUP}', 'action') holds {bad}; allowed action indices are 0..{NUM_ACTIONS - 1}")
+        action = self._action_indices(tensordict)
+        finished = self.t >= self.num_steps
+        if bool(finished.any()):
+            raise RuntimeError(
+                f"step() on finished sub-environments {finished.nonzero().flatten().tolist()[:8]}: reset them "
+                "first (env.reset(), or env.step_and_maybe_reset(td), which TorchRL's collectors and rollouts use)")
         # Masked, not punished: an invalid action is carried out as HOLD (index 0).
         action = action * self._mask.gather(-1, action[..., None]).squeeze(-1)
         # Selections below are written as arithmetic on 0/1 masks: on CPU, torch.where and
@@ -384,6 +382,33 @@ class UAMEnv(EnvBase):
         common = w.common * delivered.sum(-1, keepdim=True) / self.num_agents
         reward = (individual + common)[..., None]
         return self._observe(reward, geometry)
+
+    def _action_indices(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """("agents", "action") as (num_envs, J) long indices: integer indices, or one-hots of any dtype."""
+        key = (GROUP, "action")
+        action = tensordict.get(key, None)
+        if action is None:
+            raise KeyError(f"step() needs {key} in the tensordict: (num_envs, J) = ({self.num_envs}, "
+                           f"{self.num_agents}) integer action indices in [0, {NUM_ACTIONS}), or one-hots")
+        b, j = self.num_envs, self.num_agents
+        if action.shape == (b, j, NUM_ACTIONS):  # one-hots (TorchRL's OneHot spec), bool, integer or float
+            if action.is_floating_point() and bool(action.isnan().any()):
+                raise ValueError(f"{key} holds NaN; a one-hot action must hold exactly one 1 per agent")
+            if not bool(((action == 1).sum(-1) == 1).all() & ((action == 0) | (action == 1)).all()):
+                raise ValueError(f"{key} has shape {tuple(action.shape)} but is not a one-hot: every agent's "
+                                 f"{NUM_ACTIONS} entries must hold exactly one 1 and zeros")
+            return action.to(self.device).float().argmax(-1)
+        if action.shape != (b, j):
+            raise ValueError(f"{key} has shape {tuple(action.shape)}; expected ({b}, {j}) action indices in "
+                             f"[0, {NUM_ACTIONS}) or ({b}, {j}, {NUM_ACTIONS}) one-hots")
+        if action.dtype == torch.bool or action.is_floating_point() or action.is_complex():
+            raise TypeError(f"{key} has dtype {action.dtype}; action indices must be integers (torch.long) in "
+                            f"[0, {NUM_ACTIONS}), or give ({b}, {j}, {NUM_ACTIONS}) one-hots")
+        action = action.to(device=self.device, dtype=torch.long)
+        if bool(((action < 0) | (action >= NUM_ACTIONS)).any()):
+            bad = action[(action < 0) | (action >= NUM_ACTIONS)][0].item()
+            raise ValueError(f"{key} holds {bad}; allowed action indices are 0..{NUM_ACTIONS - 1}")
+        return action
 
     def _state_terms(self, geometry: dict[str, torch.Tensor]) -> torch.Tensor:
         """(B, J) the reward terms that depend on the state: energy share − seated distance / (Γ/2)."""
