@@ -75,3 +75,23 @@ def test_run_level_values_are_checked(override, match):
 
     with pytest.raises(ValueError, match=match):
         to_run_config({"algo": {"name": "dnn"}, **override})
+
+
+@pytest.mark.parametrize("device,match", [
+    ("tpu", r"device = 'tpu' is not allowed; expected 'cpu', 'cuda', 'cuda:<index>' or 'mps'"),
+    ("gpu0", r"device = 'gpu0' is not allowed; expected"),
+])
+def test_an_unknown_device_is_named(device, match):
+    from uam_torchrl.config import check_device
+
+    with pytest.raises(ValueError, match=match):
+        check_device(device)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")
+def test_cuda_without_cuda_is_named():
+    from uam_torchrl.config import check_device
+
+    with pytest.raises(ValueError, match=r"device = 'cuda' is not allowed here: this torch .* sees no CUDA device"):
+        check_device("cuda")
+    check_device("cpu")

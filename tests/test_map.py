@@ -131,3 +131,13 @@ def test_haversine_against_known_value():
     assert haversine_m(0, 0, 0, 90) == pytest.approx(math.pi / 2 * 6_371_000.0)
     assert all(k in DALLAS_SITES for k in "ABCDE")
     assert len(list(itertools.combinations("ABCDE", 2))) == len(SPEC_DISTANCES_KM)
+
+
+@pytest.mark.parametrize("field,value", [("latitude", 95.0), ("longitude", -200.0)])
+def test_a_bad_coordinate_is_blamed_on_its_own_site(tmp_path, field, value):
+    path, raw = _raw(tmp_path)
+    raw["vertiports"][1][field] = value  # it would move the map centre and push site 0 off the area
+    _rewrite(path, raw)
+    site = raw["vertiports"][1]["id"]
+    with pytest.raises(MapError, match=rf"vertiports\[1\] \({site}\): field '{field}' must be in"):
+        load_map(path)

@@ -175,8 +175,30 @@ class RunConfig:
         self.eval.validate()
         if self.threads is not None:
             check_int("threads", self.threads, low=1)
+        check_device(self.device)
         if self.label is not None and not str(self.label).strip():
             raise ValueError(f"label = {self.label!r} is not allowed; expected a non-empty name or null")
+
+
+def check_device(device: str) -> None:
+    """A torch device this machine has: "cpu", "cuda" / "cuda:<k>" with CUDA present, or "mps"."""
+    import torch
+
+    try:
+        parsed = torch.device(device)
+    except (RuntimeError, TypeError):
+        raise ValueError(f"device = {device!r} is not allowed; expected 'cpu', 'cuda', 'cuda:<index>' or 'mps'") from None
+    if parsed.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ValueError(f"device = {device!r} is not allowed here: this torch ({torch.__version__}) sees no CUDA "
+                             "device; use device=cpu, or install a CUDA build of torch")
+        if parsed.index is not None and parsed.index >= torch.cuda.device_count():
+            raise ValueError(f"device = {device!r} is not allowed: there are {torch.cuda.device_count()} CUDA "
+                             f"devices (0..{torch.cuda.device_count() - 1})")
+    elif parsed.type == "mps" and not torch.backends.mps.is_available():
+        raise ValueError(f"device = {device!r} is not allowed here: MPS is not available; use device=cpu")
+    elif parsed.type not in ("cpu", "cuda", "mps"):
+        raise ValueError(f"device = {device!r} is not allowed; expected 'cpu', 'cuda', 'cuda:<index>' or 'mps'")
 
 
 def register_configs() -> None:

@@ -134,6 +134,13 @@ def parse_map(raw: object, source: str = "<map>") -> VertiportMap:
 
     lats = [_number(s["latitude"], f"map file {source}: vertiports[{k}]", "latitude") for k, s in enumerate(sites)]
     lons = [_number(s["longitude"], f"map file {source}: vertiports[{k}]", "longitude") for k, s in enumerate(sites)]
+    # Every site's range first: one bad coordinate moves the centre, and would make a good site look off the area.
+    for k, site in enumerate(sites):
+        where = f"map file {source}: vertiports[{k}] ({site['id']})"
+        if not -90 <= lats[k] <= 90:
+            raise MapError(f"{where}: field 'latitude' must be in [-90, 90], got {lats[k]}")
+        if not -180 <= lons[k] <= 180:
+            raise MapError(f"{where}: field 'longitude' must be in [-180, 180], got {lons[k]}")
     # Centre of the bounding box, so the sites sit symmetrically in [-Γ, Γ]².
     lat0 = (min(lats) + max(lats)) / 2
     lon0 = (min(lons) + max(lons)) / 2
@@ -141,10 +148,6 @@ def parse_map(raw: object, source: str = "<map>") -> VertiportMap:
     vertiports = []
     for k, site in enumerate(sites):
         where = f"map file {source}: vertiports[{k}] ({site['id']})"
-        if not -90 <= lats[k] <= 90:
-            raise MapError(f"{where}: field 'latitude' must be in [-90, 90], got {lats[k]}")
-        if not -180 <= lons[k] <= 180:
-            raise MapError(f"{where}: field 'longitude' must be in [-180, 180], got {lons[k]}")
         rate = _number(site["arrivals_per_h"], where, "arrivals_per_h")
         if rate < 0:
             raise MapError(f"{where}: field 'arrivals_per_h' must be >= 0, got {rate}")
