@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import csv
+import gzip
+import io
 import os
 import tempfile
 from pathlib import Path
@@ -55,6 +58,22 @@ def atomic_write(target: str | Path, write: Callable[[IO[bytes]], None]) -> None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def write_rows_atomic(path: str | Path, header: list[str], rows, *, compress: bool = False) -> None:
+    """A CSV file (gzip-compressed with ``compress``) of ``header`` and ``rows``, written atomically."""
+    def write(f):
+        binary = gzip.GzipFile(fileobj=f, mode="wb", compresslevel=6, mtime=0) if compress else f
+        text = io.TextIOWrapper(binary, encoding="utf-8", newline="")
+        writer = csv.writer(text)
+        writer.writerow(header)
+        writer.writerows(rows)
+        text.flush()
+        text.detach()
+        if compress:
+            binary.close()  # writes gzip's trailer; the file itself stays open for atomic_write
+
+    atomic_write(path, write)
 
 
 def _atomic_save(state: dict, target: Path) -> None:

@@ -16,9 +16,6 @@ It writes, next to each other:
 
 from __future__ import annotations
 
-import csv
-import gzip
-import io
 import json
 import math
 import sys
@@ -28,7 +25,7 @@ import torch
 from omegaconf import OmegaConf
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from uam_torchrl.checkpoint import CheckpointError, atomic_write, load_checkpoint
+from uam_torchrl.checkpoint import CheckpointError, atomic_write, load_checkpoint, write_rows_atomic
 from uam_torchrl.config import EvalConfig, RunConfig, to_run_config
 from uam_torchrl.env import EnvConfig, UAMEnv
 
@@ -153,21 +150,6 @@ def write_json_atomic(path: str | Path, data: dict) -> None:
     atomic_write(path, lambda f: f.write(text.encode()))
 
 
-def _rows_atomic(path: Path, header: list[str], rows, *, compress: bool = False) -> None:
-    def write(f):
-        binary = gzip.GzipFile(fileobj=f, mode="wb", compresslevel=6, mtime=0) if compress else f
-        text = io.TextIOWrapper(binary, encoding="utf-8", newline="")
-        writer = csv.writer(text)
-        writer.writerow(header)
-        writer.writerows(rows)
-        text.flush()
-        text.detach()
-        if compress:
-            binary.close()  # writes gzip's trailer; the file itself stays open for atomic_write
-
-    atomic_write(path, write)
-
-
 def write_episodes_csv(path: str | Path, raw: dict[str, torch.Tensor]) -> None:
     """One row per (episode, agent): every per-episode raw value, so any statistic can be recomputed."""
     agent_names = [n for n in raw if raw[n].ndim == 2]
@@ -176,7 +158,7 @@ def write_episodes_csv(path: str | Path, raw: dict[str, torch.Tensor]) -> None:
     episode_values = torch.stack([raw[n] for n in episode_names], -1).tolist()  # (E, P)
     rows = ([e, j, *agent_values[e][j], *episode_values[e]]
             for e in range(len(agent_values)) for j in range(len(agent_values[e])))
-    _rows_atomic(Path(path), ["episode", "agent", *agent_names, *episode_names], rows)
+    write_rows_atomic(Path(path), ["episode", "agent", *agent_names, *episode_names], rows)
 
 
 def write_steps_csv(path: str | Path, raw: dict[str, torch.Tensor]) -> None:
@@ -184,7 +166,7 @@ def write_steps_csv(path: str | Path, raw: dict[str, torch.Tensor]) -> None:
     values = torch.stack([raw[n] for n in PER_STEP], -1).tolist()  # (E, T + 1, J, S)
     rows = ([e, t, j, *(round(v, 3) for v in values[e][t][j])]
             for e in range(len(values)) for t in range(len(values[e])) for j in range(len(values[e][t])))
-    _rows_atomic(Path(path), ["episode", "step", "agent", *PER_STEP], rows, compress=True)
+    write_rows_atomic(Path(path), ["episode", "step", "agent", *PER_STEP], rows, compress=True)
 
 
 def evaluate_to(directory: str | Path, policy, run: RunConfig) -> dict:

@@ -41,19 +41,9 @@ class CSVLog:
         rows = self.read()
         kept = [row for row in rows if int(float(row["iteration"])) <= iteration]
         if len(kept) < len(rows):
-            from uam_torchrl.checkpoint import atomic_write
+            from uam_torchrl.checkpoint import write_rows_atomic
 
-            def write(f):
-                import io
-
-                text = io.TextIOWrapper(f, encoding="utf-8", newline="")
-                writer = csv.DictWriter(text, fieldnames=self.columns)
-                writer.writeheader()
-                writer.writerows(kept)
-                text.flush()
-                text.detach()
-
-            atomic_write(self.path, write)
+            write_rows_atomic(self.path, self.columns, ([row.get(c, "") for c in self.columns] for row in kept))
         return len(rows) - len(kept)
 
     def read(self) -> list[dict[str, str]]:
