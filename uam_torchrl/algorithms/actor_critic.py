@@ -68,7 +68,6 @@ class ActorCritic(Algorithm):
         # fused: one kernel per step over all parameters (Algorithm 1 takes 55 000 small steps).
         self.actor_optimizer = torch.optim.Adam(self._policy.parameters(), lr=config.lr_actor, fused=True)
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic, fused=True)
-        self.replay = None
 
     def set_loss_keys(self, loss, env: UAMEnv) -> None:
         loss.set_keys(action=env.action_key, reward=env.reward_key, sample_log_prob=(GROUP, "action_log_prob"),
