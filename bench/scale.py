@@ -63,7 +63,9 @@ def measure_point(agents: int, vertiports: int, num_envs: int, nearest: bool, se
     torch.set_num_threads(2)
     map_file = _map_file(vertiports, maps)
     before_mib = _rss_mib()
-    config = EnvConfig(map_file=map_file, num_agents=agents,
+    # The eager step: the scaling law of the tensor code itself (bench/env_throughput.py has the
+    # compiled rows at the paper's size).
+    config = EnvConfig(map_file=map_file, num_agents=agents, compile=False,
                        observation=ObservationConfig(**NEAREST) if nearest else ObservationConfig())
     built = time.perf_counter()
     env = UAMEnv(config, num_envs=num_envs, seed=0)

@@ -73,6 +73,7 @@ CASES = [
     (["env.dt_s=-30"], r"EnvConfig.dt_s = -30.0 .*> 0"),
     (["env.episode_length_s=100"], r"EnvConfig.episode_length_s = 100.0 .*whole number"),
     (["env.observation_range_m=0"], r"EnvConfig.observation_range_m = 0.0"),
+    (["env.compile=maybe"], r"env.compile=maybe .*Value 'maybe' is not a valid bool"),
     (["env.collision_distance_m=-1"], r"EnvConfig.collision_distance_m = -1.0 .*>= 0"),
     (["env.landing_radius_m=nan"], r"EnvConfig.landing_radius_m = nan .*finite"),
     (["env.initial_pads=anywhere"], r"EnvConfig.initial_pads = 'anywhere' .*'random', 'round_robin'"),

@@ -13,6 +13,7 @@ initial_pads: random
 depletion: none            # e_j = max(e_j - cost, 0): an empty aircraft flies on (the paper's equation)
 airborne_hold: false       # the paper's action set has no hover
 land_at_departure: false   # a flight goes "from one vertiport to another vertiport"
+compile: null              # torch.compile of the step: true, false, null = auto (CPU, >= 1024 envs)
 aircraft:
   seats: 4
   cruise_speed_m_s: 73.762

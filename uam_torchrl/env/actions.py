@@ -129,8 +129,10 @@ def random_valid_action(action_mask: torch.Tensor, generator: torch.Generator | 
     Draws one uniform number per agent and picks the k-th valid action: cheaper than one number
     per action. Every mask row must hold at least one True (the environment guarantees it).
     """
-    valid_count = action_mask.sum(-1)
+    # int8 counts (at most NUM_ACTIONS): the same integers as int64, an eighth of the memory traffic.
+    running_count = action_mask.cumsum(-1, dtype=torch.int8)
+    valid_count = running_count[..., -1]
     uniform = torch.rand(valid_count.shape, generator=generator, device=action_mask.device)
-    k = (uniform * valid_count).long().clamp_max(valid_count - 1)
+    k = (uniform * valid_count).to(torch.int8).clamp_max(valid_count - 1)
     # The k-th valid action is the first index whose running count of valid actions exceeds k.
-    return (action_mask.cumsum(-1) <= k[..., None]).sum(-1)
+    return (running_count <= k[..., None]).sum(-1)

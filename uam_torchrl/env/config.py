@@ -142,6 +142,9 @@ class EnvConfig:
     airborne_hold: bool = False  # HOLD (hover in place) in the air; the paper's action set has no hover
     # LAND on the pad just taken off from; False: "horizontal moving from one vertiport to another".
     land_at_departure: bool = False
+    # torch.compile of the step's tensor phases: true, false, or null (auto: on a CPU from 1 024
+    # environments, where it is faster). Results are the same bits either way; not a simulator rule.
+    compile: Optional[bool] = None
 
     def __post_init__(self) -> None:
         # Hydra/OmegaConf may hand nested sections over as dicts.
@@ -179,6 +182,8 @@ class EnvConfig:
         for name in ("airborne_hold", "land_at_departure"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"EnvConfig.{name} = {getattr(self, name)!r} is not allowed; expected true or false")
+        if self.compile is not None and not isinstance(self.compile, bool):
+            raise ValueError(f"EnvConfig.compile = {self.compile!r} is not allowed; expected true, false or null (auto)")
         check_number("EnvConfig.observation_range_m", self.observation_range_m, low=0.0)
         check_number("EnvConfig.collision_distance_m", self.collision_distance_m, low=0.0, strict=False)
         check_number("EnvConfig.separation_distance_m", self.separation_distance_m, low=0.0, strict=False)

@@ -83,24 +83,26 @@ class PassengerQueues:
         new = torch.poisson(self.rate, generator=generator).long()
         if env_mask is not None:
             new = new * env_mask[:, None]
-        total = int(new.sum())
-        origin = torch.repeat_interleave(self._cells, new.flatten()) % self.num_vertiports
-        u = torch.rand(total, generator=generator, device=self.device)
+        cell = torch.repeat_interleave(self._cells, new.flatten())  # one entry per arriving passenger
+        u = torch.rand(cell.numel(), generator=generator, device=self.device)
+        origin = cell % self.num_vertiports
         destination = (u[:, None] > self.destination_cdf[origin]).sum(-1).clamp_max(self.num_vertiports - 1)
-        turned_away = self.enqueue(step, new, destination, env_mask)
+        turned_away = self.enqueue(step, new, destination, env_mask, cell=cell)
         return new.sum(-1), turned_away
 
     def enqueue(self, step: torch.Tensor, new: torch.Tensor, destination: torch.Tensor,
-                env_mask: torch.Tensor | None = None) -> torch.Tensor:
+                env_mask: torch.Tensor | None = None, *, cell: torch.Tensor | None = None) -> torch.Tensor:
         """Append ``new`` (B, N) passengers per queue, with ``destination`` listed env-major, vertiport,
         then arrival order (``new.sum()`` entries); those beyond the capacity are turned away.
+        ``cell``: each passenger's flat queue index, when the caller has it already.
 
         Returns the number turned away per env, (B,).
         """
         room = self.capacity - self.count
         accepted = torch.minimum(new, room)
         flat_new = new.flatten()
-        cell = torch.repeat_interleave(self._cells, flat_new)  # one entry per arriving passenger
+        if cell is None:
+            cell = torch.repeat_interleave(self._cells, flat_new)  # one entry per arriving passenger
         if cell.numel():
             first = flat_new.cumsum(0) - flat_new
             rank = torch.arange(cell.numel(), device=self.device) - first[cell]

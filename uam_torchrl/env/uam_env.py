@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from uam_torchrl.env import compile as step_compile
 from uam_torchrl.env.actions import MOVE_DIRECTIONS, NUM_ACTIONS, Action, move_table_m, shortest_route
 from uam_torchrl.env.config import EnvConfig
 from uam_torchrl.env.energy import charge_step_kwh, cruise_power_w, energy_kwh, hover_power_w
@@ -22,6 +24,9 @@ from uam_torchrl.env.map import VertiportMap, load_map
 from uam_torchrl.env.passengers import EMPTY_SEAT, PassengerQueues, gravity_probabilities
 
 GROUP = "agents"
+# Action indices as plain ints: torch.compile does not compare tensors with IntEnum members.
+_HOLD, _EAST, _SOUTH_EAST, _TAKE_OFF, _LAND = (int(a) for a in (Action.HOLD, Action.EAST, Action.SOUTH_EAST,
+                                                                   Action.TAKE_OFF, Action.LAND))
 AGENT_COUNTERS = (
     "services", "landings", "vertiport_types", "energy_kwh", "energy_used_kwh",
     "separation_losses", "collisions", "lost",
@@ -89,6 +94,8 @@ class UAMEnv(EnvBase):
         self._make_specs()
         self._allocate_state()
         self._generator = torch.Generator(device=self.device)
+        # The tensor phases of a step compiled (env.compile; auto: on a CPU from 1 024 environments).
+        self.compiled = step_compile.resolve(config.compile, self.device, num_envs)
         self.set_seed(seed if seed is not None else int(torch.empty((), dtype=torch.int64).random_()))
 
     # ------------------------------------------------------------------ set-up
@@ -264,9 +271,13 @@ class UAMEnv(EnvBase):
                                  'td.set("_reset", mask); td = env.reset(td), where td is the last step\'s output '
                                  "(or let env.step_and_maybe_reset(td) reset finished sub-environments)")
         self._reset_state(mask)
-        geometry = self._geometry()
+        geometry = self._phase("_geometry")
+        self._phase("_restart", mask, geometry)
+        return self._pack(self._phase("_observation", geometry))
+
+    def _restart(self, mask: torch.Tensor, geometry: dict[str, torch.Tensor]) -> None:
+        """The reward potential of the sub-environments in ``mask``, just reset."""
         self._potential = torch.where(mask[:, None], self._state_terms(geometry), self._potential)
-        return self._observe(None, geometry)
 
     def _reset_state(self, mask: torch.Tensor) -> None:
         # Out of place throughout: earlier tensordicts handed to the user share these tensors.
@@ -310,16 +321,41 @@ class UAMEnv(EnvBase):
             raise RuntimeError(
                 f"step() on finished sub-environments {finished.nonzero().flatten().tolist()[:8]}: reset them "
                 "first (env.reset(), or env.step_and_maybe_reset(td), which TorchRL's collectors and rollouts use)")
+        outcome = self._phase("_fly", action)
+        # Passengers: arrive (a data-dependent number of draws: never compiled), give up, board.
+        arrived, turned_away = self.queues.arrive(self.t, self._generator)
+        outcome.update(arrived=arrived, turned_away=turned_away, gave_up=self.queues.expire())
+        self._phase("_board")
+        geometry = self._phase("_geometry")
+        reward = self._phase("_settle", outcome, geometry)
+        return self._pack({**self._phase("_observation", geometry), "reward": reward})
+
+    def _phase(self, name: str, *args):
+        """The pure-tensor phase ``name`` (a method of this class), compiled when ``self.compiled``.
+        A compile that fails warns with torch's reason, and the env goes on eager."""
+        method = getattr(type(self), name)
+        if self.compiled:
+            try:
+                return step_compile.compiled(method)(self, *args)
+            except step_compile.compile_errors() as err:  # raised before the phase ran: nothing changed
+                self.compiled = False
+                reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+                warnings.warn(f"env.compile: torch.compile failed ({reason}); the simulator runs its eager step",
+                              stacklevel=3)
+        return method(self, *args)
+
+    def _fly(self, action: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Energy, motion, charging and alighting for one step of ``action`` (B, J); advances t."""
         # Masked, not punished: an invalid action is carried out as HOLD (index 0).
         action = action * self._mask.gather(-1, action[..., None]).squeeze(-1)
         # Selections below are written as arithmetic on 0/1 masks: on CPU, torch.where and
         # masked_fill cost several times an elementwise multiply.
         cfg = self.config
         airborne = self.pad < 0
-        is_move = (action >= Action.EAST) & (action <= Action.SOUTH_EAST)
-        take_off = action == Action.TAKE_OFF
-        land = action == Action.LAND
-        hover = take_off | land | ((action == Action.HOLD) & airborne)
+        is_move = (action >= _EAST) & (action <= _SOUTH_EAST)
+        take_off = action == _TAKE_OFF
+        land = action == _LAND
+        hover = take_off | land | ((action == _HOLD) & airborne)
         cost_kwh = (is_move * self.cruise_step_kwh + hover * self.hover_step_kwh) * ~self.lost
         empty = cost_kwh > self.energy_kwh + 1e-6
         spent_kwh = cost_kwh + (self.energy_kwh - cost_kwh) * empty
@@ -342,10 +378,9 @@ class UAMEnv(EnvBase):
         self.pad = self.pad + (self._nearest_pad - self.pad) * landed - (self.pad + 1) * took_off
         flying_after = self.pad < 0
         self.position_m = torch.cat([xy, (flying_after * cfg.aircraft.cruise_altitude_m)[..., None]], -1)
-        charging = acts & (action == Action.HOLD) & ~airborne
+        charging = acts & (action == _HOLD) & ~airborne
         self.energy_kwh = self.energy_kwh + charge_step_kwh(self.energy_kwh, cfg.battery, cfg.dt_s) * charging
 
-        # Passengers: alight, arrive, give up, board.
         pad = self.pad.clamp_min(0)
         alight = landed[..., None] & (self.seats == pad[..., None])
         delivered = alight.sum(-1).float()
@@ -354,13 +389,19 @@ class UAMEnv(EnvBase):
         first_visit = (landed_here & ~self.visited).any(-1)
         self.visited = self.visited | landed_here
         self.t = self.t + 1
-        arrived, turned_away = self.queues.arrive(self.t, self._generator)
-        gave_up = self.queues.expire()
+        return {"delivered": delivered, "landed": landed, "first_visit": first_visit, "runs_out": runs_out,
+                "stranded": stranded}
+
+    def _board(self) -> None:
         self.seats, _ = self.queues.board(self.pad, self.seats, self._standing())
 
+    def _settle(self, outcome: dict[str, torch.Tensor], geometry: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Safety checks, counters and the reward (B, J, 1) of a step, after boarding."""
+        cfg = self.config
+        delivered, landed, runs_out = outcome["delivered"], outcome["landed"], outcome["runs_out"]
+
         # Safety: separation between airborne aircraft only (parked aircraft share a pad).
-        geometry = self._geometry()
-        flying = flying_after & ~self.lost
+        flying = (self.pad < 0) & ~self.lost
         pair = flying[:, :, None] & flying[:, None, :] & self._not_self
         nearest_flying_m = (geometry["aircraft_m"] + self._far_m * ~pair).amin(-1)
         collision = nearest_flying_m < cfg.collision_distance_m
@@ -373,8 +414,9 @@ class UAMEnv(EnvBase):
         c["collisions"] = c["collisions"] + collision
         c["lost"] = self.lost.float()
         e = self.episode
-        e["passengers_arrived"] = e["passengers_arrived"] + arrived
-        e["passengers_lost"] = e["passengers_lost"] + turned_away + gave_up + stranded
+        e["passengers_arrived"] = e["passengers_arrived"] + outcome["arrived"]
+        e["passengers_lost"] = (e["passengers_lost"] + outcome["turned_away"] + outcome["gave_up"]
+                                + outcome["stranded"])
         e["passengers_served"] = e["passengers_served"] + delivered.sum(-1)
 
         # Reward (SPEC §5): R_indiv^j, zeroed by a near collision, plus the common R_comm.
@@ -382,11 +424,11 @@ class UAMEnv(EnvBase):
         state_terms = self._state_terms(geometry)
         if w.shaping == "potential":
             state_terms, self._potential = state_terms - self._potential, state_terms
-        individual = w.service * delivered + w.vertiport_visit * first_visit + w.landing * landed + state_terms
+        individual = (w.service * delivered + w.vertiport_visit * outcome["first_visit"] + w.landing * landed
+                      + state_terms)
         individual = individual * (~collision & ~self.lost) - w.lost_penalty * runs_out
         common = w.common * delivered.sum(-1, keepdim=True) / self.num_agents
-        reward = (individual + common)[..., None]
-        return self._observe(reward, geometry)
+        return (individual + common)[..., None]
 
     def _action_indices(self, tensordict: TensorDictBase) -> torch.Tensor:
         """("agents", "action") as (num_envs, J) long indices: integer indices, or one-hots of any dtype."""
@@ -484,7 +526,8 @@ class UAMEnv(EnvBase):
         seen = torch.where(torch.isfinite(closest), closest / scale, -1.0)
         return torch.nn.functional.pad(seen, (0, nearest - count), value=-1.0) if count < nearest else seen
 
-    def _observe(self, reward: torch.Tensor | None, geometry: dict[str, torch.Tensor]) -> TensorDictBase:
+    def _observation(self, geometry: dict[str, torch.Tensor]) -> dict:
+        """Observation, action mask, state and counters of the current state, as plain tensors."""
         cfg = self.config
         b, j, n = self.num_envs, self.num_agents, self.num_vertiports
         scale = self.half_width_m
@@ -498,18 +541,11 @@ class UAMEnv(EnvBase):
         pad_queue = queue_share.gather(1, self.pad.clamp_min(0)) * ~flying
         energy_share = self.energy_kwh / cfg.battery.capacity_kwh
         position = self.position_m / self._position_scale
-        # Written field by field into one new tensor: cheaper than concatenating narrow pieces.
-        layout = self.obs_layout
-        observation = torch.empty(b, j, layout.size, device=self.device)
-        observation[..., layout["position"]] = position
-        observation[..., layout["aircraft_distance"]] = aircraft_seen
-        observation[..., layout["vertiport_distance"]] = vertiport_seen
-        seat_onehot = observation[..., layout["seat_destination"]].view(b, j, self.num_seats, n)
-        seat_onehot.zero_().scatter_(-1, self.seats.clamp_min(0)[..., None], (self.seats >= 0)[..., None].float())
-        observation[..., layout["energy"]] = energy_share[..., None]
-        observation[..., layout["airborne"]] = flying[..., None]
-        observation[..., layout["time_left"]] = time_left[:, None]
-        observation[..., layout["pad_queue"]] = pad_queue[..., None]
+        seat_onehot = torch.zeros(b, j, self.num_seats, n, device=self.device).scatter_(
+            -1, self.seats.clamp_min(0)[..., None], (self.seats >= 0)[..., None].float())
+        observation = torch.cat([position, aircraft_seen, vertiport_seen, seat_onehot.flatten(2),
+                                 energy_share[..., None], flying[..., None].float(), time_left[:, None].expand(b, j, 1),
+                                 pad_queue[..., None]], -1)
         seat_distance = geometry["seat_m"]
         seat_distance = (seat_distance / scale + 1.0) * (seat_distance >= 0) - 1.0  # d / Γ, −1 when empty
         state = torch.cat(
@@ -530,16 +566,22 @@ class UAMEnv(EnvBase):
         agent_info["position_m"] = self.position_m
         self.episode["passengers_waiting"] = self.queues.count.sum(-1).float()
         self.episode["passengers_aboard"] = (self.seats >= 0).sum((-1, -2)).float()
-        agents = {"observation": observation, "action_mask": self._mask,
-                  "info": TensorDict(agent_info, batch_size=(b, j), device=self.device)}
-        if reward is not None:
-            agents["reward"] = reward
-        done = (self.t >= self.num_steps)[:, None]
+        return {"observation": observation, "action_mask": self._mask, "state": state,
+                "done": (self.t >= self.num_steps)[:, None], "agent_info": agent_info, "info": dict(self.episode)}
+
+    def _pack(self, out: dict) -> TensorDictBase:
+        """The step's (or reset's) TensorDict from the plain tensors of ``_observation`` (and a reward)."""
+        b, j = self.num_envs, self.num_agents
+        agents = {"observation": out["observation"], "action_mask": out["action_mask"],
+                  "info": TensorDict(out["agent_info"], batch_size=(b, j), device=self.device)}
+        if "reward" in out:
+            agents["reward"] = out["reward"]
+        done = out["done"]
         return TensorDict(
             {
                 GROUP: TensorDict(agents, batch_size=(b, j), device=self.device),
-                "state": state,
-                "info": TensorDict(dict(self.episode), batch_size=(b,), device=self.device),
+                "state": out["state"],
+                "info": TensorDict(out["info"], batch_size=(b,), device=self.device),
                 "done": done,
                 "terminated": done,
                 "truncated": torch.zeros_like(done),
