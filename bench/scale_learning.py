@@ -1,14 +1,15 @@
 """Learning at scale, summarised: the `+experiment=scale` sweep against issue #10's target.
 
     python run.py -m +experiment=scale hydra/launcher=joblib hydra.launcher.n_jobs=2 threads=1 \
-        hydra.sweep.dir=multirun/scale-main
-    python bench/scale_learning.py [multirun/scale-main]
+        hydra.sweep.dir=multirun/scale-individual
+    python bench/scale_learning.py multirun/scale-individual --out bench/results/scale_learning_individual.json
 
 For each seed of each algorithm: evaluation services per episode (deterministic actions, the
 project's default; the learner also with sampled actions, evaluated here once and kept under its
 run's evaluations/), aircraft lost, training minutes, and the learner's services as a multiple of
 Monte Carlo's mean on the same map. Target: >= 5x Monte Carlo in each of >= 3 seeds, within 30
-minutes of training on 2 cores. Writes bench/results/scale_learning.{json,md}.
+minutes of training on 2 cores. Writes bench/results/scale_learning.{json,md} (or --out); the
+sweep's default directory is multirun/scale-main, the first sweep (team reward).
 """
 
 from __future__ import annotations

@@ -4,7 +4,12 @@
 # (and every pad, so destinations keep their identity), against Monte Carlo and the greedy
 # dispatcher on the same map. 300 iterations of 16 episodes: about 16 min for one seed alone on
 # 2 cores, about 30 min each with two side by side (docs/results.md, "Learning at scale").
+# Each actor learns from its own reward (R_indiv^j + R_comm), not the mean of 100: better in each of
+# 3 seeds than the preset's team reward (docs/results.md, "Learning at scale"); algo.reward=team is
+# the earlier run.
 #   python run.py -m +experiment=scale hydra/launcher=joblib hydra.launcher.n_jobs=2 threads=1
+algo:
+  reward: individual
 env:
   map_file: dfw_metro
   num_agents: 100
