@@ -3,9 +3,10 @@ per Inductor kernel).
 
     python bench/profile_env.py [--num-envs 4096] [--steps 30] [--compile]
 
-Phases are timed with wall clocks around the simulator's phases (``UAMEnv._phase``: ``_fly``,
-``_board``, ``_geometry``, ``_settle``, ``_observation``, ...; the passenger arrivals; the packing
-into a TensorDict) and around the whole ``_step``: cheap, accurate on a CPU. Operators come from
+Phases are timed with wall clocks around the simulator's phases (``UAMEnv._phase``: ``_fly`` and
+``_finish``, and when eager the parts of ``_finish``: ``_board``, ``_geometry``, ``_settle``,
+``_observation``; the passenger arrivals; the packing into a TensorDict) and around the whole
+``_step``: cheap, accurate on a CPU. Operators come from
 torch.profiler in a second pass, which adds its own overhead, so read its shares, not its
 milliseconds. Prints both and writes them to bench/results/env_profile[_compiled].txt.
 """
@@ -39,10 +40,13 @@ def _timed(seconds: dict[str, float], label_of, original):
     return timed
 
 
-def _instrument(seconds: dict[str, float]) -> None:
-    # _phase by the name of the phase it runs: wrapping the phases themselves would put the clock
-    # calls inside what torch.compile traces.
+def _instrument(seconds: dict[str, float], compiled: bool) -> None:
+    # _phase by the name of the phase it runs; the parts of _finish only when eager (clock calls
+    # inside what torch.compile traces would break its graph).
     UAMEnv._phase = _timed(seconds, lambda env, name, *args: f"phase {name}", UAMEnv._phase)
+    if not compiled:
+        for name in ("_board", "_geometry", "_settle", "_observation"):
+            setattr(UAMEnv, name, _timed(seconds, lambda *args, _n=name: f"  {_n}", getattr(UAMEnv, name)))
     for name in ("_step", "_pack"):
         setattr(UAMEnv, name, _timed(seconds, lambda *args, _n=name: f"UAMEnv.{_n}", getattr(UAMEnv, name)))
     for name in ("arrive", "expire"):
@@ -64,7 +68,7 @@ def main() -> None:
         inductor_config.cpp.enable_kernel_profile = True  # one profiler row per fused kernel
 
     seconds: dict[str, float] = {}
-    _instrument(seconds)
+    _instrument(seconds, args.compile)
     env = UAMEnv(EnvConfig(compile=args.compile), num_envs=args.num_envs, seed=0)
     generator = torch.Generator().manual_seed(0)
     td = env.reset()

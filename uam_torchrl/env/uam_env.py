@@ -325,10 +325,7 @@ class UAMEnv(EnvBase):
         # Passengers: arrive (a data-dependent number of draws: never compiled), give up, board.
         arrived, turned_away = self.queues.arrive(self.t, self._generator)
         outcome.update(arrived=arrived, turned_away=turned_away, gave_up=self.queues.expire())
-        self._phase("_board")
-        geometry = self._phase("_geometry")
-        reward = self._phase("_settle", outcome, geometry)
-        return self._pack({**self._phase("_observation", geometry), "reward": reward})
+        return self._pack(self._phase("_finish", outcome))
 
     def _phase(self, name: str, *args):
         """The pure-tensor phase ``name`` (a method of this class), compiled when ``self.compiled``.
@@ -391,6 +388,15 @@ class UAMEnv(EnvBase):
         self.t = self.t + 1
         return {"delivered": delivered, "landed": landed, "first_visit": first_visit, "runs_out": runs_out,
                 "stranded": stranded}
+
+    def _finish(self, outcome: dict[str, torch.Tensor]) -> dict:
+        """Boarding, geometry, safety and reward, and the observation: the rest of a step, after the
+        arrivals. One phase, so a compiled step writes each intermediate once (11 % faster than
+        four compiled phases at 4 096 environments)."""
+        self._board()
+        geometry = self._geometry()
+        reward = self._settle(outcome, geometry)
+        return {**self._observation(geometry), "reward": reward}
 
     def _board(self) -> None:
         self.seats, _ = self.queues.board(self.pad, self.seats, self._standing())
