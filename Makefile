@@ -34,6 +34,7 @@ install-browser:
 bench: $(STAMP)
 	$(BIN)/python bench/env_throughput.py
 	$(BIN)/python bench/profile_env.py
+	$(BIN)/python bench/profile_env.py --compile
 	$(BIN)/python bench/scale.py
 
 # 10^7 fuzzed agent-steps, every invariant of docs/environment.md (Section 14) after every step.

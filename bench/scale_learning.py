@@ -44,7 +44,26 @@ def _sampled(run_dir: Path, episodes: int) -> dict:
     return metrics
 
 
-def summarize(sweep: Path) -> dict:
+def _best_window(run_dir: Path, window: int) -> dict | None:
+    """The checkpoint after the ``window`` training iterations with the most services (a choice the
+    training log alone makes, no evaluation episode involved), evaluated like the last one."""
+    from uam_torchrl.evaluate import METRICS_JSON, evaluate_checkpoint
+
+    with (run_dir / "train_log.csv").open() as f:
+        services = [float(r["services"]) for r in csv.DictReader(f)]
+    ends = [k for k in range(window, len(services) + 1, window) if (run_dir / "checkpoints" / f"iter_{k:06d}.pt").is_file()]
+    if not ends:
+        return None
+    best = max(ends, key=lambda k: statistics.mean(services[k - window:k]))
+    out = run_dir / "evaluations" / f"best_window{window}_iter{best}"
+    if (out / METRICS_JSON).is_file():
+        metrics = json.loads((out / METRICS_JSON).read_text())
+    else:
+        metrics, _ = evaluate_checkpoint(run_dir / "checkpoints" / f"iter_{best:06d}.pt", {"eval": {"video": False}}, out)
+    return {"iteration": best, "services": metrics["services_per_episode"]}
+
+
+def summarize(sweep: Path, best_window: int | None = None) -> dict:
     runs = []
     for metrics_file in sorted(sweep.glob("*/metrics.json")):
         metrics = json.loads(metrics_file.read_text())
@@ -54,6 +73,8 @@ def summarize(sweep: Path) -> dict:
                "arrived": metrics["passengers_arrived_per_episode"], "minutes": _training_minutes(run_dir)}
         if metrics["algo"] not in ("monte_carlo", "greedy"):
             row["services_sampled"] = _sampled(run_dir, metrics["episodes"])["services_per_episode"]
+            if best_window:
+                row["best_window"] = _best_window(run_dir, best_window)
         runs.append(row)
     if not runs:
         raise SystemExit(f"no finished runs (metrics.json) under {sweep}")
@@ -68,6 +89,8 @@ def summarize(sweep: Path) -> dict:
             row["x_monte_carlo"] = row["services"] / baseline
             if "services_sampled" in row:
                 row["x_monte_carlo_sampled"] = row["services_sampled"] / baseline
+            if row.get("best_window"):
+                row["best_window"]["x_monte_carlo"] = row["best_window"]["services"] / baseline
     learners = [r for r in runs if "services_sampled" in r]
     met = [r for r in learners if r.get("x_monte_carlo", 0) >= TARGET_MULTIPLE and r["minutes"] <= TARGET_MINUTES]
     return {"sweep": str(sweep), "runs": runs, "monte_carlo_mean": baseline, "greedy_mean": greedy,
@@ -80,8 +103,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("sweep", nargs="?", type=Path, default=Path("multirun/scale-main"))
     parser.add_argument("--out", type=Path, default=RESULTS / "scale_learning.json")
+    parser.add_argument("--best-window", type=int, default=None, metavar="K",
+                        help="also evaluate each learner's checkpoint that ends its best K-iteration training window")
     args = parser.parse_args(argv)
-    report = summarize(args.sweep)
+    report = summarize(args.sweep, args.best_window)
     lines = ["| algorithm | seed | services per episode | sampled actions | × Monte Carlo | aircraft lost | "
              "training min |", "|---|---|---|---|---|---|---|"]
     for r in report["runs"]:
@@ -89,6 +114,15 @@ def main(argv: list[str] | None = None) -> int:
         multiple = f"{r['x_monte_carlo']:.2f}" if "x_monte_carlo" in r else "–"
         lines.append(f"| {r['algo']} | {r['seed']} | {r['services']:.2f} | {sampled} | {multiple} | "
                      f"{r['aircraft_lost']:.2f} | {r['minutes']:.1f} |")
+    chosen = [r for r in report["runs"] if r.get("best_window")]
+    if chosen:
+        lines += ["", f"Best {args.best_window}-iteration training window's checkpoint, deterministic evaluation:", "",
+                  "| algorithm | seed | iteration | services per episode | × Monte Carlo |", "|---|---|---|---|---|"]
+        for r in chosen:
+            best = r["best_window"]
+            multiple = f"{best['x_monte_carlo']:.2f}" if "x_monte_carlo" in best else "–"
+            lines.append(f"| {r['algo']} | {r['seed']} | {best['iteration']} | {best['services']:.2f} | {multiple} |")
+
     def shown(value):
         return "–" if value is None else f"{value:.2f}"
 
