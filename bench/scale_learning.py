@@ -33,33 +33,33 @@ def _training_minutes(run_dir: Path) -> float:
         return sum(float(r["collect_s"]) + float(r["update_s"]) for r in csv.DictReader(f)) / 60
 
 
-def _sampled(run_dir: Path, episodes: int) -> dict:
+def _evaluation(checkpoint: Path, overrides: dict, out: Path) -> dict:
+    """The metrics of ``checkpoint`` evaluated into ``out``: read back when that was done before."""
     from uam_torchrl.evaluate import METRICS_JSON, evaluate_checkpoint
 
-    out = run_dir / "evaluations" / f"sampled_episodes{episodes}"
     if (out / METRICS_JSON).is_file():
         return json.loads((out / METRICS_JSON).read_text())
-    metrics, _ = evaluate_checkpoint(run_dir, {"eval": {"exploration": "random", "episodes": episodes,
-                                                        "num_envs": episodes, "video": False}}, out)
-    return metrics
+    return evaluate_checkpoint(checkpoint, overrides, out)[0]
+
+
+def _sampled(run_dir: Path, episodes: int) -> dict:
+    return _evaluation(run_dir, {"eval": {"exploration": "random", "episodes": episodes, "num_envs": episodes,
+                                          "video": False}}, run_dir / "evaluations" / f"sampled_episodes{episodes}")
 
 
 def _best_window(run_dir: Path, window: int) -> dict | None:
     """The checkpoint after the ``window`` training iterations with the most services (a choice the
     training log alone makes, no evaluation episode involved), evaluated like the last one."""
-    from uam_torchrl.evaluate import METRICS_JSON, evaluate_checkpoint
+    from uam_torchrl.checkpoint import iteration_file
 
     with (run_dir / "train_log.csv").open() as f:
         services = [float(r["services"]) for r in csv.DictReader(f)]
-    ends = [k for k in range(window, len(services) + 1, window) if (run_dir / "checkpoints" / f"iter_{k:06d}.pt").is_file()]
+    ends = [k for k in range(window, len(services) + 1, window) if iteration_file(run_dir / "checkpoints", k).is_file()]
     if not ends:
         return None
     best = max(ends, key=lambda k: statistics.mean(services[k - window:k]))
-    out = run_dir / "evaluations" / f"best_window{window}_iter{best}"
-    if (out / METRICS_JSON).is_file():
-        metrics = json.loads((out / METRICS_JSON).read_text())
-    else:
-        metrics, _ = evaluate_checkpoint(run_dir / "checkpoints" / f"iter_{best:06d}.pt", {"eval": {"video": False}}, out)
+    metrics = _evaluation(iteration_file(run_dir / "checkpoints", best), {"eval": {"video": False}},
+                          run_dir / "evaluations" / f"best_window{window}_iter{best}")
     return {"iteration": best, "services": metrics["services_per_episode"]}
 
 

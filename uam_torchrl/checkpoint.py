@@ -15,6 +15,11 @@ import torch
 LATEST = "latest.pt"
 
 
+def iteration_file(directory: str | Path, iteration: int) -> Path:
+    """The checkpoint of ``iteration`` in ``directory``: iter_XXXXXX.pt."""
+    return Path(directory) / f"iter_{iteration:06d}.pt"
+
+
 def save_checkpoint(directory: str | Path, state: dict, iteration: int, *, latest_only: dict | None = None) -> Path:
     """Write ``state`` and ``latest_only`` to ``directory/latest.pt``, then ``state`` alone to
     ``directory/iter_XXXXXX.pt``.
@@ -27,7 +32,7 @@ def save_checkpoint(directory: str | Path, state: dict, iteration: int, *, lates
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     _atomic_save({**state, **(latest_only or {})}, directory / LATEST)
-    target = directory / f"iter_{iteration:06d}.pt"
+    target = iteration_file(directory, iteration)
     _atomic_save(state, target)
     return target
 
@@ -35,7 +40,7 @@ def save_checkpoint(directory: str | Path, state: dict, iteration: int, *, lates
 def drop_resume_only(directory: str | Path, iteration: int) -> None:
     """A finished run needs no replay memory: latest.pt becomes a copy of its last iteration file."""
     directory = Path(directory)
-    source = directory / f"iter_{iteration:06d}.pt"
+    source = iteration_file(directory, iteration)
     atomic_write(directory / LATEST, lambda f: f.write(source.read_bytes()))
 
 

@@ -271,13 +271,13 @@ class UAMEnv(EnvBase):
                                  'td.set("_reset", mask); td = env.reset(td), where td is the last step\'s output '
                                  "(or let env.step_and_maybe_reset(td) reset finished sub-environments)")
         self._reset_state(mask)
-        geometry = self._phase("_geometry")
-        self._phase("_restart", mask, geometry)
-        return self._pack(self._phase("_observation", geometry))
+        return self._pack(self._phase("_restart", mask))
 
-    def _restart(self, mask: torch.Tensor, geometry: dict[str, torch.Tensor]) -> None:
-        """The reward potential of the sub-environments in ``mask``, just reset."""
+    def _restart(self, mask: torch.Tensor) -> dict:
+        """The output of a reset of the sub-environments in ``mask``, and their reward potential."""
+        geometry = self._geometry()
         self._potential = torch.where(mask[:, None], self._state_terms(geometry), self._potential)
+        return self._observation(geometry)
 
     def _reset_state(self, mask: torch.Tensor) -> None:
         # Out of place throughout: earlier tensordicts handed to the user share these tensors.
