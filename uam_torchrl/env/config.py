@@ -143,7 +143,7 @@ class EnvConfig:
     # LAND on the pad just taken off from; False: "horizontal moving from one vertiport to another".
     land_at_departure: bool = False
     # torch.compile of the step's tensor phases: true, false, or null (auto: on a CPU from 1 024
-    # environments, where it is faster). Results are the same bits either way; not a simulator rule.
+    # environments, where the compile pays back at once). The same bits either way; not a rule.
     compile: Optional[bool] = None
 
     def __post_init__(self) -> None:
