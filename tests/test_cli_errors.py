@@ -113,6 +113,10 @@ CASES = [
     (["algo.updates_per_episode=5", "algo.replay=false"], r"algo.updates_per_episode = 5 needs algo.replay = true"),
     (["train.num_envs=0"], r"train.num_envs = 0 is not allowed"),
     (["train.checkpoint_every=0"], r"train.checkpoint_every = 0 is not allowed"),
+    (["train.keep_best=0"], r"train.keep_best = 0 is not allowed"),
+    (["train.checkpoint_every=10", "train.keep_best=25"],
+     r"train.keep_best = 25 is not allowed with train.checkpoint_every = 10: every window must end on a "
+     r"checkpoint; expected a multiple of 10"),
     (["train.episodes=-1"], r"train.episodes = -1 is not allowed; expected an integer >= 0"),
     (["eval.episodes=0"], r"eval.episodes = 0 is not allowed"),
     (["eval.num_envs=0"], r"eval.num_envs = 0 is not allowed"),

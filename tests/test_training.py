@@ -253,3 +253,54 @@ def test_evaluation_files_agree_with_each_other(tmp_path):
     assert {int(float(r["action"])) for r in steps if r["step"] == "0"} == {-1}
     assert jain_index(torch.tensor([2.0, 2.0])) == 1.0 and jain_index(torch.tensor([1.0, 0.0])) == 0.5
     assert jain_index(torch.zeros(3)) is None
+
+
+def test_best_window_iteration_picks_the_best_window_that_ends_on_a_checkpoint(tmp_path):
+    from uam_torchrl.checkpoint import best_window_iteration, iteration_file
+
+    services = [1.0, 2.0, 9.0, 9.0, 3.0, 3.0, 8.0]
+    for k in (2, 6):  # no checkpoint after iteration 4: the best window (3, 4) cannot be chosen
+        iteration_file(tmp_path, k).touch()
+    assert best_window_iteration(services, 2, tmp_path) == 6
+    iteration_file(tmp_path, 4).touch()
+    assert best_window_iteration(services, 2, tmp_path) == 4
+    assert best_window_iteration([5.0, 5.0, 5.0, 5.0], 2, tmp_path) == 2  # a tie: the first
+    assert best_window_iteration(services, 8, tmp_path) is None  # shorter than one window
+
+
+def test_keep_best_evaluates_the_checkpoint_of_the_best_training_window(tmp_path, monkeypatch):
+    import csv
+
+    import uam_torchrl.train as training
+    from uam_torchrl.checkpoint import iteration_file
+    from uam_torchrl.evaluate import evaluate_checkpoint
+
+    evaluated = []
+
+    def recording_evaluate_to(directory, policy, run, **kwargs):
+        evaluated.append({k: v.clone() for k, v in policy.state_dict().items()})
+        return real_evaluate_to(directory, policy, run, **kwargs)
+
+    real_evaluate_to = training.evaluate_to
+    monkeypatch.setattr(training, "evaluate_to", recording_evaluate_to)
+    # 3 iterations, windows of 2: the one window ends at iteration 2, so the last iterate (3) is not it.
+    run = compose_run("algo=dnn", "train.episodes=6", "train.keep_best=2", "eval.video=false")
+    metrics = train(run, tmp_path)
+    with (tmp_path / "train_log.csv").open() as f:
+        assert len(list(csv.DictReader(f))) == 3
+    assert (metrics["evaluated_iteration"], metrics["keep_best"]) == (2, 2)
+    assert json.loads((tmp_path / "metrics.json").read_text()) == metrics
+    checkpoints = tmp_path / "checkpoints"
+    actor = {k: torch.load(iteration_file(checkpoints, k), weights_only=False)["algo"]["actor"] for k in (2, 3)}
+    policy = evaluated[0]
+    assert all(torch.equal(policy[name], value) for name, value in actor[2].items())
+    assert not all(torch.equal(policy[name], value) for name, value in actor[3].items())
+    best, _ = evaluate_checkpoint(iteration_file(checkpoints, 2), {"eval": {"video": False}}, tmp_path / "again")
+    for key in ("services_per_episode", "reward_per_episode", "per_agent"):
+        assert best[key] == metrics[key]
+    # Without keep_best, metrics.json has neither field and the last iterate is evaluated, as before.
+    (tmp_path / "plain").mkdir()
+    plain = train(compose_run("algo=dnn", "train.episodes=6", "eval.video=false"), tmp_path / "plain")
+    assert "evaluated_iteration" not in plain
+    last_actor = torch.load(iteration_file(tmp_path / "plain" / "checkpoints", 3), weights_only=False)["algo"]["actor"]
+    assert all(torch.equal(evaluated[1][name], value) for name, value in last_actor.items())

@@ -8,7 +8,7 @@ import io
 import os
 import tempfile
 from pathlib import Path
-from typing import IO, Callable
+from typing import IO, Callable, Sequence
 
 import torch
 
@@ -18,6 +18,16 @@ LATEST = "latest.pt"
 def iteration_file(directory: str | Path, iteration: int) -> Path:
     """The checkpoint of ``iteration`` in ``directory``: iter_XXXXXX.pt."""
     return Path(directory) / f"iter_{iteration:06d}.pt"
+
+
+def best_window_iteration(services: Sequence[float], window: int, directory: str | Path) -> int | None:
+    """The iteration k that ends the ``window`` training iterations with the most services on
+    average, among k = window, 2·window, … that have a checkpoint in ``directory`` (the first on a
+    tie); None when none has. ``services``: one value per iteration, from the first."""
+    ends = [k for k in range(window, len(services) + 1, window) if iteration_file(directory, k).is_file()]
+    if not ends:
+        return None
+    return max(ends, key=lambda k: sum(services[k - window:k]) / window)
 
 
 def save_checkpoint(directory: str | Path, state: dict, iteration: int, *, latest_only: dict | None = None) -> Path:

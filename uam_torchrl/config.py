@@ -112,11 +112,21 @@ class TrainConfig:
     episodes: int = 5_500  # the paper's training epochs, one episode each
     num_envs: int = 64  # episodes collected in parallel per iteration
     checkpoint_every: int = 10  # iterations between checkpoints (and one at the end)
+    # Evaluate, instead of the last iterate, the checkpoint that ends the best `keep_best`-iteration
+    # window of training services (windows end at keep_best, 2·keep_best, …): chosen from
+    # train_log.csv alone, no evaluation episode is looked at. None: the last iterate.
+    keep_best: Optional[int] = None
 
     def validate(self) -> None:
         check_int("train.episodes", self.episodes, low=0)
         check_int("train.num_envs", self.num_envs, low=1)
         check_int("train.checkpoint_every", self.checkpoint_every, low=1)
+        if self.keep_best is not None:
+            check_int("train.keep_best", self.keep_best, low=1)
+            if self.keep_best % self.checkpoint_every:
+                raise ValueError(f"train.keep_best = {self.keep_best} is not allowed with train.checkpoint_every = "
+                                 f"{self.checkpoint_every}: every window must end on a checkpoint; expected a "
+                                 f"multiple of {self.checkpoint_every}")
 
 
 WANDB_MODES = ("offline", "online")

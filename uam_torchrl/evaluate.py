@@ -169,7 +169,8 @@ def write_steps_csv(path: str | Path, raw: dict[str, torch.Tensor]) -> None:
     write_rows_atomic(Path(path), ["episode", "step", "agent", *PER_STEP], rows, compress=True)
 
 
-def evaluate_to(directory: str | Path, policy, run: RunConfig) -> dict:
+def evaluate_to(directory: str | Path, policy, run: RunConfig, *, extra: dict | None = None) -> dict:
+    """Evaluate ``policy`` as ``run.eval`` says into ``directory``; ``extra``: more fields for metrics.json."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     episode_0 = {}
@@ -183,6 +184,7 @@ def evaluate_to(directory: str | Path, policy, run: RunConfig) -> dict:
     raw = run_episodes(policy, run.env, run.eval, run.device, record=keep_episode_0)
     metrics = summarize(raw, algo=run.algo.name, obs=run.env.obs_mode, seed=run.seed, label=run.label)
     metrics["eval_exploration"] = run.eval.exploration
+    metrics.update(extra or {})
     write_episodes_csv(directory / EPISODES_CSV, raw)
     write_steps_csv(directory / STEPS_CSV, raw)
     if episode_0:

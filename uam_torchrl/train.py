@@ -6,6 +6,7 @@ num_envs × T), so iterations end on episode boundaries and a resumed run starts
 
 from __future__ import annotations
 
+import csv
 import math
 import time
 from pathlib import Path
@@ -16,11 +17,12 @@ from torchrl.collectors import Collector
 from tqdm import tqdm
 
 from uam_torchrl.algorithms import Algorithm, build_algorithm
-from uam_torchrl.checkpoint import drop_resume_only, load_checkpoint, remove_interrupted_writes, save_checkpoint
+from uam_torchrl.checkpoint import (best_window_iteration, drop_resume_only, iteration_file, load_checkpoint,
+                                    remove_interrupted_writes, save_checkpoint)
 from uam_torchrl.config import RunConfig
 from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.evaluate import evaluate_to
-from uam_torchrl.loggers import RunLogger
+from uam_torchrl.loggers import TRAIN_LOG, RunLogger
 
 CHECKPOINTS = "checkpoints"
 ERROR_FILE = "error.txt"  # run.py writes it when a run fails; reports quote it
@@ -134,6 +136,23 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False, checkpoi
     if not algo.trainable or not remaining:
         save_checkpoint(run_dir / CHECKPOINTS, _checkpoint_state(run, algo, env, start_iteration, episodes_done),
                         start_iteration)
-    metrics = evaluate_to(run_dir, algo.policy, run)
-    drop_resume_only(run_dir / CHECKPOINTS, iterations if remaining else start_iteration)
+    last = iterations if remaining else start_iteration
+    extra = _keep_best(run, algo, run_dir, last) if run.train.keep_best and algo.trainable else None
+    metrics = evaluate_to(run_dir, algo.policy, run, extra=extra)
+    drop_resume_only(run_dir / CHECKPOINTS, last)
     return metrics
+
+
+def _keep_best(run: RunConfig, algo: Algorithm, run_dir: Path, last: int) -> dict:
+    """Load into ``algo`` the checkpoint that ends its best ``train.keep_best``-iteration window of
+    training services (train_log.csv, which a resumed run continues); metrics.json says which."""
+    services = []
+    if (run_dir / TRAIN_LOG).is_file():  # none when no iteration ran (train.episodes=0)
+        with (run_dir / TRAIN_LOG).open(newline="") as f:
+            services = [float(row["services"]) for row in csv.DictReader(f)]
+    best = best_window_iteration(services, run.train.keep_best, run_dir / CHECKPOINTS)
+    if best is None:  # fewer iterations than one window: the last iterate
+        best = last
+    elif best != last:
+        algo.load_state_dict(load_checkpoint(iteration_file(run_dir / CHECKPOINTS, best))["algo"])
+    return {"evaluated_iteration": best, "keep_best": run.train.keep_best}
