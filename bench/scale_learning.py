@@ -23,14 +23,20 @@ from pathlib import Path
 
 RESULTS = Path(__file__).parent / "results"
 TARGET_MULTIPLE, TARGET_MINUTES = 5.0, 30.0
+BASELINES = ("monte_carlo", "greedy")
 
 
-def _training_minutes(run_dir: Path) -> float:
+def _train_log(run_dir: Path, iterations: int | None = None) -> list[dict]:
+    """The rows of train_log.csv, the first ``iterations`` of them if given."""
     log = run_dir / "train_log.csv"
     if not log.is_file():
-        return 0.0
+        return []
     with log.open() as f:
-        return sum(float(r["collect_s"]) + float(r["update_s"]) for r in csv.DictReader(f)) / 60
+        return list(csv.DictReader(f))[:iterations]
+
+
+def _training_minutes(run_dir: Path, iterations: int | None = None) -> float:
+    return sum(float(r["collect_s"]) + float(r["update_s"]) for r in _train_log(run_dir, iterations)) / 60
 
 
 def _evaluation(checkpoint: Path, overrides: dict, out: Path) -> dict:
@@ -47,34 +53,43 @@ def _sampled(run_dir: Path, episodes: int) -> dict:
                                           "video": False}}, run_dir / "evaluations" / f"sampled_episodes{episodes}")
 
 
-def _best_window(run_dir: Path, window: int) -> dict | None:
+def _best_window(run_dir: Path, window: int, iterations: int | None = None) -> dict | None:
     """The checkpoint after the ``window`` training iterations with the most services (a choice the
-    training log alone makes, no evaluation episode involved), evaluated like the last one."""
-    from uam_torchrl.checkpoint import iteration_file
+    training log alone makes, no evaluation episode involved; what `train.keep_best=<window>` picks),
+    evaluated like the last one."""
+    from uam_torchrl.checkpoint import best_window_iteration, iteration_file
 
-    with (run_dir / "train_log.csv").open() as f:
-        services = [float(r["services"]) for r in csv.DictReader(f)]
-    ends = [k for k in range(window, len(services) + 1, window) if iteration_file(run_dir / "checkpoints", k).is_file()]
-    if not ends:
+    services = [float(r["services"]) for r in _train_log(run_dir, iterations)]
+    best = best_window_iteration(services, window, run_dir / "checkpoints")
+    if best is None:
         return None
-    best = max(ends, key=lambda k: statistics.mean(services[k - window:k]))
     metrics = _evaluation(iteration_file(run_dir / "checkpoints", best), {"eval": {"video": False}},
                           run_dir / "evaluations" / f"best_window{window}_iter{best}")
-    return {"iteration": best, "services": metrics["services_per_episode"]}
+    return {"iteration": best, "services": metrics["services_per_episode"],
+            "minutes": _training_minutes(run_dir, iterations)}
 
 
-def summarize(sweep: Path, best_window: int | None = None) -> dict:
+def summarize(sweep: Path, best_window: int | None = None, baselines: Path | None = None,
+              iterations: int | None = None) -> dict:
+    """``baselines``: a sweep on the same map whose Monte Carlo and greedy runs stand in for the
+    sweep's own (for learner runs trained alone, outside the preset's sweep). ``iterations``: read
+    longer runs as if they had stopped there (training minutes and best windows from their first
+    ``iterations``; a run's first iterations do not depend on its budget)."""
     runs = []
-    for metrics_file in sorted(sweep.glob("*/metrics.json")):
+    metrics_files = sorted(sweep.glob("*/metrics.json"))
+    if baselines is not None:
+        metrics_files += [f for f in sorted(baselines.glob("*/metrics.json"))
+                          if json.loads(f.read_text())["algo"] in BASELINES]
+    for metrics_file in metrics_files:
         metrics = json.loads(metrics_file.read_text())
         run_dir = metrics_file.parent
         row = {"run": run_dir.name, "algo": metrics["algo"], "seed": metrics["seed"],
                "services": metrics["services_per_episode"], "aircraft_lost": metrics["aircraft_lost_per_episode"],
                "arrived": metrics["passengers_arrived_per_episode"], "minutes": _training_minutes(run_dir)}
-        if metrics["algo"] not in ("monte_carlo", "greedy"):
+        if metrics["algo"] not in BASELINES:
             row["services_sampled"] = _sampled(run_dir, metrics["episodes"])["services_per_episode"]
             if best_window:
-                row["best_window"] = _best_window(run_dir, best_window)
+                row["best_window"] = _best_window(run_dir, best_window, iterations)
         runs.append(row)
     if not runs:
         raise SystemExit(f"no finished runs (metrics.json) under {sweep}")
@@ -93,10 +108,16 @@ def summarize(sweep: Path, best_window: int | None = None) -> dict:
                 row["best_window"]["x_monte_carlo"] = row["best_window"]["services"] / baseline
     learners = [r for r in runs if "services_sampled" in r]
     met = [r for r in learners if r.get("x_monte_carlo", 0) >= TARGET_MULTIPLE and r["minutes"] <= TARGET_MINUTES]
-    return {"sweep": str(sweep), "runs": runs, "monte_carlo_mean": baseline, "greedy_mean": greedy,
-            "seeds_meeting_target": len(met), "target": f">= {TARGET_MULTIPLE:g}x Monte Carlo (deterministic "
-            f"evaluation) within {TARGET_MINUTES:g} min of training, in >= 3 seeds",
-            "target_met": len(met) >= 3}
+    report = {"sweep": str(sweep), "runs": runs, "monte_carlo_mean": baseline, "greedy_mean": greedy,
+              "seeds_meeting_target": len(met), "target": f">= {TARGET_MULTIPLE:g}x Monte Carlo (deterministic "
+              f"evaluation) within {TARGET_MINUTES:g} min of training, in >= 3 seeds",
+              "target_met": len(met) >= 3}
+    if best_window:  # what train.keep_best=<best_window> would have evaluated
+        best_met = [r for r in learners if r.get("best_window") and r["best_window"]["minutes"] <= TARGET_MINUTES
+                    and r["best_window"].get("x_monte_carlo", 0) >= TARGET_MULTIPLE]
+        report.update(iterations=iterations, seeds_meeting_target_best_window=len(best_met),
+                      target_met_best_window=len(best_met) >= 3)
+    return report
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -105,8 +126,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=RESULTS / "scale_learning.json")
     parser.add_argument("--best-window", type=int, default=None, metavar="K",
                         help="also evaluate each learner's checkpoint that ends its best K-iteration training window")
+    parser.add_argument("--baselines", type=Path, default=None, metavar="SWEEP",
+                        help="take Monte Carlo and greedy from this sweep on the same map (for learners run alone)")
+    parser.add_argument("--iterations", type=int, default=None, metavar="N",
+                        help="with --best-window: choose among the windows of the first N iterations and count "
+                             "their training minutes, as if the runs had stopped there")
     args = parser.parse_args(argv)
-    report = summarize(args.sweep, args.best_window)
+    if args.iterations is not None and (args.iterations < 1 or not args.best_window):
+        parser.error(f"--iterations {args.iterations}: expected an integer >= 1, with --best-window")
+    if args.baselines is not None and not args.baselines.is_dir():
+        parser.error(f"--baselines {args.baselines}: no such directory")
+    report = summarize(args.sweep, args.best_window, args.baselines, args.iterations)
     lines = ["| algorithm | seed | services per episode | sampled actions | × Monte Carlo | aircraft lost | "
              "training min |", "|---|---|---|---|---|---|---|"]
     for r in report["runs"]:
@@ -117,11 +147,13 @@ def main(argv: list[str] | None = None) -> int:
     chosen = [r for r in report["runs"] if r.get("best_window")]
     if chosen:
         lines += ["", f"Best {args.best_window}-iteration training window's checkpoint, deterministic evaluation:", "",
-                  "| algorithm | seed | iteration | services per episode | × Monte Carlo |", "|---|---|---|---|---|"]
+                  "| algorithm | seed | iteration | services per episode | × Monte Carlo | training min |",
+                  "|---|---|---|---|---|---|"]
         for r in chosen:
             best = r["best_window"]
             multiple = f"{best['x_monte_carlo']:.2f}" if "x_monte_carlo" in best else "–"
-            lines.append(f"| {r['algo']} | {r['seed']} | {best['iteration']} | {best['services']:.2f} | {multiple} |")
+            lines.append(f"| {r['algo']} | {r['seed']} | {best['iteration']} | {best['services']:.2f} | {multiple} | "
+                         f"{best['minutes']:.1f} |")
 
     def shown(value):
         return "–" if value is None else f"{value:.2f}"
@@ -129,6 +161,11 @@ def main(argv: list[str] | None = None) -> int:
     lines += ["", f"Monte Carlo mean {shown(report['monte_carlo_mean'])}, greedy mean {shown(report['greedy_mean'])} "
               f"services per episode; target {report['target']}: {report['seeds_meeting_target']} seeds, "
               f"{'met' if report['target_met'] else 'not met'}."]
+    if "target_met_best_window" in report:
+        scope = f" within the first {args.iterations} iterations" if args.iterations else ""
+        lines.append(f"With the best {args.best_window}-iteration window{scope}: "
+                     f"{report['seeds_meeting_target_best_window']} seeds, "
+                     f"{'met' if report['target_met_best_window'] else 'not met'}.")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2))
     args.out.with_suffix(".md").write_text("\n".join(lines) + "\n")

@@ -1,6 +1,7 @@
 """+experiment=scale as a tiny real sweep, and bench/scale_learning.py's summary of it."""
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -30,3 +31,30 @@ def test_the_scale_sweep_runs_and_is_summarised_against_monte_carlo(tmp_path):
         assert learner["x_monte_carlo"] == learner["services"] / report["monte_carlo_mean"]
     assert report["target_met"] is False  # one seed cannot meet a three-seed target
     assert "| commnet_mappo | 0 |" in out.with_suffix(".md").read_text()
+
+    # A learner trained alone, outside the sweep: the sweep's Monte Carlo and greedy runs stand in.
+    alone = tmp_path / "alone"
+    shutil.copytree(sweep / learner["run"], alone / learner["run"])
+    out_alone = tmp_path / "alone.json"
+    summary = subprocess.run([sys.executable, str(ROOT / "bench" / "scale_learning.py"), str(alone), "--out",
+                              str(out_alone), "--baselines", str(sweep)], capture_output=True, text=True)
+    assert summary.returncode == 0, summary.stderr[-3000:]
+    alone_report = json.loads(out_alone.read_text())
+    assert sorted(r["algo"] for r in alone_report["runs"]) == ["commnet_mappo", "greedy", "monte_carlo"]
+    assert alone_report["monte_carlo_mean"] == report["monte_carlo_mean"]
+    assert alone_report["greedy_mean"] == report["greedy_mean"]
+    missing = subprocess.run([sys.executable, str(ROOT / "bench" / "scale_learning.py"), str(alone), "--baselines",
+                              str(tmp_path / "nowhere")], capture_output=True, text=True)
+    assert missing.returncode == 2 and "nowhere: no such directory" in missing.stderr
+    # Read as if the runs had stopped after iteration 1: no checkpoint ends a window there.
+    first = subprocess.run([sys.executable, str(ROOT / "bench" / "scale_learning.py"), str(sweep), "--out",
+                            str(tmp_path / "first.json"), "--best-window", "1", "--iterations", "1"],
+                           capture_output=True, text=True)
+    assert first.returncode == 0, first.stderr[-3000:]
+    first_report = json.loads((tmp_path / "first.json").read_text())
+    assert next(r for r in first_report["runs"] if r["algo"] == "commnet_mappo")["best_window"] is None
+    assert first_report["seeds_meeting_target_best_window"] == 0
+    assert report["seeds_meeting_target_best_window"] <= 1
+    alone_cli = subprocess.run([sys.executable, str(ROOT / "bench" / "scale_learning.py"), str(alone),
+                                "--iterations", "3"], capture_output=True, text=True)
+    assert alone_cli.returncode == 2 and "--iterations 3: expected an integer >= 1, with --best-window" in alone_cli.stderr

@@ -6,7 +6,10 @@
 # 2 cores, about 30 min each with two side by side (docs/results.md, "Learning at scale").
 # Each actor learns from its own reward (R_indiv^j + R_comm), not the mean of 100: better in each of
 # 3 seeds than the preset's team reward (docs/results.md, "Learning at scale"); algo.reward=team is
-# the earlier run.
+# the earlier run. Each run evaluates the checkpoint that ends its best 25-iteration window of
+# training services (train.keep_best, chosen from the training log alone): the training services
+# peak and then fall while the reward still rises (the first-visit bonus of 28 pads), and that
+# checkpoint scored at least the last iterate's services in each of 6 runs (docs/results.md).
 #   python run.py -m +experiment=scale hydra/launcher=joblib hydra.launcher.n_jobs=2 threads=1
 algo:
   reward: individual
@@ -19,6 +22,7 @@ train:
   episodes: 4800
   num_envs: 16
   checkpoint_every: 25
+  keep_best: 25
 eval:
   episodes: 20
   num_envs: 20
