@@ -25,9 +25,7 @@ from torch import nn
 from torch.func import functional_call, stack_module_state, vmap
 from torchrl.modules.models.multiagent import MultiAgentNetBase
 
-from _presets import algo_preset
-from uam_torchrl.algorithms import build_algorithm
-from uam_torchrl.env import EnvConfig, UAMEnv
+import profile_update
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -59,10 +57,7 @@ class _Nets(nn.Module):
 
 
 def filled(name: str, seed: int, num_envs: int):
-    torch.manual_seed(seed)
-    env = UAMEnv(EnvConfig(), num_envs=num_envs, seed=seed)
-    algo = build_algorithm(algo_preset(name), env)
-    batch = env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False)
+    algo, batch = profile_update.filled(name, num_envs, seed)
     algo.update(batch.clone())  # fills the replay, first Adam steps
     return algo, batch
 
