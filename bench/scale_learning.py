@@ -15,7 +15,6 @@ sweep's default directory is multirun/scale-main, the first sweep (team reward).
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import statistics
 import sys
@@ -26,17 +25,14 @@ TARGET_MULTIPLE, TARGET_MINUTES = 5.0, 30.0
 BASELINES = ("monte_carlo", "greedy")
 
 
-def _train_log(run_dir: Path, iterations: int | None = None) -> list[dict]:
-    """The rows of train_log.csv, the first ``iterations`` of them if given."""
-    log = run_dir / "train_log.csv"
-    if not log.is_file():
-        return []
-    with log.open() as f:
-        return list(csv.DictReader(f))[:iterations]
+def _train_log(run_dir: Path) -> list[dict]:
+    from uam_torchrl.loggers import TRAIN_LOG, CSVLog
+
+    return CSVLog(run_dir / TRAIN_LOG).read()
 
 
-def _training_minutes(run_dir: Path, iterations: int | None = None) -> float:
-    return sum(float(r["collect_s"]) + float(r["update_s"]) for r in _train_log(run_dir, iterations)) / 60
+def _training_minutes(log: list[dict]) -> float:
+    return sum(float(r["collect_s"]) + float(r["update_s"]) for r in log) / 60
 
 
 def _evaluation(checkpoint: Path, overrides: dict, out: Path) -> dict:
@@ -53,20 +49,20 @@ def _sampled(run_dir: Path, episodes: int) -> dict:
                                           "video": False}}, run_dir / "evaluations" / f"sampled_episodes{episodes}")
 
 
-def _best_window(run_dir: Path, window: int, iterations: int | None = None) -> dict | None:
-    """The checkpoint after the ``window`` training iterations with the most services (a choice the
+def _best_window(run_dir: Path, window: int, log: list[dict]) -> dict | None:
+    """The checkpoint after the ``window`` iterations of ``log`` with the most services (a choice the
     training log alone makes, no evaluation episode involved; what `train.keep_best=<window>` picks),
     evaluated like the last one."""
     from uam_torchrl.checkpoint import best_window_iteration, iteration_file
 
-    services = [float(r["services"]) for r in _train_log(run_dir, iterations)]
+    services = [float(r["services"]) for r in log]
     best = best_window_iteration(services, window, run_dir / "checkpoints")
     if best is None:
         return None
     metrics = _evaluation(iteration_file(run_dir / "checkpoints", best), {"eval": {"video": False}},
                           run_dir / "evaluations" / f"best_window{window}_iter{best}")
     return {"iteration": best, "services": metrics["services_per_episode"],
-            "minutes": _training_minutes(run_dir, iterations)}
+            "minutes": _training_minutes(log)}
 
 
 def summarize(sweep: Path, best_window: int | None = None, baselines: Path | None = None,
@@ -83,13 +79,14 @@ def summarize(sweep: Path, best_window: int | None = None, baselines: Path | Non
     for metrics_file in metrics_files:
         metrics = json.loads(metrics_file.read_text())
         run_dir = metrics_file.parent
+        log = _train_log(run_dir)
         row = {"run": run_dir.name, "algo": metrics["algo"], "seed": metrics["seed"],
                "services": metrics["services_per_episode"], "aircraft_lost": metrics["aircraft_lost_per_episode"],
-               "arrived": metrics["passengers_arrived_per_episode"], "minutes": _training_minutes(run_dir)}
+               "arrived": metrics["passengers_arrived_per_episode"], "minutes": _training_minutes(log)}
         if metrics["algo"] not in BASELINES:
             row["services_sampled"] = _sampled(run_dir, metrics["episodes"])["services_per_episode"]
             if best_window:
-                row["best_window"] = _best_window(run_dir, best_window, iterations)
+                row["best_window"] = _best_window(run_dir, best_window, log[:iterations])
         runs.append(row)
     if not runs:
         raise SystemExit(f"no finished runs (metrics.json) under {sweep}")

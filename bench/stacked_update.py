@@ -46,7 +46,6 @@ class _Nets(nn.Module):
 
     def __init__(self, algo):
         super().__init__()
-        algo.actor_net = _plain(algo.actor_net)  # the bench's own copy of the algorithm, after its timing
         self.actor = algo.actor_net
         self.critic = algo.critic.module
         self.losses = algo.losses  # reads self.actor and self.critic through the algorithm
@@ -67,6 +66,8 @@ class StackedSeeds:
     so stacking does not change it), gradient norms clipped per seed."""
 
     def __init__(self, algos):
+        for algo in algos:  # the bench's own algorithms, after their separate timing
+            algo.actor_net = _plain(algo.actor_net)
         self.algos = algos
         self.template = _Nets(algos[0])
         params, _ = stack_module_state([_Nets(a) for a in algos])

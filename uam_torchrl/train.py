@@ -6,7 +6,6 @@ num_envs × T), so iterations end on episode boundaries and a resumed run starts
 
 from __future__ import annotations
 
-import csv
 import math
 import time
 from pathlib import Path
@@ -22,7 +21,7 @@ from uam_torchrl.checkpoint import (best_window_iteration, drop_resume_only, ite
 from uam_torchrl.config import RunConfig
 from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.evaluate import evaluate_to
-from uam_torchrl.loggers import TRAIN_LOG, RunLogger
+from uam_torchrl.loggers import TRAIN_LOG, CSVLog, RunLogger
 
 CHECKPOINTS = "checkpoints"
 ERROR_FILE = "error.txt"  # run.py writes it when a run fails; reports quote it
@@ -146,10 +145,7 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False, checkpoi
 def _keep_best(run: RunConfig, algo: Algorithm, run_dir: Path, last: int) -> dict:
     """Load into ``algo`` the checkpoint that ends its best ``train.keep_best``-iteration window of
     training services (train_log.csv, which a resumed run continues); metrics.json says which."""
-    services = []
-    if (run_dir / TRAIN_LOG).is_file():  # none when no iteration ran (train.episodes=0)
-        with (run_dir / TRAIN_LOG).open(newline="") as f:
-            services = [float(row["services"]) for row in csv.DictReader(f)]
+    services = [float(row["services"]) for row in CSVLog(run_dir / TRAIN_LOG).read()]  # [] if nothing ran
     best = best_window_iteration(services, run.train.keep_best, run_dir / CHECKPOINTS)
     if best is None:  # fewer iterations than one window: the last iterate
         best = last
