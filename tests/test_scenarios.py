@@ -230,3 +230,44 @@ def test_potential_shaping_telescopes_to_the_change_of_the_state_terms():
     rollout = paper.rollout(40, policy=dispatcher)
     steps = [potential(rollout["next"][:, t]) for t in range(40)]
     assert torch.allclose(rollout["next", "agents", "reward"][..., 0].sum(1), torch.stack(steps, 1).sum(1), atol=1e-3)
+
+
+def test_discounted_potential_shaping_telescopes_under_its_gamma():
+    """With shaping_gamma = γ each step pays γ·Φ(s') − Φ(s): its γ-discounted sum is γ^T·Φ(s_T) − Φ(s_0)."""
+    from uam_torchrl.algorithms import build_algorithm
+    from uam_torchrl.config import AlgoConfig
+
+    gamma, steps = 0.9, 40
+    weights = RewardWeights(service=0.0, vertiport_visit=0.0, common=0.0, lost_penalty=0.0, shaping="potential",
+                            shaping_gamma=gamma)
+    env = UAMEnv(EnvConfig(reward=weights, collision_distance_m=0.0), num_envs=4, seed=0)
+    dispatcher = build_algorithm(AlgoConfig(name="greedy", actor="greedy", critic="none"), env).policy
+    rollout = env.rollout(steps, policy=dispatcher)
+
+    def potential(td):
+        energy = td["agents", "observation"][..., env.obs_layout["energy"]][..., 0]
+        seat = td["state"][..., env.state_layout["seat_distance"]].unflatten(-1, (env.num_agents, env.num_seats))
+        return energy - 2 * seat.clamp_min(0).sum(-1)
+
+    reward = rollout["next", "agents", "reward"][..., 0]  # (envs, steps, agents)
+    before = torch.stack([potential(rollout[:, t]) for t in range(steps)], 1)
+    after = torch.stack([potential(rollout["next"][:, t]) for t in range(steps)], 1)
+    assert torch.allclose(reward, gamma * after - before, atol=1e-5)
+    assert rollout["next", "agents", "info", "services"][:, -1].sum() > 0
+    discount = gamma ** torch.arange(steps, dtype=torch.float32)[None, :, None]
+    expected = gamma**steps * after[:, -1] - before[:, 0]
+    assert torch.allclose((discount * reward).sum(1), expected, atol=1e-4)
+    # The undiscounted sum is not the change of Φ: it keeps −(1 − γ)·Σ_{t=1..T} Φ(s_t).
+    undiscounted = reward.sum(1) - (after[:, -1] - before[:, 0])
+    assert torch.allclose(undiscounted, -(1 - gamma) * after.sum(1), atol=1e-3)
+    assert bool((undiscounted.abs() > 0.1).all())
+
+
+def test_shaping_gamma_of_one_is_the_undiscounted_potential_shaping():
+    default = UAMEnv(EnvConfig(), num_envs=3, seed=5)
+    explicit = UAMEnv(EnvConfig(reward=RewardWeights(shaping_gamma=1.0)), num_envs=3, seed=5)
+    torch.manual_seed(0)
+    a = default.rollout(30, break_when_any_done=False)
+    torch.manual_seed(0)
+    b = explicit.rollout(30, break_when_any_done=False)
+    assert torch.equal(a["next", "agents", "reward"], b["next", "agents", "reward"])

@@ -83,10 +83,20 @@ class RewardWeights:
     # positive for every algorithm, which the literal per-step reading (−500 for standing still) cannot
     # give, and that reading ranks a dispatcher serving 74 passengers below random flight.
     shaping: str = "potential"
+    # γ of the potential shaping: a step pays γ·Φ(s') − Φ(s). 1.0 (the default) is the undiscounted
+    # difference of the first runs; set to the learner's algo.gamma it is Ng et al.'s form, whose
+    # discounted episode sum telescopes to γ^T·Φ(s_T) − Φ(s_0). Without the γ the discounted return
+    # keeps (1 − γ)·Σ Φ(s_t), a per-step pay for holding a full battery (docs/environment.md §7).
+    shaping_gamma: float = 1.0
     lost_penalty: float = 10.0  # subtracted once, on the step an aircraft runs out of energy airborne
 
     def validate(self, where: str = "EnvConfig.reward") -> None:
         check_choice(f"{where}.shaping", self.shaping, SHAPING_MODES)
+        check_number(f"{where}.shaping_gamma", self.shaping_gamma, low=0.0, strict=False, high=1.0)
+        if self.shaping == "paper" and self.shaping_gamma != 1.0:
+            raise ValueError(f"{where}.shaping_gamma = {self.shaping_gamma!r} is not allowed with {where}.shaping = "
+                             "'paper' (it pays the state terms every step, there is no potential to discount); "
+                             "expected 1.0, or shaping = 'potential'")
         for name in ("service", "vertiport_visit", "landing", "seat_distance", "energy", "common", "lost_penalty"):
             check_number(f"{where}.{name}", getattr(self, name))
 

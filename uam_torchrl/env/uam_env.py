@@ -429,7 +429,7 @@ class UAMEnv(EnvBase):
         w = cfg.reward
         state_terms = self._state_terms(geometry)
         if w.shaping == "potential":
-            state_terms, self._potential = state_terms - self._potential, state_terms
+            state_terms, self._potential = w.shaping_gamma * state_terms - self._potential, state_terms
         individual = (w.service * delivered + w.vertiport_visit * outcome["first_visit"] + w.landing * landed
                       + state_terms)
         individual = individual * (~collision & ~self.lost) - w.lost_penalty * runs_out
