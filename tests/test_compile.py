@@ -43,8 +43,10 @@ def assert_same_bits(eager: list, compiled: list) -> None:
 @NEEDS_COMPILER
 @pytest.mark.parametrize("rules", [
     {},  # the calibrated default, POMDP
-    # SPEC's first rules (aircraft lost at 0 kWh, hover, the paper's reward shaping), FOMDP, k nearest
-    {**SPEC_V1_RULES, "obs_mode": "fomdp", "observation": {"nearest_aircraft": 4, "nearest_vertiports": 3}},
+    # SPEC's first rules (aircraft lost at 0 kWh, hover, the paper's reward shaping), FOMDP, k nearest,
+    # first visits paid for at most 2 pads
+    {**SPEC_V1_RULES, "obs_mode": "fomdp", "observation": {"nearest_aircraft": 4, "nearest_vertiports": 3},
+     "reward": {**SPEC_V1_RULES["reward"], "vertiport_visit_limit": 2}},
 ], ids=["default", "spec_v1_fomdp_nearest"])
 def test_compiled_step_gives_the_eager_bits(rules):
     eager_env, eager = rollout(EnvConfig(**rules, compile=False))

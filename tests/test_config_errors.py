@@ -33,6 +33,7 @@ from uam_torchrl.env.energy import AircraftParams, BatteryParams
         ({"demand": DemandConfig(arrivals_per_h="lots")}, r"EnvConfig.demand.arrivals_per_h = 'lots'"),
         ({"reward": RewardWeights(service=math.inf)}, r"EnvConfig.reward.service = inf .*finite"),
         ({"reward": RewardWeights(shaping="dense")}, r"EnvConfig.reward.shaping = .dense. .*\(.paper., .potential.\)"),
+        ({"reward": RewardWeights(vertiport_visit_limit=0)}, r"EnvConfig.reward.vertiport_visit_limit = 0 .*integer >= 1"),
         ({"reward": RewardWeights(shaping_gamma=1.5)}, r"EnvConfig.reward.shaping_gamma = 1.5 .*>= 0 <= 1"),
         ({"reward": RewardWeights(shaping="paper", shaping_gamma=0.98)},
          r"EnvConfig.reward.shaping_gamma = 0.98 is not allowed with EnvConfig.reward.shaping = 'paper'.*expected 1.0"),

@@ -271,3 +271,20 @@ def test_shaping_gamma_of_one_is_the_undiscounted_potential_shaping():
     torch.manual_seed(0)
     b = explicit.rollout(30, break_when_any_done=False)
     assert torch.equal(a["next", "agents", "reward"], b["next", "agents", "reward"])
+
+
+@pytest.mark.parametrize("limit", [None, 2])
+def test_vertiport_visit_limit_pays_only_the_first_visits(limit):
+    """With only the visit term on, an aircraft's rewards sum to its vertiport types, capped at the limit."""
+    from uam_torchrl.algorithms import build_algorithm
+    from uam_torchrl.config import AlgoConfig
+
+    weights = RewardWeights(service=0.0, seat_distance=0.0, energy=0.0, common=0.0, lost_penalty=0.0,
+                            vertiport_visit_limit=limit)
+    env = UAMEnv(EnvConfig(reward=weights, collision_distance_m=0.0), num_envs=4, seed=0)
+    dispatcher = build_algorithm(AlgoConfig(name="greedy", actor="greedy", critic="none"), env).policy
+    rollout = env.rollout(60, policy=dispatcher)
+    total = rollout["next", "agents", "reward"][..., 0].sum(1)
+    types = rollout["next", "agents", "info", "vertiport_types"][:, -1]
+    assert int(types.max()) >= 3  # some aircraft visit more pads than the limit
+    assert torch.equal(total, types if limit is None else types.clamp_max(limit))

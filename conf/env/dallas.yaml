@@ -43,6 +43,7 @@ demand:
 reward:
   service: 1.0
   vertiport_visit: 1.0
+  vertiport_visit_limit: null   # first visits paid per aircraft and episode; null: every pad (the paper)
   landing: 0.0
   seat_distance: 1.0
   energy: 1.0

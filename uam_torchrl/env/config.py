@@ -72,6 +72,9 @@ class RewardWeights:
 
     service: float = 1.0  # per passenger delivered this step (Σ_ξ 1_j(ϱ_ξ))
     vertiport_visit: float = 1.0  # per vertiport landed on for the first time this episode (Σ_n 1_j(ν_n))
+    # How many first visits an episode pays per aircraft: None pays every pad (the paper's Σ_n, which on
+    # its 5 pads is at most 5); k pays the first k, so a 28-pad map cannot pay 28 for touring.
+    vertiport_visit_limit: Optional[int] = None
     landing: float = 0.0  # per landing of any kind (not in the paper; for ablations)
     seat_distance: float = 1.0  # × −Σ_λ d'(u_j, target_λ) / (Γ/2) over occupied seats
     energy: float = 1.0  # × e_j / e_max
@@ -92,6 +95,8 @@ class RewardWeights:
 
     def validate(self, where: str = "EnvConfig.reward") -> None:
         check_choice(f"{where}.shaping", self.shaping, SHAPING_MODES)
+        if self.vertiport_visit_limit is not None:
+            check_int(f"{where}.vertiport_visit_limit", self.vertiport_visit_limit, low=1)
         check_number(f"{where}.shaping_gamma", self.shaping_gamma, low=0.0, strict=False, high=1.0)
         if self.shaping == "paper" and self.shaping_gamma != 1.0:
             raise ValueError(f"{where}.shaping_gamma = {self.shaping_gamma!r} is not allowed with {where}.shaping = "

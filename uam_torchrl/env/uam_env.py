@@ -430,7 +430,10 @@ class UAMEnv(EnvBase):
         state_terms = self._state_terms(geometry)
         if w.shaping == "potential":
             state_terms, self._potential = w.shaping_gamma * state_terms - self._potential, state_terms
-        individual = (w.service * delivered + w.vertiport_visit * outcome["first_visit"] + w.landing * landed
+        first_visit = outcome["first_visit"]
+        if w.vertiport_visit_limit is not None:  # self.visited already holds this step's landing
+            first_visit = first_visit & (self.visited.sum(-1) <= w.vertiport_visit_limit)
+        individual = (w.service * delivered + w.vertiport_visit * first_visit + w.landing * landed
                       + state_terms)
         individual = individual * (~collision & ~self.lost) - w.lost_penalty * runs_out
         common = w.common * delivered.sum(-1, keepdim=True) / self.num_agents
