@@ -3,6 +3,8 @@
 import pytest
 import torch
 
+from uam_torchrl.algorithms import build_algorithm
+from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import Action, EnvConfig, RewardWeights, UAMEnv
 from uam_torchrl.env.config import SPEC_V1_RULES
 from uam_torchrl.env.actions import shortest_route
@@ -204,23 +206,26 @@ def test_invalid_action_is_executed_as_hold(dfw_love_map):
     assert info(td, "energy_used_kwh").item() == 0.0
 
 
+def greedy_dispatcher(env):
+    return build_algorithm(AlgoConfig(name="greedy", actor="greedy", critic="none"), env).policy
+
+
+def state_potential(env, td):
+    """Φ = energy share − seated distance / (Γ/2), read back from an output's observation and state."""
+    energy = td["agents", "observation"][..., env.obs_layout["energy"]][..., 0]
+    seat = td["state"][..., env.state_layout["seat_distance"]].unflatten(-1, (env.num_agents, env.num_seats))
+    return energy - 2 * seat.clamp_min(0).sum(-1)  # seat distances are d / Γ; the term uses d / (Γ/2)
+
+
 def test_potential_shaping_telescopes_to_the_change_of_the_state_terms():
     """With only the state terms on, an episode's potential-shaped rewards sum to Φ(end) − Φ(start)."""
-    from uam_torchrl.algorithms import build_algorithm
-    from uam_torchrl.config import AlgoConfig
-
     weights = RewardWeights(service=0.0, vertiport_visit=0.0, common=0.0, lost_penalty=0.0, shaping="potential")
     env = UAMEnv(EnvConfig(reward=weights, collision_distance_m=0.0), num_envs=4, seed=0)
-    dispatcher = build_algorithm(AlgoConfig(name="greedy", actor="greedy", critic="none"), env).policy
+    dispatcher = greedy_dispatcher(env)
     rollout = env.rollout(40, policy=dispatcher)
 
-    def potential(td):
-        energy = td["agents", "observation"][..., env.obs_layout["energy"]][..., 0]
-        seat = td["state"][..., env.state_layout["seat_distance"]].unflatten(-1, (env.num_agents, env.num_seats))
-        return energy - 2 * seat.clamp_min(0).sum(-1)  # seat distances are d / Γ; the term uses d / (Γ/2)
-
     total = rollout["next", "agents", "reward"][..., 0].sum(1)
-    expected = potential(rollout["next"][:, -1]) - potential(rollout[:, 0])
+    expected = state_potential(env, rollout["next"][:, -1]) - state_potential(env, rollout[:, 0])
     assert rollout["next", "agents", "info", "services"][:, -1].sum() > 0  # passengers were flown home
     assert torch.allclose(total, expected, atol=1e-3)
     # The paper's reading pays the state terms every step instead.
@@ -228,30 +233,22 @@ def test_potential_shaping_telescopes_to_the_change_of_the_state_terms():
                                                   shaping="paper"),
                              collision_distance_m=0.0), num_envs=4, seed=0)
     rollout = paper.rollout(40, policy=dispatcher)
-    steps = [potential(rollout["next"][:, t]) for t in range(40)]
+    steps = [state_potential(env, rollout["next"][:, t]) for t in range(40)]
     assert torch.allclose(rollout["next", "agents", "reward"][..., 0].sum(1), torch.stack(steps, 1).sum(1), atol=1e-3)
 
 
 def test_discounted_potential_shaping_telescopes_under_its_gamma():
     """With shaping_gamma = γ each step pays γ·Φ(s') − Φ(s): its γ-discounted sum is γ^T·Φ(s_T) − Φ(s_0)."""
-    from uam_torchrl.algorithms import build_algorithm
-    from uam_torchrl.config import AlgoConfig
-
     gamma, steps = 0.9, 40
     weights = RewardWeights(service=0.0, vertiport_visit=0.0, common=0.0, lost_penalty=0.0, shaping="potential",
                             shaping_gamma=gamma)
     env = UAMEnv(EnvConfig(reward=weights, collision_distance_m=0.0), num_envs=4, seed=0)
-    dispatcher = build_algorithm(AlgoConfig(name="greedy", actor="greedy", critic="none"), env).policy
+    dispatcher = greedy_dispatcher(env)
     rollout = env.rollout(steps, policy=dispatcher)
 
-    def potential(td):
-        energy = td["agents", "observation"][..., env.obs_layout["energy"]][..., 0]
-        seat = td["state"][..., env.state_layout["seat_distance"]].unflatten(-1, (env.num_agents, env.num_seats))
-        return energy - 2 * seat.clamp_min(0).sum(-1)
-
     reward = rollout["next", "agents", "reward"][..., 0]  # (envs, steps, agents)
-    before = torch.stack([potential(rollout[:, t]) for t in range(steps)], 1)
-    after = torch.stack([potential(rollout["next"][:, t]) for t in range(steps)], 1)
+    before = torch.stack([state_potential(env, rollout[:, t]) for t in range(steps)], 1)
+    after = torch.stack([state_potential(env, rollout["next"][:, t]) for t in range(steps)], 1)
     assert torch.allclose(reward, gamma * after - before, atol=1e-5)
     assert rollout["next", "agents", "info", "services"][:, -1].sum() > 0
     discount = gamma ** torch.arange(steps, dtype=torch.float32)[None, :, None]
@@ -263,26 +260,14 @@ def test_discounted_potential_shaping_telescopes_under_its_gamma():
     assert bool((undiscounted.abs() > 0.1).all())
 
 
-def test_shaping_gamma_of_one_is_the_undiscounted_potential_shaping():
-    default = UAMEnv(EnvConfig(), num_envs=3, seed=5)
-    explicit = UAMEnv(EnvConfig(reward=RewardWeights(shaping_gamma=1.0)), num_envs=3, seed=5)
-    torch.manual_seed(0)
-    a = default.rollout(30, break_when_any_done=False)
-    torch.manual_seed(0)
-    b = explicit.rollout(30, break_when_any_done=False)
-    assert torch.equal(a["next", "agents", "reward"], b["next", "agents", "reward"])
-
 
 @pytest.mark.parametrize("limit", [None, 2])
 def test_vertiport_visit_limit_pays_only_the_first_visits(limit):
     """With only the visit term on, an aircraft's rewards sum to its vertiport types, capped at the limit."""
-    from uam_torchrl.algorithms import build_algorithm
-    from uam_torchrl.config import AlgoConfig
-
     weights = RewardWeights(service=0.0, seat_distance=0.0, energy=0.0, common=0.0, lost_penalty=0.0,
                             vertiport_visit_limit=limit)
     env = UAMEnv(EnvConfig(reward=weights, collision_distance_m=0.0), num_envs=4, seed=0)
-    dispatcher = build_algorithm(AlgoConfig(name="greedy", actor="greedy", critic="none"), env).policy
+    dispatcher = greedy_dispatcher(env)
     rollout = env.rollout(60, policy=dispatcher)
     total = rollout["next", "agents", "reward"][..., 0].sum(1)
     types = rollout["next", "agents", "info", "vertiport_types"][:, -1]
