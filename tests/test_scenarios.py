@@ -260,7 +260,6 @@ def test_discounted_potential_shaping_telescopes_under_its_gamma():
     assert bool((undiscounted.abs() > 0.1).all())
 
 
-
 @pytest.mark.parametrize("limit", [None, 2])
 def test_vertiport_visit_limit_pays_only_the_first_visits(limit):
     """With only the visit term on, an aircraft's rewards sum to its vertiport types, capped at the limit."""
