@@ -79,7 +79,7 @@ def test_the_scale_preset_is_100_aircraft_on_the_metro_map_with_k_nearest_aircra
     assert run.env.observation.nearest_vertiports is None  # every pad, so a destination keeps its identity
     assert run.train.episodes == 4800 and run.train.num_envs == 16
     assert run.algo.reward == "individual"  # each of 100 actors learns from its own reward
-    assert run.algo.entropy_coeff == 0.03  # with commnet_mappo's 0.01 the policy's entropy collapses here
+    assert run.algo.entropy_coeff == 0.03  # with commnet_mappo's 0.01 the training services peak and fall here
     assert run.train.keep_best == 25 and run.train.checkpoint_every == 25  # the best window's checkpoint
 
 

@@ -233,7 +233,7 @@ def test_potential_shaping_telescopes_to_the_change_of_the_state_terms():
                                                   shaping="paper"),
                              collision_distance_m=0.0), num_envs=4, seed=0)
     rollout = paper.rollout(40, policy=dispatcher)
-    steps = [state_potential(env, rollout["next"][:, t]) for t in range(40)]
+    steps = [state_potential(paper, rollout["next"][:, t]) for t in range(40)]
     assert torch.allclose(rollout["next", "agents", "reward"][..., 0].sum(1), torch.stack(steps, 1).sum(1), atol=1e-3)
 
 

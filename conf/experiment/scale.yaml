@@ -11,9 +11,10 @@
 # peak and then fall while the reward still rises (the first-visit bonus of 28 pads), and that
 # checkpoint scored at least the last iterate's services in each of 6 runs (docs/results.md).
 # PPO's entropy coefficient is 0.03 here (commnet_mappo's default, 0.01, elsewhere): with 0.01 the
-# policy's entropy falls to 0.2-0.4 per agent and the training services peak and fall; with 0.03
-# they rise to the end in seeds 0-2, each of which serves >= 5x Monte Carlo (4 of 5 seeds;
-# docs/results.md, "Learning at scale"); algo.entropy_coeff=0.01 is the earlier preset.
+# policy's entropy falls to 0.19-0.25 per agent in seeds 0-2 and the training services peak and
+# fall in seeds 0 and 1; with 0.03 they rise to the end in seeds 0-2, each of which serves >= 5x
+# Monte Carlo (4 of 5 seeds; docs/results.md, "Learning at scale"); algo.entropy_coeff=0.01 is the
+# earlier preset.
 #   python run.py -m +experiment=scale hydra/launcher=joblib hydra.launcher.n_jobs=2 threads=1
 algo:
   reward: individual
