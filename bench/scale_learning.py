@@ -7,8 +7,8 @@
 For each seed of each algorithm: evaluation services per episode (deterministic actions, the
 project's default; the learner also with sampled actions, evaluated here once and kept under its
 run's evaluations/), aircraft lost, training minutes, and the learner's services as a multiple of
-Monte Carlo's mean on the same map. Target: >= 5x Monte Carlo in each of >= 3 seeds, within 30
-minutes of training on 2 cores. Writes bench/results/scale_learning.{json,md} (or --out); the
+Monte Carlo's mean on the same map. Target: >= 5x Monte Carlo in each of >= 3 seeds of each
+learner, within 30 minutes of training on 2 cores. Writes bench/results/scale_learning.{json,md} (or --out); the
 sweep's default directory is multirun/scale-main, the first sweep (team reward).
 """
 
@@ -65,6 +65,17 @@ def _best_window(run_dir: Path, window: int, log: list[dict]) -> dict | None:
             "minutes": _training_minutes(log)}
 
 
+def _target_counts(rows: list[dict], best_window: int | None) -> dict:
+    """How many of one learner's seeds meet the target, with its last and its best-window checkpoint."""
+    met = {r["seed"] for r in rows if r.get("x_monte_carlo", 0) >= TARGET_MULTIPLE and r["minutes"] <= TARGET_MINUTES}
+    counts = {"seeds": len({r["seed"] for r in rows}), "seeds_meeting_target": len(met), "target_met": len(met) >= 3}
+    if best_window:  # a repeated seed (the same run twice) counts once
+        best_met = {r["seed"] for r in rows if r.get("best_window") and r["best_window"]["minutes"] <= TARGET_MINUTES
+                    and r["best_window"].get("x_monte_carlo", 0) >= TARGET_MULTIPLE}
+        counts.update(seeds_meeting_target_best_window=len(best_met), target_met_best_window=len(best_met) >= 3)
+    return counts
+
+
 def summarize(sweep: Path, best_window: int | None = None, baselines: Path | None = None,
               iterations: int | None = None) -> dict:
     """``baselines``: a sweep on the same map whose Monte Carlo and greedy runs stand in for the
@@ -103,17 +114,16 @@ def summarize(sweep: Path, best_window: int | None = None, baselines: Path | Non
                 row["x_monte_carlo_sampled"] = row["services_sampled"] / baseline
             if row.get("best_window"):
                 row["best_window"]["x_monte_carlo"] = row["best_window"]["services"] / baseline
-    learners = [r for r in runs if "services_sampled" in r]
-    met = [r for r in learners if r.get("x_monte_carlo", 0) >= TARGET_MULTIPLE and r["minutes"] <= TARGET_MINUTES]
     report = {"sweep": str(sweep), "runs": runs, "monte_carlo_mean": baseline, "greedy_mean": greedy,
-              "seeds_meeting_target": len(met), "target": f">= {TARGET_MULTIPLE:g}x Monte Carlo (deterministic "
-              f"evaluation) within {TARGET_MINUTES:g} min of training, in >= 3 seeds",
-              "target_met": len(met) >= 3}
+              "target": f">= {TARGET_MULTIPLE:g}x Monte Carlo (deterministic evaluation) within "
+              f"{TARGET_MINUTES:g} min of training, in >= 3 seeds of each learner", "iterations": iterations,
+              "learners": {algo: _target_counts(rows, best_window) for algo, rows in by_algo.items()
+                           if algo not in BASELINES}}
+    # Each learner is held to the target on its own seeds: two learners with 2 seeds each are not 4.
+    report["target_met"] = bool(report["learners"]) and all(c["target_met"] for c in report["learners"].values())
     if best_window:  # what train.keep_best=<best_window> would have evaluated
-        best_met = [r for r in learners if r.get("best_window") and r["best_window"]["minutes"] <= TARGET_MINUTES
-                    and r["best_window"].get("x_monte_carlo", 0) >= TARGET_MULTIPLE]
-        report.update(iterations=iterations, seeds_meeting_target_best_window=len(best_met),
-                      target_met_best_window=len(best_met) >= 3)
+        report["target_met_best_window"] = bool(report["learners"]) and all(
+            c["target_met_best_window"] for c in report["learners"].values())
     return report
 
 
@@ -156,13 +166,16 @@ def main(argv: list[str] | None = None) -> int:
         return "–" if value is None else f"{value:.2f}"
 
     lines += ["", f"Monte Carlo mean {shown(report['monte_carlo_mean'])}, greedy mean {shown(report['greedy_mean'])} "
-              f"services per episode; target {report['target']}: {report['seeds_meeting_target']} seeds, "
-              f"{'met' if report['target_met'] else 'not met'}."]
-    if "target_met_best_window" in report:
-        scope = f" within the first {args.iterations} iterations" if args.iterations else ""
-        lines.append(f"With the best {args.best_window}-iteration window{scope}: "
-                     f"{report['seeds_meeting_target_best_window']} seeds, "
-                     f"{'met' if report['target_met_best_window'] else 'not met'}.")
+              f"services per episode; target {report['target']}:"]
+    scope = f" within the first {args.iterations} iterations" if args.iterations else ""
+    for algo, counts in report["learners"].items():
+        line = (f"- {algo}: {counts['seeds_meeting_target']} of {counts['seeds']} seeds, "
+                f"{'met' if counts['target_met'] else 'not met'}")
+        if "target_met_best_window" in counts:
+            line += (f"; with the best {args.best_window}-iteration window{scope}: "
+                     f"{counts['seeds_meeting_target_best_window']} of {counts['seeds']} seeds, "
+                     f"{'met' if counts['target_met_best_window'] else 'not met'}")
+        lines.append(line + ".")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2))
     args.out.with_suffix(".md").write_text("\n".join(lines) + "\n")

@@ -7,6 +7,26 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
+import scale_learning  # noqa: E402
+
+
+def test_each_learner_meets_the_target_on_its_own_seeds():
+    def row(seed, multiple, minutes=20.0, best_multiple=None):
+        best = None if best_multiple is None else {"x_monte_carlo": best_multiple, "minutes": minutes}
+        return {"seed": seed, "x_monte_carlo": multiple, "minutes": minutes, "best_window": best}
+
+    # Two seeds of each of two learners reach 5x: pooled they would be 4 seeds, each alone is 2.
+    two = scale_learning._target_counts([row(0, 6.0), row(1, 5.5), row(2, 4.0)], best_window=None)
+    assert two == {"seeds": 3, "seeds_meeting_target": 2, "target_met": False}
+    # Over the time budget does not count; a seed run twice counts once.
+    three = scale_learning._target_counts([row(0, 6.0), row(1, 7.0), row(1, 7.0), row(2, 9.0, minutes=31.0),
+                                           row(3, 5.0)], best_window=None)
+    assert three["seeds"] == 4 and three["seeds_meeting_target"] == 3 and three["target_met"] is True
+    best = scale_learning._target_counts([row(0, 4.0, best_multiple=5.1), row(1, 4.0, best_multiple=6.0),
+                                          row(2, 4.0, best_multiple=4.9)], best_window=25)
+    assert best["seeds_meeting_target"] == 0
+    assert best["seeds_meeting_target_best_window"] == 2 and best["target_met_best_window"] is False
 
 
 def test_the_scale_sweep_runs_and_is_summarised_against_monte_carlo(tmp_path):
@@ -30,6 +50,7 @@ def test_the_scale_sweep_runs_and_is_summarised_against_monte_carlo(tmp_path):
     if report["monte_carlo_mean"]:
         assert learner["x_monte_carlo"] == learner["services"] / report["monte_carlo_mean"]
     assert report["target_met"] is False  # one seed cannot meet a three-seed target
+    assert report["learners"]["commnet_mappo"]["seeds"] == 1
     assert "| commnet_mappo | 0 |" in out.with_suffix(".md").read_text()
 
     # A learner trained alone, outside the sweep: the sweep's Monte Carlo and greedy runs stand in.
@@ -53,8 +74,9 @@ def test_the_scale_sweep_runs_and_is_summarised_against_monte_carlo(tmp_path):
     assert first.returncode == 0, first.stderr[-3000:]
     first_report = json.loads((tmp_path / "first.json").read_text())
     assert next(r for r in first_report["runs"] if r["algo"] == "commnet_mappo")["best_window"] is None
-    assert first_report["seeds_meeting_target_best_window"] == 0
-    assert report["seeds_meeting_target_best_window"] <= 1
+    assert first_report["learners"]["commnet_mappo"]["seeds_meeting_target_best_window"] == 0
+    assert first_report["target_met_best_window"] is False
+    assert report["learners"]["commnet_mappo"]["seeds_meeting_target_best_window"] <= 1
     alone_cli = subprocess.run([sys.executable, str(ROOT / "bench" / "scale_learning.py"), str(alone),
                                 "--iterations", "3"], capture_output=True, text=True)
     assert alone_cli.returncode == 2 and "--iterations 3: expected an integer >= 1, with --best-window" in alone_cli.stderr
