@@ -8,8 +8,8 @@ For each seed of each algorithm: evaluation services per episode (deterministic 
 project's default; the learner also with sampled actions, evaluated here once and kept under its
 run's evaluations/), aircraft lost, training minutes, and the learner's services as a multiple of
 Monte Carlo's mean on the same map. Target: >= 5x Monte Carlo in each of >= 3 seeds of each
-learner, within 30 minutes of training on 2 cores. Writes bench/results/scale_learning.{json,md} (or --out); the
-sweep's default directory is multirun/scale-main, the first sweep (team reward).
+learner, within 30 minutes of training on 2 cores. Writes bench/results/scale_learning.{json,md}
+(or --out); the sweep's default directory is multirun/scale-main, the first sweep (team reward).
 """
 
 from __future__ import annotations
@@ -66,10 +66,11 @@ def _best_window(run_dir: Path, window: int, log: list[dict]) -> dict | None:
 
 
 def _target_counts(rows: list[dict], best_window: int | None) -> dict:
-    """How many of one learner's seeds meet the target, with its last and its best-window checkpoint."""
+    """How many of one learner's seeds meet the target, with its last and its best-window checkpoint
+    (a seed run twice counts once)."""
     met = {r["seed"] for r in rows if r.get("x_monte_carlo", 0) >= TARGET_MULTIPLE and r["minutes"] <= TARGET_MINUTES}
     counts = {"seeds": len({r["seed"] for r in rows}), "seeds_meeting_target": len(met), "target_met": len(met) >= 3}
-    if best_window:  # a repeated seed (the same run twice) counts once
+    if best_window:
         best_met = {r["seed"] for r in rows if r.get("best_window") and r["best_window"]["minutes"] <= TARGET_MINUTES
                     and r["best_window"].get("x_monte_carlo", 0) >= TARGET_MULTIPLE}
         counts.update(seeds_meeting_target_best_window=len(best_met), target_met_best_window=len(best_met) >= 3)

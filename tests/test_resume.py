@@ -153,7 +153,9 @@ def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_run(tmp_pat
             _kill(proc, run_dir, rng, ("random", "write", "after")[kills % 3])
         assert proc.returncode in (0, -9), (tmp_path / "stderr.txt").read_text()[-3000:]
         kills += proc.returncode == -9
-        if (run_dir / "config.yaml").is_file():  # else killed before the run wrote its config: start it again
+        # Resumable once Hydra has written its record of the config (.hydra/config.yaml, seconds before the run's
+        # own config.yaml, which waits for the imports); killed before Hydra made the directory: start it again.
+        if (run_dir / "config.yaml").is_file() or (run_dir / ".hydra" / "config.yaml").is_file():
             command = [sys.executable, str(ROOT / "run.py"), f"resume={run_dir}"]
     if not (run_dir / "metrics.json").exists():
         assert _run_py(tmp_path, f"resume={run_dir}").returncode == 0
