@@ -65,15 +65,22 @@ def _best_window(run_dir: Path, window: int, log: list[dict]) -> dict | None:
             "minutes": _training_minutes(log)}
 
 
+def _meets_target(result: dict | None) -> bool:
+    return bool(result) and result.get("x_monte_carlo", 0) >= TARGET_MULTIPLE and result["minutes"] <= TARGET_MINUTES
+
+
+def _checkpoint_suffixes(best_window: int | None) -> tuple[str, ...]:
+    """The evaluated checkpoints a report counts: the run's own, and with --best-window the best window's."""
+    return ("", "_best_window") if best_window else ("",)
+
+
 def _target_counts(rows: list[dict], best_window: int | None) -> dict:
     """How many of one learner's seeds meet the target, with its last and its best-window checkpoint
     (a seed run twice counts once)."""
-    met = {r["seed"] for r in rows if r.get("x_monte_carlo", 0) >= TARGET_MULTIPLE and r["minutes"] <= TARGET_MINUTES}
-    counts = {"seeds": len({r["seed"] for r in rows}), "seeds_meeting_target": len(met), "target_met": len(met) >= 3}
-    if best_window:
-        best_met = {r["seed"] for r in rows if r.get("best_window") and r["best_window"]["minutes"] <= TARGET_MINUTES
-                    and r["best_window"].get("x_monte_carlo", 0) >= TARGET_MULTIPLE}
-        counts.update(seeds_meeting_target_best_window=len(best_met), target_met_best_window=len(best_met) >= 3)
+    counts = {"seeds": len({r["seed"] for r in rows})}
+    for suffix in _checkpoint_suffixes(best_window):
+        met = {r["seed"] for r in rows if _meets_target(r.get("best_window") if suffix else r)}
+        counts.update({f"seeds_meeting_target{suffix}": len(met), f"target_met{suffix}": len(met) >= 3})
     return counts
 
 
@@ -121,10 +128,9 @@ def summarize(sweep: Path, best_window: int | None = None, baselines: Path | Non
               "learners": {algo: _target_counts(rows, best_window) for algo, rows in by_algo.items()
                            if algo not in BASELINES}}
     # Each learner is held to the target on its own seeds: two learners with 2 seeds each are not 4.
-    report["target_met"] = bool(report["learners"]) and all(c["target_met"] for c in report["learners"].values())
-    if best_window:  # what train.keep_best=<best_window> would have evaluated
-        report["target_met_best_window"] = bool(report["learners"]) and all(
-            c["target_met_best_window"] for c in report["learners"].values())
+    for suffix in _checkpoint_suffixes(best_window):
+        report[f"target_met{suffix}"] = bool(report["learners"]) and all(
+            counts[f"target_met{suffix}"] for counts in report["learners"].values())
     return report
 
 
