@@ -22,11 +22,9 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from uam_torchrl import cli
-from uam_torchrl.checkpoint import atomic_write
+from uam_torchrl import cli, rundir
 from uam_torchrl.config import register_configs, to_run_config
-from uam_torchrl.evaluate import METRICS_JSON
-from uam_torchrl.train import ERROR_FILE, train
+from uam_torchrl.train import train
 
 register_configs()
 
@@ -39,9 +37,9 @@ def main(cfg: DictConfig) -> float:
         # Sweeps go on past a failed job; the report names it and quotes this file.
         resumed = cfg.get("resume")
         run_dir = Path(resumed) if resumed and Path(resumed).is_dir() else Path(HydraConfig.get().runtime.output_dir)
-        if not (run_dir / METRICS_JSON).exists():  # never touch a finished run's directory
-            (run_dir / ERROR_FILE).write_text(traceback.format_exc())
-            error.add_note(f"(traceback in {run_dir / ERROR_FILE})")
+        if not rundir.is_finished(run_dir):  # never touch a finished run's directory
+            (run_dir / rundir.ERROR).write_text(traceback.format_exc())
+            error.add_note(f"(traceback in {run_dir / rundir.ERROR})")
         raise
 
 
@@ -57,16 +55,15 @@ def run_one(cfg: DictConfig) -> float:
         run = to_run_config(saved)  # threads= given beside resume= was applied above
         print(f"resuming {run.algo.name} ({run.env.obs_mode}) in {run_dir}")
         metrics = train(run, run_dir, resume=True, checkpoint=checkpoint)
-        (run_dir / ERROR_FILE).unlink(missing_ok=True)  # an earlier failed attempt's, now outdated
+        (run_dir / rundir.ERROR).unlink(missing_ok=True)  # an earlier failed attempt's, now outdated
     else:
         run_dir = Path(HydraConfig.get().runtime.output_dir)
         # Multirun jobs are not preflighted: the same check, past what Hydra itself just wrote there.
-        cli.refuse_used_run_dir(run_dir, key="run directory", made_by_hydra=(".hydra", "run.log"))
-        text = OmegaConf.to_yaml(OmegaConf.structured(run)).encode()
-        atomic_write(run_dir / "config.yaml", lambda f: f.write(text))  # a kill never leaves half a config
+        cli.refuse_used_run_dir(run_dir, key="run directory", made_by_hydra=rundir.MADE_BY_HYDRA)
+        rundir.write_text_atomic(run_dir / rundir.CONFIG, OmegaConf.to_yaml(OmegaConf.structured(run)))
         metrics = train(run, run_dir)
     print(f"{run.algo.name} ({run.env.obs_mode}, seed {run.seed}): {metrics['services_per_episode']:.2f} "
-          f"services per episode over {metrics['episodes']} evaluation episodes -> {run_dir / 'metrics.json'}")
+          f"services per episode over {metrics['episodes']} evaluation episodes -> {run_dir / rundir.METRICS}")
     return metrics["services_per_episode"]
 
 

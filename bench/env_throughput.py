@@ -17,17 +17,16 @@ environments, and the 1-environment rate not below the eager step's.
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import time
 from pathlib import Path
 
 import torch
 
-from uam_torchrl.checkpoint import atomic_write
 from uam_torchrl.env import EnvConfig, UAMEnv
 from uam_torchrl.env import compile as step_compile
 from uam_torchrl.env.actions import random_valid_action
+from uam_torchrl.rundir import write_json_atomic
 
 RESULTS = Path(__file__).parent / "results" / "env_throughput.json"
 TARGET_AGENT_STEPS_PER_S = 3.0e6
@@ -158,9 +157,8 @@ def main() -> None:
         "targets": goals,
         "compile_unavailable": skipped,
     }
-    text = json.dumps(report, indent=2) + "\n"
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(args.output, lambda f: f.write(text.encode()))
+    write_json_atomic(args.output, report)
     print(f"wrote {args.output}")
 
 

@@ -17,11 +17,12 @@ from pathlib import Path
 
 import torch
 
-from uam_torchrl.evaluate import METRICS_JSON, evaluate_checkpoint, evaluation_dir
+from uam_torchrl.evaluate import evaluate_checkpoint, evaluation_dir
 from uam_torchrl.checkpoint import load_checkpoint
 from uam_torchrl.config import to_run_config
 from uam_torchrl.report.runs import discover
 from uam_torchrl.report.stats import iqm_interval
+from uam_torchrl.rundir import METRICS, is_finished
 
 RESULTS = Path(__file__).parent / "results"
 RANDOM = {"eval": {"exploration": "random"}}
@@ -32,8 +33,8 @@ def sampled_metrics(run_dir: Path) -> dict:
     config = state["config"]
     config["eval"] = {**config["eval"], **RANDOM["eval"]}
     target = evaluation_dir(run_dir, state, to_run_config(config))
-    if (target / METRICS_JSON).is_file():
-        return json.loads((target / METRICS_JSON).read_text())
+    if is_finished(target):
+        return json.loads((target / METRICS).read_text())
     return evaluate_checkpoint(run_dir, RANDOM)[0]
 
 

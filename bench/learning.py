@@ -21,6 +21,7 @@ from _presets import algo_preset
 from uam_torchrl.config import EvalConfig, LoggerConfig, RunConfig, TrainConfig
 from uam_torchrl.env import EnvConfig, RewardWeights
 from uam_torchrl.report.paper import SERVICE
+from uam_torchrl.rundir import METRICS
 from uam_torchrl.train import train
 
 RESULTS = Path(__file__).parent / "results"
@@ -62,7 +63,7 @@ def main() -> None:
             runs = []
             for seed in args.seeds:
                 run_dir = RESULTS / "learning" / tag / f"{algo}_{obs}_seed{seed}"
-                metrics_path = run_dir / "metrics.json"
+                metrics_path = run_dir / METRICS
                 if not metrics_path.exists():
                     extra = overrides if algo not in ("monte_carlo", "greedy") else {}
                     run = RunConfig(

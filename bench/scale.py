@@ -27,6 +27,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from uam_torchrl.rundir import TRAIN_LOG
+
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
 NEAREST = {"nearest_aircraft": 8, "nearest_vertiports": 6}
@@ -108,7 +110,7 @@ def measure_training(agents: int, maps: Path, iterations: int = 2) -> dict:
         "logger": {"wandb": False}, "eval": {"episodes": 1, "num_envs": 1, "video": False}, "seed": 0})
     with tempfile.TemporaryDirectory() as run_dir:
         train(run, run_dir)
-        with open(Path(run_dir) / "train_log.csv") as f:
+        with open(Path(run_dir) / TRAIN_LOG) as f:
             rows = list(csv.DictReader(f))
     last = rows[-1]  # the first iteration also pays for warm-up
     return {"agents": agents, "vertiports": 20, "num_envs": num_envs, "episode_steps": 120,

@@ -20,13 +20,15 @@ import statistics
 import sys
 from pathlib import Path
 
+from uam_torchrl.rundir import CHECKPOINTS, EVALUATIONS, METRICS, TRAIN_LOG, is_finished, iteration_file
+
 RESULTS = Path(__file__).parent / "results"
 TARGET_MULTIPLE, TARGET_MINUTES = 5.0, 30.0
 BASELINES = ("monte_carlo", "greedy")
 
 
 def _train_log(run_dir: Path) -> list[dict]:
-    from uam_torchrl.loggers import TRAIN_LOG, CSVLog
+    from uam_torchrl.loggers import CSVLog
 
     return CSVLog(run_dir / TRAIN_LOG).read()
 
@@ -37,30 +39,30 @@ def _training_minutes(log: list[dict]) -> float:
 
 def _evaluation(checkpoint: Path, overrides: dict, out: Path) -> dict:
     """The metrics of ``checkpoint`` evaluated into ``out``: read back when that was done before."""
-    from uam_torchrl.evaluate import METRICS_JSON, evaluate_checkpoint
+    from uam_torchrl.evaluate import evaluate_checkpoint
 
-    if (out / METRICS_JSON).is_file():
-        return json.loads((out / METRICS_JSON).read_text())
+    if is_finished(out):
+        return json.loads((out / METRICS).read_text())
     return evaluate_checkpoint(checkpoint, overrides, out)[0]
 
 
 def _sampled(run_dir: Path, episodes: int) -> dict:
     return _evaluation(run_dir, {"eval": {"exploration": "random", "episodes": episodes, "num_envs": episodes,
-                                          "video": False}}, run_dir / "evaluations" / f"sampled_episodes{episodes}")
+                                          "video": False}}, run_dir / EVALUATIONS / f"sampled_episodes{episodes}")
 
 
 def _best_window(run_dir: Path, window: int, log: list[dict]) -> dict | None:
     """The checkpoint after the ``window`` iterations of ``log`` with the most services (a choice the
     training log alone makes, no evaluation episode involved; what `train.keep_best=<window>` picks),
     evaluated like the last one."""
-    from uam_torchrl.checkpoint import best_window_iteration, iteration_file
+    from uam_torchrl.checkpoint import best_window_iteration
 
     services = [float(r["services"]) for r in log]
-    best = best_window_iteration(services, window, run_dir / "checkpoints")
+    best = best_window_iteration(services, window, run_dir / CHECKPOINTS)
     if best is None:
         return None
-    metrics = _evaluation(iteration_file(run_dir / "checkpoints", best), {"eval": {"video": False}},
-                          run_dir / "evaluations" / f"best_window{window}_iter{best}")
+    metrics = _evaluation(iteration_file(run_dir / CHECKPOINTS, best), {"eval": {"video": False}},
+                          run_dir / EVALUATIONS / f"best_window{window}_iter{best}")
     return {"iteration": best, "services": metrics["services_per_episode"],
             "minutes": _training_minutes(log)}
 

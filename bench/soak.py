@@ -22,7 +22,6 @@ reset); now and then all are reset.
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import random
 import sys
@@ -34,13 +33,13 @@ from pathlib import Path
 import torch
 import yaml
 
-from uam_torchrl.checkpoint import atomic_write
 from uam_torchrl.env import NUM_ACTIONS, EnvConfig, UAMEnv
 from uam_torchrl.env.actions import random_valid_action
 from uam_torchrl.env.config import DemandConfig, ObservationConfig, RewardWeights
 from uam_torchrl.env.energy import AircraftParams, BatteryParams
 from uam_torchrl.env.invariants import InvariantChecker
 from uam_torchrl.env.map import load_map
+from uam_torchrl.rundir import write_json_atomic
 
 RESULTS = Path(__file__).parent / "results" / "soak.json"
 INDEX_DTYPES = (torch.int64, torch.int32, torch.int16, torch.int8, torch.uint8)
@@ -242,8 +241,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, count in sorted(report["violations"].items()):
         print(f"  {count:8d}  {name}\n            first in {report['examples'].get(name, '-')}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(report, indent=2).encode()
-    atomic_write(args.out, lambda f: f.write(text))
+    write_json_atomic(args.out, report)
     print(f"-> {args.out}")
     return 1 if report["violation_count"] else 0
 

@@ -22,6 +22,8 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from uam_torchrl.rundir import METRICS
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
 
@@ -70,7 +72,7 @@ def check_last_rung_is_the_preset() -> None:
 
 def run_one(out: Path, name: str, args: list[str]) -> dict:
     run_dir = out / name
-    metrics = run_dir / "metrics.json"
+    metrics = run_dir / METRICS
     if not metrics.exists():
         command = [sys.executable, "run.py", *args, "obs=pomdp", "threads=1", "logger=csv",
                    f"hydra.run.dir={run_dir}"]

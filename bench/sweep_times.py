@@ -15,13 +15,14 @@ import statistics
 from pathlib import Path
 
 from uam_torchrl.report.runs import discover
+from uam_torchrl.rundir import TRAIN_LOG
 
 RESULTS = Path(__file__).parent / "results"
 
 
 def training_seconds(run_dir: Path) -> tuple[float, int, int]:
     """Seconds collecting + updating, iterations, and gradient updates of one run."""
-    with open(run_dir / "train_log.csv") as f:
+    with open(run_dir / TRAIN_LOG) as f:
         rows = list(csv.DictReader(f))
     seconds = sum(float(r["collect_s"]) + float(r["update_s"]) for r in rows)
     updates = int(float(rows[-1]["updates"])) if rows and rows[-1].get("updates") else 0
@@ -37,7 +38,7 @@ def main() -> None:
     for sweep in args.sweeps:
         runs, _ = discover(sweep)
         for run in runs:
-            if (run.path / "train_log.csv").is_file():
+            if (run.path / TRAIN_LOG).is_file():
                 by_setting.setdefault((run.label, run.obs), []).append(training_seconds(run.path))
     lines = ["| algorithm | obs | runs | training time per run, mean (min–max) | iterations | gradient updates |",
              "|---|---|---|---|---|---|"]

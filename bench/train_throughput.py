@@ -21,6 +21,7 @@ import torch
 
 from _presets import run_preset
 from uam_torchrl.config import EvalConfig, LoggerConfig, TrainConfig
+from uam_torchrl.rundir import TRAIN_LOG
 from uam_torchrl.train import train
 
 RESULTS = Path(__file__).parent / "results"
@@ -41,7 +42,7 @@ def main() -> None:
         start = time.perf_counter()
         train(run, run_dir)
         seconds = time.perf_counter() - start
-        with open(Path(run_dir) / "train_log.csv") as f:
+        with open(Path(run_dir) / TRAIN_LOG) as f:
             rows = list(csv.DictReader(f))
     iterations = len(rows)
     episodes = int(rows[-1]["episodes"])

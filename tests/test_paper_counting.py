@@ -14,11 +14,12 @@ from uam_torchrl.algorithms import build_algorithm
 from uam_torchrl.config import AlgoConfig, EvalConfig
 from uam_torchrl.env import Action, EnvConfig, UAMEnv
 from uam_torchrl.env.actions import shortest_route
-from uam_torchrl.evaluate import EPISODES_CSV, jain_index, run_episodes, summarize, write_episodes_csv, write_json_atomic
+from uam_torchrl.evaluate import jain_index, run_episodes, summarize, write_episodes_csv
 from uam_torchrl.report.paper import display_name
 from uam_torchrl.report.runs import ReportError, discover, group_settings
 from uam_torchrl.report.stats import Estimate
 from uam_torchrl.report.tables import service_table, variance_table
+from uam_torchrl.rundir import EPISODES_CSV, write_json_atomic
 
 from scripted import act
 

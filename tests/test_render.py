@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from uam_torchrl.env import EnvConfig, UAMEnv
-from uam_torchrl.evaluate import VIDEO_GIF
 from uam_torchrl.render import FrameRenderer, snapshot, write_video
+from uam_torchrl.rundir import VIDEO_GIF
 
 ROOT = Path(__file__).resolve().parents[1]
 EPISODE_S = 600.0  # 20 steps of 30 s: 21 frames

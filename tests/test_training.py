@@ -256,7 +256,8 @@ def test_evaluation_files_agree_with_each_other(tmp_path):
 
 
 def test_best_window_iteration_picks_the_best_window_that_ends_on_a_checkpoint(tmp_path):
-    from uam_torchrl.checkpoint import best_window_iteration, iteration_file
+    from uam_torchrl.checkpoint import best_window_iteration
+    from uam_torchrl.rundir import iteration_file
 
     services = [1.0, 2.0, 9.0, 9.0, 3.0, 3.0, 8.0]
     for k in (2, 6):  # no checkpoint after iteration 4: the best window (3, 4) cannot be chosen
@@ -272,7 +273,7 @@ def test_keep_best_evaluates_the_checkpoint_of_the_best_training_window(tmp_path
     import csv
 
     import uam_torchrl.train as training
-    from uam_torchrl.checkpoint import iteration_file
+    from uam_torchrl.rundir import iteration_file
     from uam_torchrl.evaluate import evaluate_checkpoint
 
     evaluated = []

@@ -2,22 +2,12 @@
 
 from __future__ import annotations
 
-import csv
-import gzip
-import io
-import os
-import tempfile
 from pathlib import Path
-from typing import IO, Callable, Sequence
+from typing import Sequence
 
 import torch
 
-LATEST = "latest.pt"
-
-
-def iteration_file(directory: str | Path, iteration: int) -> Path:
-    """The checkpoint of ``iteration`` in ``directory``: iter_XXXXXX.pt."""
-    return Path(directory) / f"iter_{iteration:06d}.pt"
+from uam_torchrl.rundir import LATEST_CHECKPOINT, atomic_write, checkpoints_dir, iteration_file
 
 
 def best_window_iteration(services: Sequence[float], window: int, directory: str | Path) -> int | None:
@@ -41,7 +31,7 @@ def save_checkpoint(directory: str | Path, state: dict, iteration: int, *, lates
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    _atomic_save({**state, **(latest_only or {})}, directory / LATEST)
+    _atomic_save({**state, **(latest_only or {})}, directory / LATEST_CHECKPOINT)
     target = iteration_file(directory, iteration)
     _atomic_save(state, target)
     return target
@@ -51,44 +41,7 @@ def drop_resume_only(directory: str | Path, iteration: int) -> None:
     """A finished run needs no replay memory: latest.pt becomes a copy of its last iteration file."""
     directory = Path(directory)
     source = iteration_file(directory, iteration)
-    atomic_write(directory / LATEST, lambda f: f.write(source.read_bytes()))
-
-
-def atomic_write(target: str | Path, write: Callable[[IO[bytes]], None]) -> None:
-    """Call ``write`` on a temporary file beside ``target``, then rename it over ``target``.
-
-    A crash mid-write never leaves a truncated file: readers see the old file or the new one.
-    """
-    target = Path(target)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes files private; results are meant to be shared
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def write_rows_atomic(path: str | Path, header: list[str], rows, *, compress: bool = False) -> None:
-    """A CSV file (gzip-compressed with ``compress``) of ``header`` and ``rows``, written atomically."""
-    def write(f):
-        binary = gzip.GzipFile(fileobj=f, mode="wb", compresslevel=6, mtime=0) if compress else f
-        text = io.TextIOWrapper(binary, encoding="utf-8", newline="")
-        writer = csv.writer(text)
-        writer.writerow(header)
-        writer.writerows(rows)
-        text.flush()
-        text.detach()
-        if compress:
-            binary.close()  # writes gzip's trailer; the file itself stays open for atomic_write
-
-    atomic_write(path, write)
+    atomic_write(directory / LATEST_CHECKPOINT, lambda f: f.write(source.read_bytes()))
 
 
 def _atomic_save(state: dict, target: Path) -> None:
@@ -113,7 +66,7 @@ def _load_file(path: Path) -> dict:
 def checkpoint_candidates(directory: Path) -> list[Path]:
     """Where a run's state may be, best first: latest.pt, then iter_*.pt from the newest."""
     iterations = sorted(directory.glob("iter_*.pt"), key=lambda p: p.name, reverse=True)
-    return [p for p in [directory / LATEST, *iterations] if p.is_file()]
+    return [p for p in [directory / LATEST_CHECKPOINT, *iterations] if p.is_file()]
 
 
 def load_checkpoint(path: str | Path) -> dict:
@@ -123,7 +76,7 @@ def load_checkpoint(path: str | Path) -> dict:
     path = Path(path)
     if path.is_file():
         return _load_file(path)
-    directory = path / "checkpoints" if (path / "checkpoints").is_dir() else path
+    directory = checkpoints_dir(path)
     unreadable = []
     for candidate in checkpoint_candidates(directory):
         try:
@@ -132,15 +85,5 @@ def load_checkpoint(path: str | Path) -> dict:
             unreadable.append(str(error))
     if unreadable:
         raise CheckpointError(f"no checkpoint in {directory} loads: " + "; ".join(unreadable))
-    raise FileNotFoundError(f"no checkpoint at {path} (looked for the file, {LATEST} and iter_*.pt, also under "
+    raise FileNotFoundError(f"no checkpoint at {path} (looked for the file, {LATEST_CHECKPOINT} and iter_*.pt, also under "
                             "checkpoints/)")
-
-
-def remove_interrupted_writes(directory: str | Path) -> list[Path]:
-    """Delete the temporary files that writes killed midway left in ``directory`` (atomic_write's
-    ``.<name>.*.tmp``); returns what was removed."""
-    directory = Path(directory)
-    stale = sorted(directory.glob(".*.tmp")) if directory.is_dir() else []
-    for tmp in stale:
-        tmp.unlink(missing_ok=True)
-    return stale

@@ -27,11 +27,12 @@ from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from uam_torchrl import rundir
+
 REFUSED, FAILED = 2, 1
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 # Keys a resume accepts beside resume=: how it runs, never what it computes.
 RESUME_KEEPS = ("threads",)
-RUN_RECORDS = ("checkpoints", "metrics.json", "train_log.csv", "config.yaml", ".hydra")
 
 # run dir -> what preflight loaded for it: (checkpoint or None, the run's config)
 _checked_resume: dict[Path, tuple[dict | None, DictConfig | dict]] = {}
@@ -98,11 +99,11 @@ def resume_config(run_dir: Path) -> tuple[dict | None, DictConfig | dict]:
         state = load_checkpoint(run_dir)
         return state, state["config"]
     except FileNotFoundError:
-        saved = [p for p in (run_dir / "config.yaml", run_dir / ".hydra" / "config.yaml") if p.is_file()]
-        if not saved:
+        saved = rundir.saved_config(run_dir)
+        if saved is None:
             raise FileNotFoundError(f"resume={run_dir}: no checkpoint and no config.yaml there, so not a run "
                                     "directory of this project") from None
-        return None, OmegaConf.load(saved[0])
+        return None, OmegaConf.load(saved)
 
 
 def take_checked_resume(run_dir: Path) -> tuple[dict | None, DictConfig | dict]:
@@ -120,10 +121,10 @@ def refuse_used_run_dir(run_dir: Path, *, key: str, made_by_hydra: tuple[str, ..
         else [run_dir.name]
     shown = ", ".join(held[:4]) + (", ..." if len(held) > 4 else "")
     where = f"{key} = {str(run_dir)!r}"
-    if "metrics.json" in held:
+    if rundir.METRICS in held:
         raise FileExistsError(f"{where} holds a finished run (metrics.json); its results are never "
                               "overwritten: choose a new directory")
-    if set(held) & set(RUN_RECORDS):
+    if set(held) & set(rundir.RUN_RECORDS):
         raise FileExistsError(f"{where} holds a run that did not finish ({shown}); it is never "
                               f"overwritten: use resume={run_dir} to continue it, or a new directory")
     if held:
@@ -162,7 +163,7 @@ def preflight(argv: list[str]) -> list[str]:
     if not run_dir.is_dir():
         raise FileNotFoundError(f"resume = {run.resume!r}: no such directory; expected a run directory "
                                 "(outputs/<date>/<run>)")
-    if (run_dir / "metrics.json").exists():
+    if rundir.is_finished(run_dir):
         raise FileExistsError(f"resume = {run.resume!r} is a finished run (metrics.json is written): nothing to "
                               "resume, and its results are never overwritten")
     state, saved = resume_config(run_dir)

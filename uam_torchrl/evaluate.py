@@ -25,9 +25,11 @@ import torch
 from omegaconf import OmegaConf
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from uam_torchrl.checkpoint import CheckpointError, atomic_write, load_checkpoint, write_rows_atomic
+from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
 from uam_torchrl.config import EvalConfig, RunConfig, to_run_config
 from uam_torchrl.env import EnvConfig, UAMEnv
+from uam_torchrl.rundir import (EPISODES_CSV, EVALUATIONS, METRICS, STEPS_CSV, VIDEO_GIF, is_finished, run_of,
+                                write_json_atomic, write_rows_atomic)
 
 PER_AGENT = ("services", "landings", "vertiport_types", "landings_incl_start", "vertiport_types_incl_start",
              "energy_used_kwh", "separation_losses", "collisions", "lost")
@@ -40,10 +42,6 @@ FAIRNESS = ("services", "landings_incl_start", "vertiport_types_incl_start")
 # The same two quantities counted from the first take-off on (the start pad not counted); their
 # variances stay in metrics.json under the names earlier runs used (bench/learning.py reads them).
 COUNTED_AFTER_START = ("landings", "vertiport_types")
-EPISODES_CSV = "eval_episodes.csv"
-STEPS_CSV = "eval_steps.csv.gz"
-METRICS_JSON = "metrics.json"
-VIDEO_GIF = "eval_episode0.gif"
 
 
 @torch.no_grad()
@@ -145,11 +143,6 @@ def summarize(raw: dict[str, torch.Tensor], *, algo: str, obs: str, seed: int, l
     }
 
 
-def write_json_atomic(path: str | Path, data: dict) -> None:
-    text = json.dumps(data, indent=2) + "\n"
-    atomic_write(path, lambda f: f.write(text.encode()))
-
-
 def write_episodes_csv(path: str | Path, raw: dict[str, torch.Tensor]) -> None:
     """One row per (episode, agent): every per-episode raw value, so any statistic can be recomputed."""
     agent_names = [n for n in raw if raw[n].ndim == 2]
@@ -191,17 +184,14 @@ def evaluate_to(directory: str | Path, policy, run: RunConfig, *, extra: dict | 
         from uam_torchrl.render import render_episode
 
         render_episode(episode_0["env"], episode_0["snapshots"], directory / VIDEO_GIF)
-    write_json_atomic(directory / METRICS_JSON, metrics)  # last: its presence marks a finished evaluation
+    write_json_atomic(directory / METRICS, metrics)  # last: its presence marks a finished evaluation
     return metrics
 
 
 def evaluation_dir(checkpoint_path: Path, state: dict, run: RunConfig) -> Path:
     """Where an evaluation of a checkpoint goes by default: <run dir>/evaluations/<what was evaluated>."""
-    run_dir = checkpoint_path if checkpoint_path.is_dir() else checkpoint_path.parent
-    if run_dir.name == "checkpoints":
-        run_dir = run_dir.parent
     suffix = "" if run.eval.exploration == "deterministic" else f"_{run.eval.exploration}"
-    return run_dir / "evaluations" / f"iter{state['iteration']:06d}_seed{run.eval.seed}_episodes{run.eval.episodes}{suffix}"
+    return run_of(checkpoint_path) / EVALUATIONS / f"iter{state['iteration']:06d}_seed{run.eval.seed}_episodes{run.eval.episodes}{suffix}"
 
 
 def evaluate_checkpoint(checkpoint_path: str | Path, overrides: dict | None = None,
@@ -214,8 +204,8 @@ def evaluate_checkpoint(checkpoint_path: str | Path, overrides: dict | None = No
     state = load_checkpoint(checkpoint_path)
     run = to_run_config(OmegaConf.merge(OmegaConf.create(state["config"]), OmegaConf.create(overrides or {})))
     target = Path(out) if out is not None else evaluation_dir(checkpoint_path, state, run)
-    if (target / METRICS_JSON).exists():  # refused before anything is built
-        raise FileExistsError(f"{target / METRICS_JSON} exists already; choose another out=<dir> "
+    if is_finished(target):  # refused before anything is built
+        raise FileExistsError(f"{target / METRICS} exists already; choose another out=<dir> "
                               "(results are never overwritten)")
     env = UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed)
     algo = build_algorithm(run.algo, env)
@@ -236,7 +226,7 @@ def main(argv: list[str]) -> None:
         raise SystemExit(str(error)) from None
     print(json.dumps({k: metrics[k] for k in ("algo", "obs", "episodes", "services_per_episode",
                                                "reward_per_episode")}, indent=2))
-    print(f"wrote {target / 'metrics.json'}")
+    print(f"wrote {target / METRICS}")
 
 
 if __name__ == "__main__":

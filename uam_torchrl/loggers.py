@@ -8,8 +8,7 @@ import math
 from pathlib import Path
 
 from uam_torchrl.config import LoggerConfig
-
-TRAIN_LOG = "train_log.csv"
+from uam_torchrl.rundir import TENSORBOARD, TRAIN_LOG, WANDB
 
 
 class CSVLog:
@@ -71,11 +70,11 @@ def _set_aside_interrupted_wandb_runs(run_dir: Path) -> None:
     """An offline wandb run cannot be cut back to a step. A resumed run therefore starts a new one
     holding the whole history, and the interrupted attempts move to ``wandb/interrupted/`` (kept, but
     out of ``wandb sync <run dir>/wandb/offline-run-*``)."""
-    earlier = sorted((run_dir / "wandb").glob("offline-run-*"))
+    earlier = sorted((run_dir / WANDB).glob("offline-run-*"))
     if earlier:
-        (run_dir / "wandb" / "interrupted").mkdir(exist_ok=True)
+        (run_dir / WANDB / "interrupted").mkdir(exist_ok=True)
         for attempt in earlier:
-            attempt.rename(run_dir / "wandb" / "interrupted" / attempt.name)
+            attempt.rename(run_dir / WANDB / "interrupted" / attempt.name)
 
 
 def _numbers(row: dict) -> dict[str, float]:
@@ -104,7 +103,7 @@ class RunLogger:
             self.csv.cut_after(resumed_at)
         self.backends = []
         if config.tensorboard:
-            self.backends.append(_tensorboard(experiment_name, str(run_dir / "tensorboard"),
+            self.backends.append(_tensorboard(experiment_name, str(run_dir / TENSORBOARD),
                                               None if resumed_at is None else resumed_at + 1))
         if config.wandb:
             from torchrl.record.loggers import WandbLogger

@@ -16,15 +16,12 @@ from torchrl.collectors import Collector
 from tqdm import tqdm
 
 from uam_torchrl.algorithms import Algorithm, build_algorithm
-from uam_torchrl.checkpoint import (best_window_iteration, drop_resume_only, iteration_file, load_checkpoint,
-                                    remove_interrupted_writes, save_checkpoint)
+from uam_torchrl.checkpoint import best_window_iteration, drop_resume_only, load_checkpoint, save_checkpoint
 from uam_torchrl.config import RunConfig
 from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.evaluate import evaluate_to
-from uam_torchrl.loggers import TRAIN_LOG, CSVLog, RunLogger
-
-CHECKPOINTS = "checkpoints"
-ERROR_FILE = "error.txt"  # run.py writes it when a run fails; reports quote it
+from uam_torchrl.loggers import CSVLog, RunLogger
+from uam_torchrl.rundir import CHECKPOINTS, TRAIN_LOG, is_finished, iteration_file, remove_interrupted_writes
 
 
 def episode_stats(batch) -> dict[str, float]:
@@ -92,7 +89,7 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False, checkpoi
 
     iterations = math.ceil(run.train.episodes / run.train.num_envs) if algo.trainable else 0
     remaining = max(0, iterations - start_iteration)
-    if resume and not remaining and (run_dir / "metrics.json").exists():
+    if resume and not remaining and is_finished(run_dir):
         raise ValueError(f"{run_dir} is a finished run ({start_iteration} of {iterations} iterations, metrics.json "
                          "written): nothing to resume")
     # Resumed: what was logged after the checkpoint is logged again by the resumed iterations.

@@ -14,12 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from uam_torchrl.evaluate import VIDEO_GIF
 from uam_torchrl.report import paper
 from uam_torchrl.report.figures import Figure, vertiport_map
 from uam_torchrl.report.runs import FailedRun, ReportError, Run
 from uam_torchrl.report.claims import Claim
 from uam_torchrl.report.tables import Table
+from uam_torchrl.rundir import CONFIG, VIDEO_GIF
 
 CSS = """
 body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;margin:0 auto;max-width:1200px;padding:1rem 2rem;
@@ -177,7 +177,7 @@ def run_page(run: Run) -> str:
              "lost) with seats taken; red ring: separation lost in that step.</p>" if gif.is_file() else
              "<p class='note'>No video of an evaluation episode: the run has no eval_episode0.gif "
              "(eval.video=false, or a run from before videos).</p>")
-    config = (run.path / "config.yaml").read_text() if (run.path / "config.yaml").is_file() else "(no config.yaml)"
+    config = (run.path / CONFIG).read_text() if (run.path / CONFIG).is_file() else f"(no {CONFIG})"
     body = (f"<nav><a href='../index.html'>← all runs</a></nav><h1>{_esc(paper.display_name(run.label))} · "
             f"{_esc(run.obs.upper())} · seed {run.seed}</h1><p class='note'>run directory: {_esc(run.name)}</p>"
             f"<h2>Training reward</h2>{curve}{video}{viewer}"

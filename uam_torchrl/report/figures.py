@@ -13,12 +13,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from uam_torchrl.env.map import MapError, load_map  # noqa: E402
-from uam_torchrl.evaluate import EPISODES_CSV  # noqa: E402
 from uam_torchrl.render import draw_map  # noqa: E402
 from uam_torchrl.report import paper  # noqa: E402
 from uam_torchrl.report.runs import ReportError, Run, Setting  # noqa: E402
 from uam_torchrl.report.stats import mean_ci_curve, moving_average  # noqa: E402
 from uam_torchrl.report.tables import ordered_labels  # noqa: E402
+from uam_torchrl.rundir import CONFIG, EPISODES_CSV  # noqa: E402
 
 SMOOTHING_ITERATIONS = 5
 # Per-agent quantities of Figs. 10–12 as the paper counts them: the start pad is one landing and one type.
@@ -124,7 +124,7 @@ def vertiport_map(run: Run):
     try:
         return load_map(map_file)
     except (MapError, OSError) as error:
-        raise ReportError(f"{run.path / 'config.yaml'}: its map {map_file!r} cannot be loaded ({error})") from None
+        raise ReportError(f"{run.path / CONFIG}: its map {map_file!r} cannot be loaded ({error})") from None
 
 
 def trajectories(settings, out_dir: Path, label: str, number: str, key: str) -> Figure:

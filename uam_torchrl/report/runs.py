@@ -17,12 +17,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from uam_torchrl.evaluate import EPISODES_CSV, METRICS_JSON, STEPS_CSV
-from uam_torchrl.loggers import TRAIN_LOG
-from uam_torchrl.train import ERROR_FILE
-
-# Folders inside a run directory that never hold another run.
-_NOT_RUNS = {"checkpoints", "wandb", "tensorboard", "evaluations", ".submitit", ".hydra", "report"}
+from uam_torchrl.rundir import (EPISODES_CSV, ERROR, METRICS, NOT_RUNS, STEPS_CSV, TRAIN_LOG, is_run_dir,
+                                saved_config)
 NOT_TRAINED_ACTORS = ("random", "greedy")
 # Config keys that may differ between runs of one table row: the seed, and what does not change results.
 _NOT_SETTING = ("seed", "threads", "device", "resume", "hydra", "logger", "eval.num_envs", "train.checkpoint_every")
@@ -71,10 +67,8 @@ class Run:
 
     @cached_property
     def config(self) -> dict:
-        for candidate in (self.path / "config.yaml", self.path / ".hydra" / "config.yaml"):
-            if candidate.is_file():
-                return yaml.safe_load(candidate.read_text()) or {}
-        return {}
+        path = saved_config(self.path)
+        return (yaml.safe_load(path.read_text()) or {}) if path is not None else {}
 
     @cached_property
     def train_log(self) -> dict[str, np.ndarray]:
@@ -188,22 +182,11 @@ def _has(metrics: dict, dotted_key: str) -> bool:
 
 
 def _failure_reason(run_dir: Path) -> str:
-    error = run_dir / ERROR_FILE
+    error = run_dir / ERROR
     if error.is_file():
         lines = [line for line in error.read_text(errors="replace").strip().splitlines() if line.strip()]
         return lines[-1] if lines else "error.txt is empty"
     return "no metrics.json and no error.txt: the job died without a Python error or is still running"
-
-
-def is_run_dir(path: Path) -> bool:
-    if (path / METRICS_JSON).is_file():
-        return True
-    if not (path / ".hydra").is_dir():
-        return False
-    # `run.py resume=<dir>` continues in <dir>; the directory Hydra made for that call holds no run.
-    overrides = path / ".hydra" / "overrides.yaml"
-    return not (overrides.is_file() and any(str(item).startswith("resume=")
-                                            for item in (yaml.safe_load(overrides.read_text()) or [])))
 
 
 def discover(root: str | Path, name_from: Path | None = None) -> tuple[list[Run], list[FailedRun]]:
@@ -216,13 +199,13 @@ def discover(root: str | Path, name_from: Path | None = None) -> tuple[list[Run]
         raise ReportError(f"{root} is not a directory; give a multirun directory (or a run directory)")
     runs, failed = [], []
     candidates = [root] if is_run_dir(root) else []
-    candidates += sorted(p for p in root.rglob("*") if p.is_dir() and not (_NOT_RUNS & set(p.relative_to(root).parts))
+    candidates += sorted(p for p in root.rglob("*") if p.is_dir() and not (NOT_RUNS & set(p.relative_to(root).parts))
                          and is_run_dir(p))
     base = name_from or root
     for run_dir in candidates:
         # resolved: several sources are named from their common (absolute) parent
         name = str(run_dir.resolve().relative_to(base.resolve())) if run_dir != base else run_dir.name
-        metrics_path = run_dir / METRICS_JSON
+        metrics_path = run_dir / METRICS
         if metrics_path.is_file():
             runs.append(Run(run_dir, name, _read_metrics(metrics_path)))
         else:

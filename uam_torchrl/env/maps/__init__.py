@@ -13,6 +13,7 @@ from pathlib import Path
 import yaml
 
 from uam_torchrl.env.map import EARTH_RADIUS_M, MapError, parse_map
+from uam_torchrl.rundir import write_text_atomic
 
 MAPS_DIR = Path(__file__).resolve().parent
 DALLAS_CENTRE_DEG = (32.95, -97.0)
@@ -103,8 +104,6 @@ def generate_city(num_vertiports: int, seed: int, *, half_width_m: float | None 
 
 def write_map(raw: dict, out: str | Path, *, command: str) -> Path:
     """Write a map YAML (never over an existing file), headed by the command that made it."""
-    from uam_torchrl.checkpoint import atomic_write
-
     out = Path(out)
     if out.exists():
         raise FileExistsError(f"--out = {str(out)!r} exists already; choose another file (maps are never "
@@ -114,7 +113,6 @@ def write_map(raw: dict, out: str | Path, *, command: str) -> Path:
     header = (f"# A synthetic city, not a real one: {command}\n"
               "# Sites around a few centres, log-normal arrival rates (each cluster's nearest site tripled),\n"
               "# every ordered pair reachable on the move lattice at the default step and landing radius.\n")
-    text = (header + yaml.safe_dump(raw, sort_keys=False, width=140, default_flow_style=None)).encode()
     out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(out, lambda f: f.write(text))
+    write_text_atomic(out, header + yaml.safe_dump(raw, sort_keys=False, width=140, default_flow_style=None))
     return out
