@@ -4,8 +4,8 @@ per Inductor kernel).
     python bench/profile_env.py [--num-envs 4096] [--steps 30] [--compile]
 
 Phases are timed with wall clocks around the simulator's phases (``UAMEnv._phase``: ``_fly`` and
-``_finish``, and when eager the parts of ``_finish``: ``_board``, ``_geometry``, ``_settle``,
-``_observation``; the passenger arrivals; the packing into a TensorDict) and around the whole
+``_finish``, and when eager their parts: ``_spend_energy``, ``_move``, ``_alight``; ``_board``,
+``_geometry``, ``_check_safety``, ``_count``, ``_reward``, ``_observation``; the passenger arrivals; the packing into a TensorDict) and around the whole
 ``_step``: cheap, accurate on a CPU. Operators come from
 torch.profiler in a second pass, which adds its own overhead, so read its shares, not its
 milliseconds. Prints both and writes them to bench/results/env_profile[_compiled].txt.
@@ -41,11 +41,12 @@ def _timed(seconds: dict[str, float], label_of, original):
 
 
 def _instrument(seconds: dict[str, float], compiled: bool) -> None:
-    # _phase by the name of the phase it runs; the parts of _finish only when eager (clock calls
+    # _phase by the name of the phase it runs; the parts of the phases only when eager (clock calls
     # inside what torch.compile traces would break its graph).
     UAMEnv._phase = _timed(seconds, lambda env, name, *args: f"phase {name}", UAMEnv._phase)
     if not compiled:
-        for name in ("_board", "_geometry", "_settle", "_observation"):
+        for name in ("_spend_energy", "_move", "_alight", "_board", "_geometry", "_check_safety", "_count",
+                     "_reward", "_observation"):
             setattr(UAMEnv, name, _timed(seconds, lambda *args, _n=name: f"  {_n}", getattr(UAMEnv, name)))
     for name in ("_step", "_pack"):
         setattr(UAMEnv, name, _timed(seconds, lambda *args, _n=name: f"UAMEnv.{_n}", getattr(UAMEnv, name)))

@@ -6,7 +6,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from uam_torchrl.env import GROUP, NUM_ACTIONS, EnvConfig, UAMEnv
+from uam_torchrl.env import GROUP, NUM_ACTIONS, Action, EnvConfig, UAMEnv
 from uam_torchrl.env.actions import random_valid_action
 
 SHORT = EnvConfig(episode_length_s=300.0)  # 10 steps
@@ -80,3 +80,52 @@ def test_a_reset_only_tensordict_for_a_partial_reset_is_refused_with_the_right_c
     assert torch.equal(out[GROUP, "observation"][1], td[GROUP, "observation"][1])
     assert torch.equal(out[GROUP, "action_mask"][1], td[GROUP, "action_mask"][1])
     assert env.reset(TensorDict({"_reset": torch.tensor([[True], [True]])}, [2]))[GROUP, "action_mask"].any()
+
+
+def test_a_step_takes_its_mask_from_its_input():
+    env, td = _env_and_td(2)
+    take_off = torch.full((2, env.num_agents), int(Action.TAKE_OFF))
+    assert td[GROUP, "action_mask"][..., Action.TAKE_OFF].all()  # every aircraft starts on a pad, charged
+    narrowed = td.clone()
+    narrowed[GROUP, "action_mask"][0, :, Action.TAKE_OFF] = False  # env 0 forbids take-off
+    out = env.step(_with_action(narrowed, take_off))["next"]
+    assert (out[GROUP, "info", "position_m"][0, :, 2] == 0).all()  # carried out as HOLD: still on the pads
+    assert (out[GROUP, "info", "position_m"][1, :, 2] > 0).all()  # env 1 took off
+
+
+def test_a_given_mask_cannot_allow_what_the_state_forbids_and_a_missing_one_is_the_envs_own():
+    env, td = _env_and_td(2)
+    land = torch.full((2, env.num_agents), int(Action.LAND))  # on a pad: landing is not allowed
+    widened = _with_action(td, land)
+    widened[GROUP, "action_mask"] = torch.ones_like(widened[GROUP, "action_mask"])
+    reference = UAMEnv(SHORT, num_envs=2, seed=0)
+    reference.reset()
+    hold = reference.step(_with_action(td, torch.zeros_like(land)))["next"]
+    assert (env.step(widened)["next"] == hold).all()  # the invalid landing became HOLD
+    without = UAMEnv(SHORT, num_envs=2, seed=0)
+    without.reset()
+    assert (without.step(_with_action(td, land).exclude((GROUP, "action_mask")))["next"] == hold).all()
+
+
+@pytest.mark.parametrize("mask,message", [
+    (lambda b, j: torch.ones(b, j, NUM_ACTIONS - 1, dtype=torch.bool), r"has shape \(3, 10, 10\)"),
+    (lambda b, j: torch.ones(b, j, NUM_ACTIONS), r"has shape \(3, 10, 11\) and dtype torch.float32; expected \(3, 10, 11\) torch.bool"),
+])
+def test_a_bad_mask_in_the_input_is_refused_by_name(mask, message):
+    env, td = _env_and_td()
+    td = _with_action(td, torch.zeros(3, env.num_agents, dtype=torch.long))
+    td = td.exclude((GROUP, "action_mask"))
+    td[GROUP].set("action_mask", mask(3, env.num_agents))
+    with pytest.raises(ValueError, match=r"\('agents', 'action_mask'\) " + message):
+        env.step(td)
+
+
+def test_the_random_stream_can_be_saved_and_restored():
+    env = UAMEnv(num_envs=3, seed=4)
+    state = env.rng_state()
+    first = env.reset()
+    env.set_rng_state(state)
+    again = env.reset()
+    assert torch.equal(first["info", "passengers_arrived"], again["info", "passengers_arrived"])
+    assert torch.equal(first[GROUP, "info", "position_m"], again[GROUP, "info", "position_m"])
+    assert torch.equal(env.rng_state_before_last_reset, state)

@@ -85,7 +85,7 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False, checkpoi
         start_iteration, episodes_done = state["iteration"], state["episodes"]
         algo.updates = state.get("updates", 0)
         torch.set_rng_state(state["rng"]["torch"])
-        env._generator.set_state(state["rng"]["env"])
+        env.set_rng_state(state["rng"]["env"])
 
     iterations = math.ceil(run.train.episodes / run.train.num_envs) if algo.trainable else 0
     remaining = max(0, iterations - start_iteration)

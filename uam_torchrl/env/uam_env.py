@@ -247,7 +247,6 @@ class UAMEnv(EnvBase):
         derived = ("energy_kwh", "vertiport_types", "landings_incl_start", "vertiport_types_incl_start")
         self.counters = {name: torch.zeros(b, j, **f32) for name in AGENT_COUNTERS if name not in derived}
         self.episode = {name: torch.zeros(b, **f32) for name in EPISODE_COUNTERS}
-        self._mask = torch.zeros(b, j, NUM_ACTIONS, dtype=torch.bool, device=dev)
         self.departure_pad = torch.full((b, j), -1, dtype=torch.long, device=dev)  # pad of the last take-off
         self._potential = torch.zeros(b, j, device=dev)  # last step's state terms, for potential shaping
 
@@ -256,6 +255,16 @@ class UAMEnv(EnvBase):
             seed = int(torch.empty((), dtype=torch.int64).random_())
         self._generator.manual_seed(int(seed) % (2**63))
         self.rng_state_before_last_reset = self._generator.get_state()
+
+    def rng_state(self) -> torch.Tensor:
+        """The state of the simulator's own random stream (passenger arrivals, start pads), apart from
+        torch's global one; ``set_rng_state`` restores it. ``rng_state_before_last_reset`` is the
+        state as it was before the last reset, which a checkpoint keeps (a resumed collector resets
+        first, and must draw what the uninterrupted run drew)."""
+        return self._generator.get_state()
+
+    def set_rng_state(self, state: torch.Tensor) -> None:
+        self._generator.set_state(state)
 
     # ------------------------------------------------------------------ reset
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -315,13 +324,17 @@ class UAMEnv(EnvBase):
 
     # ------------------------------------------------------------------ step
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """One step of every sub-environment: ``_fly`` (energy, motion, alighting), the passengers'
+        arrivals, then ``_finish`` (boarding, safety, counters, reward, observation). What a step
+        uses comes from the current state and ``tensordict`` alone, never from an earlier call."""
         action = self._action_indices(tensordict)
+        given_mask = self._given_mask(tensordict)
         finished = self.t >= self.num_steps
         if bool(finished.any()):
             raise RuntimeError(
                 f"step() on finished sub-environments {finished.nonzero().flatten().tolist()[:8]}: reset them "
                 "first (env.reset(), or env.step_and_maybe_reset(td), which TorchRL's collectors and rollouts use)")
-        outcome = self._phase("_fly", action)
+        outcome = self._phase("_fly", action, given_mask)
         # Passengers: arrive (a data-dependent number of draws: never compiled), give up, board.
         arrived, turned_away = self.queues.arrive(self.t, self._generator)
         outcome.update(arrived=arrived, turned_away=turned_away, gave_up=self.queues.expire())
@@ -341,18 +354,33 @@ class UAMEnv(EnvBase):
                               stacklevel=3)
         return method(self, *args)
 
-    def _fly(self, action: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Energy, motion, charging and alighting for one step of ``action`` (B, J); advances t."""
-        # Masked, not punished: an invalid action is carried out as HOLD (index 0).
-        action = action * self._mask.gather(-1, action[..., None]).squeeze(-1)
+    def _fly(self, action: torch.Tensor, given_mask: torch.Tensor | None) -> dict[str, torch.Tensor]:
+        """Energy, motion, charging and alighting for one step of ``action`` (B, J); advances t.
+
+        An action is carried out if the state allows it (the mask the last observation showed, which
+        the state still determines) and ``given_mask`` does too; any other is carried out as HOLD
+        (index 0): masked, not punished."""
+        nearest_m, nearest_pad = self._pad_horizontal_m().min(-1)
+        allowed = self._action_mask(nearest_m, nearest_pad)
+        if given_mask is not None:
+            allowed = allowed & given_mask
+        action = action * allowed.gather(-1, action[..., None]).squeeze(-1)
+        acts, runs_out, stranded = self._spend_energy(action)
+        landed = self._move(action, acts, nearest_pad)
+        delivered, first_visit = self._alight(landed)
+        self.t = self.t + 1
+        return {"delivered": delivered, "landed": landed, "first_visit": first_visit, "runs_out": runs_out,
+                "stranded": stranded}
+
+    def _spend_energy(self, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Each aircraft pays its action's energy (or what is left) and charges when it holds on a pad;
+        returns (acts: still flying this step, runs_out: emptied this step and lost under
+        depletion="lost", stranded: passengers per env aboard those)."""
         # Selections below are written as arithmetic on 0/1 masks: on CPU, torch.where and
         # masked_fill cost several times an elementwise multiply.
-        cfg = self.config
         airborne = self.pad < 0
         is_move = (action >= _EAST) & (action <= _SOUTH_EAST)
-        take_off = action == _TAKE_OFF
-        land = action == _LAND
-        hover = take_off | land | ((action == _HOLD) & airborne)
+        hover = (action == _TAKE_OFF) | (action == _LAND) | ((action == _HOLD) & airborne)
         cost_kwh = (is_move * self.cruise_step_kwh + hover * self.hover_step_kwh) * ~self.lost
         empty = cost_kwh > self.energy_kwh + 1e-6
         spent_kwh = cost_kwh + (self.energy_kwh - cost_kwh) * empty
@@ -365,19 +393,28 @@ class UAMEnv(EnvBase):
         # Passengers aboard an aircraft that goes down will never be served: they count as lost.
         stranded = ((self.seats >= 0) & runs_out[..., None]).sum((-1, -2))
         self.seats = self.seats - (self.seats - EMPTY_SEAT) * runs_out[..., None]
-
-        # Motion. Landing snaps to the nearest pad of the last observation (it does not move first).
-        landed = acts & land
-        took_off = acts & take_off
-        xy = self.position_m[..., :2] + self.move_table[action] * (acts & is_move)[..., None]
-        xy = xy + (self.vertiport_xy[self._nearest_pad] - xy) * landed[..., None]
-        self.departure_pad = torch.where(took_off, self.pad, self.departure_pad)
-        self.pad = self.pad + (self._nearest_pad - self.pad) * landed - (self.pad + 1) * took_off
-        flying_after = self.pad < 0
-        self.position_m = torch.cat([xy, (flying_after * cfg.aircraft.cruise_altitude_m)[..., None]], -1)
         charging = acts & (action == _HOLD) & ~airborne
-        self.energy_kwh = self.energy_kwh + charge_step_kwh(self.energy_kwh, cfg.battery, cfg.dt_s) * charging
+        self.energy_kwh = self.energy_kwh + charge_step_kwh(self.energy_kwh, self.config.battery,
+                                                            self.config.dt_s) * charging
+        return acts, runs_out, stranded
 
+    def _move(self, action: torch.Tensor, acts: torch.Tensor, nearest_pad: torch.Tensor) -> torch.Tensor:
+        """Moves, take-offs and landings of the aircraft that ``acts``; returns who landed (B, J).
+        A landing snaps to the nearest pad (it does not move first)."""
+        is_move = (action >= _EAST) & (action <= _SOUTH_EAST)
+        landed = acts & (action == _LAND)
+        took_off = acts & (action == _TAKE_OFF)
+        xy = self.position_m[..., :2] + self.move_table[action] * (acts & is_move)[..., None]
+        xy = xy + (self.vertiport_xy[nearest_pad] - xy) * landed[..., None]
+        self.departure_pad = torch.where(took_off, self.pad, self.departure_pad)
+        self.pad = self.pad + (nearest_pad - self.pad) * landed - (self.pad + 1) * took_off
+        flying_after = self.pad < 0
+        self.position_m = torch.cat([xy, (flying_after * self.config.aircraft.cruise_altitude_m)[..., None]], -1)
+        return landed
+
+    def _alight(self, landed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Passengers whose destination an aircraft just landed on leave it; returns (delivered per
+        aircraft, whether the landing was its first on that pad this episode)."""
         pad = self.pad.clamp_min(0)
         alight = landed[..., None] & (self.seats == pad[..., None])
         delivered = alight.sum(-1).float()
@@ -385,37 +422,36 @@ class UAMEnv(EnvBase):
         landed_here = (pad[..., None] == self._vertiport_ids) & landed[..., None]
         first_visit = (landed_here & ~self.visited).any(-1)
         self.visited = self.visited | landed_here
-        self.t = self.t + 1
-        return {"delivered": delivered, "landed": landed, "first_visit": first_visit, "runs_out": runs_out,
-                "stranded": stranded}
+        return delivered, first_visit
 
     def _finish(self, outcome: dict[str, torch.Tensor]) -> dict:
-        """Boarding, geometry, safety and reward, and the observation: the rest of a step, after the
-        arrivals. One phase, so a compiled step writes each intermediate once (11 % faster than
-        four compiled phases at 4 096 environments)."""
+        """Boarding, geometry, safety, counters and reward, and the observation: the rest of a step,
+        after the arrivals. One phase, so a compiled step writes each intermediate once (11 % faster
+        than four compiled phases at 4 096 environments)."""
         self._board()
         geometry = self._geometry()
-        reward = self._settle(outcome, geometry)
+        collision, separation_loss = self._check_safety(geometry)
+        self._count(outcome, collision, separation_loss)
+        reward = self._reward(outcome, geometry, collision)
         return {**self._observation(geometry), "reward": reward}
 
     def _board(self) -> None:
         self.seats, _ = self.queues.board(self.pad, self.seats, self._standing())
 
-    def _settle(self, outcome: dict[str, torch.Tensor], geometry: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Safety checks, counters and the reward (B, J, 1) of a step, after boarding."""
-        cfg = self.config
-        delivered, landed, runs_out = outcome["delivered"], outcome["landed"], outcome["runs_out"]
-
-        # Safety: separation between airborne aircraft only (parked aircraft share a pad).
+    def _check_safety(self, geometry: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """(collision, separation lost) per aircraft (B, J): between airborne aircraft only (parked
+        aircraft share a pad)."""
         flying = (self.pad < 0) & ~self.lost
         pair = flying[:, :, None] & flying[:, None, :] & self._not_self
         nearest_flying_m = (geometry["aircraft_m"] + self._far_m * ~pair).amin(-1)
-        collision = nearest_flying_m < cfg.collision_distance_m
-        separation_loss = nearest_flying_m < cfg.separation_distance_m
+        return nearest_flying_m < self.config.collision_distance_m, nearest_flying_m < self.config.separation_distance_m
 
+    def _count(self, outcome: dict[str, torch.Tensor], collision: torch.Tensor, separation_loss: torch.Tensor) -> None:
+        """The per-agent and per-episode counters the info entries report."""
+        delivered = outcome["delivered"]
         c = self.counters
         c["services"] = c["services"] + delivered
-        c["landings"] = c["landings"] + landed
+        c["landings"] = c["landings"] + outcome["landed"]
         c["separation_losses"] = c["separation_losses"] + separation_loss
         c["collisions"] = c["collisions"] + collision
         c["lost"] = self.lost.float()
@@ -425,8 +461,11 @@ class UAMEnv(EnvBase):
                                 + outcome["stranded"])
         e["passengers_served"] = e["passengers_served"] + delivered.sum(-1)
 
-        # Reward (SPEC §5): R_indiv^j, zeroed by a near collision, plus the common R_comm.
-        w = cfg.reward
+    def _reward(self, outcome: dict[str, torch.Tensor], geometry: dict[str, torch.Tensor],
+                collision: torch.Tensor) -> torch.Tensor:
+        """(B, J, 1), SPEC §5: R_indiv^j, zeroed by a near collision, plus the common R_comm."""
+        w = self.config.reward
+        delivered, landed = outcome["delivered"], outcome["landed"]
         state_terms = self._state_terms(geometry)
         if w.shaping == "potential":
             state_terms, self._potential = w.shaping_gamma * state_terms - self._potential, state_terms
@@ -435,7 +474,7 @@ class UAMEnv(EnvBase):
             first_visit = first_visit & (self.visited.sum(-1) <= w.vertiport_visit_limit)
         individual = (w.service * delivered + w.vertiport_visit * first_visit + w.landing * landed
                       + state_terms)
-        individual = individual * (~collision & ~self.lost) - w.lost_penalty * runs_out
+        individual = individual * (~collision & ~self.lost) - w.lost_penalty * outcome["runs_out"]
         common = w.common * delivered.sum(-1, keepdim=True) / self.num_agents
         return (individual + common)[..., None]
 
@@ -466,6 +505,18 @@ class UAMEnv(EnvBase):
             raise ValueError(f"{key} holds {bad}; allowed action indices are 0..{NUM_ACTIONS - 1}")
         return action
 
+    def _given_mask(self, tensordict: TensorDictBase) -> torch.Tensor | None:
+        """("agents", "action_mask") of the step's input as (num_envs, J, actions) bools, or None."""
+        key = (GROUP, "action_mask")
+        mask = tensordict.get(key, None)
+        if mask is None:
+            return None
+        expected = (self.num_envs, self.num_agents, NUM_ACTIONS)
+        if tuple(mask.shape) != expected or mask.dtype != torch.bool:
+            raise ValueError(f"{key} has shape {tuple(mask.shape)} and dtype {mask.dtype}; expected {expected} "
+                             "torch.bool (True: allowed), as the env's last output holds, or leave it out")
+        return mask.to(self.device)
+
     def _state_terms(self, geometry: dict[str, torch.Tensor]) -> torch.Tensor:
         """(B, J) the reward terms that depend on the state: energy share − seated distance / (Γ/2)."""
         w = self.config.reward
@@ -476,9 +527,8 @@ class UAMEnv(EnvBase):
     # ------------------------------------------------------------------ observation
     def _geometry(self) -> dict[str, torch.Tensor]:
         """Every distance a step needs, computed once per step from the current positions."""
-        x, y, z = self.position_m.unbind(-1)
-        horizontal_m = torch.hypot(x[..., None] - self.vertiport_xy[:, 0], y[..., None] - self.vertiport_xy[:, 1])
-        vertiport_m = torch.hypot(horizontal_m, z[..., None])  # 3-D distance to each pad, (B, J, N)
+        horizontal_m = self._pad_horizontal_m()
+        vertiport_m = torch.hypot(horizontal_m, self.position_m[..., 2:])  # 3-D distance to each pad, (B, J, N)
         occupied = self.seats >= 0
         seat_m = (vertiport_m.gather(-1, self.seats.clamp_min(0)) + 1.0) * occupied - 1.0
         return {
@@ -488,7 +538,14 @@ class UAMEnv(EnvBase):
             "seat_m": seat_m,  # (B, J, Λ) to each seated passenger's destination, −1 for an empty seat
         }
 
-    def _action_mask(self, vertiport_horizontal_m: torch.Tensor) -> torch.Tensor:
+    def _pad_horizontal_m(self) -> torch.Tensor:
+        """(B, J, N) horizontal distance from each aircraft to each pad."""
+        x, y = self.position_m[..., 0], self.position_m[..., 1]
+        return torch.hypot(x[..., None] - self.vertiport_xy[:, 0], y[..., None] - self.vertiport_xy[:, 1])
+
+    def _action_mask(self, nearest_m: torch.Tensor, nearest_pad: torch.Tensor) -> torch.Tensor:
+        """(B, J, actions) which actions the state allows; ``nearest_m``, ``nearest_pad``: each
+        aircraft's nearest pad and its horizontal distance."""
         flying = (self.pad < 0) & ~self.lost
         # A move is allowed if it stays in [-Γ, Γ]²; each axis has only five distinct offsets.
         always = torch.ones_like(flying)
@@ -502,10 +559,9 @@ class UAMEnv(EnvBase):
             return axis_ok[axis, unit]
 
         moves = [stays_inside(0, dx) & stays_inside(1, dy) & flying for dx, dy in MOVE_DIRECTIONS]
-        nearest_m, self._nearest_pad = vertiport_horizontal_m.min(-1)
         can_land = (nearest_m <= self.config.landing_radius_m) & flying
         if not self.config.land_at_departure:
-            can_land = can_land & (self._nearest_pad != self.departure_pad)
+            can_land = can_land & (nearest_pad != self.departure_pad)
         on_pad = self._standing()
         can_take_off = on_pad & (self.energy_kwh >= self.takeoff_reserve_kwh[self.pad.clamp_min(0)] - 1e-4)
         # Without hover, HOLD stays valid on a pad and for a lost aircraft. In the air a move toward
@@ -565,7 +621,7 @@ class UAMEnv(EnvBase):
             ],
             -1,
         )
-        self._mask = self._action_mask(geometry["vertiport_horizontal_m"])
+        mask = self._action_mask(*geometry["vertiport_horizontal_m"].min(-1))
 
         agent_info = dict(self.counters)
         agent_info["energy_kwh"] = self.energy_kwh
@@ -575,7 +631,7 @@ class UAMEnv(EnvBase):
         agent_info["position_m"] = self.position_m
         self.episode["passengers_waiting"] = self.queues.count.sum(-1).float()
         self.episode["passengers_aboard"] = (self.seats >= 0).sum((-1, -2)).float()
-        return {"observation": observation, "action_mask": self._mask, "state": state,
+        return {"observation": observation, "action_mask": mask, "state": state,
                 "done": (self.t >= self.num_steps)[:, None], "agent_info": agent_info, "info": dict(self.episode)}
 
     def _pack(self, out: dict) -> TensorDictBase:
