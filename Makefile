@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 TORCH_VERSION ?= 2.13.0
 STAMP := $(VENV)/.installed
 
-.PHONY: install install-browser run test bench paper soak clean
+.PHONY: install install-browser run test lint bench paper soak clean
 
 install: $(STAMP)
 
@@ -21,8 +21,13 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(BIN)/python run.py algo=commnet_ctde obs=pomdp
 
-test: $(STAMP)
+test: lint
 	$(BIN)/python -m pytest -q
+
+# Style is checked, not argued: `ruff check --fix . && ruff format .` repairs what this finds.
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 
 # Debian's Chromium, for the dashboard's headless-browser tests (they skip, saying why, without it).
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
