@@ -62,8 +62,10 @@ def run_one(cfg: DictConfig) -> float:
         cli.refuse_used_run_dir(run_dir, key="run directory", made_by_hydra=rundir.MADE_BY_HYDRA)
         rundir.write_text_atomic(run_dir / rundir.CONFIG, OmegaConf.to_yaml(OmegaConf.structured(run)))
         metrics = train(run, run_dir)
-    print(f"{run.algo.name} ({run.env.obs_mode}, seed {run.seed}): {metrics['services_per_episode']:.2f} "
-          f"services per episode over {metrics['episodes']} evaluation episodes -> {run_dir / rundir.METRICS}")
+    print(
+        f"{run.algo.name} ({run.env.obs_mode}, seed {run.seed}): {metrics['services_per_episode']:.2f} "
+        f"services per episode over {metrics['episodes']} evaluation episodes -> {run_dir / rundir.METRICS}"
+    )
     return metrics["services_per_episode"]
 
 

@@ -13,7 +13,6 @@ and writes bench/results/calibration_monte_carlo.{json,md}; docs/environment.md 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 from pathlib import Path
 
@@ -27,10 +26,16 @@ from uam_torchrl.evaluate import run_episodes, summarize
 
 RESULTS = Path(__file__).parent / "results"
 # The paper's Monte Carlo row (Table ③, POMDP, 100 inference episodes) and the tolerances.
-PAPER = {"services_per_episode": 2.48, "landings_per_agent_incl_start": 1.264,
-         "vertiport_types_per_agent_incl_start": 1.245}
-TOLERANCE = {"services_per_episode": ("relative", 0.30), "landings_per_agent_incl_start": ("absolute", 0.1),
-             "vertiport_types_per_agent_incl_start": ("absolute", 0.1)}
+PAPER = {
+    "services_per_episode": 2.48,
+    "landings_per_agent_incl_start": 1.264,
+    "vertiport_types_per_agent_incl_start": 1.245,
+}
+TOLERANCE = {
+    "services_per_episode": ("relative", 0.30),
+    "landings_per_agent_incl_start": ("absolute", 0.1),
+    "vertiport_types_per_agent_incl_start": ("absolute", 0.1),
+}
 CALIBRATED = dict(landing_radius_m=4_000.0, depletion="none", airborne_hold=False, land_at_departure=False)
 
 # One lever at a time from the first rules, then the landing radius under the paper's readings.
@@ -40,8 +45,10 @@ CANDIDATES: list[tuple[str, dict]] = [
     ("first rules + no hover in the air", {**SPEC_V1_RULES, "airborne_hold": False}),
     ("first rules + no landing at the departure pad", {**SPEC_V1_RULES, "land_at_departure": False}),
     ("first rules + landing radius 4 km", {**SPEC_V1_RULES, "landing_radius_m": 4_000.0}),
-    *[(f"paper readings, landing radius {r / 1000:g} km", {**CALIBRATED, "landing_radius_m": r})
-      for r in (1_600.0, 2_500.0, 3_000.0, 3_500.0, 4_000.0, 4_500.0, 5_000.0)],
+    *[
+        (f"paper readings, landing radius {r / 1000:g} km", {**CALIBRATED, "landing_radius_m": r})
+        for r in (1_600.0, 2_500.0, 3_000.0, 3_500.0, 4_000.0, 4_500.0, 5_000.0)
+    ],
     ("paper readings, 4 km, aircraft lost at 0 kWh", {**CALIBRATED, "depletion": "lost"}),
     ("paper readings, 4 km, hover allowed", {**CALIBRATED, "airborne_hold": True}),
     ("paper readings, 4 km, landing at departure allowed", {**CALIBRATED, "land_at_departure": True}),
@@ -64,8 +71,12 @@ def monte_carlo_metrics(config: EnvConfig, seed: int, episodes: int) -> dict:
     return summarize(raw, algo="monte_carlo", obs=config.obs_mode, seed=seed)
 
 
-COLUMNS = ("services_per_episode", "landings_per_agent_incl_start", "vertiport_types_per_agent_incl_start",
-           "aircraft_lost_per_episode")
+COLUMNS = (
+    "services_per_episode",
+    "landings_per_agent_incl_start",
+    "vertiport_types_per_agent_incl_start",
+    "aircraft_lost_per_episode",
+)
 
 
 def main() -> None:
@@ -80,16 +91,33 @@ def main() -> None:
         means = {name: sum(m[name] for m in per_seed) / len(per_seed) for name in COLUMNS}
         misfits = [misfit(name, means[name]) for name in PAPER]
         # The default is the fitting candidate with the smallest summed misfit.
-        rows.append({"candidate": label, "rules": rules, "default": rules == default_rules,
-                     "fits": max(misfits) <= 1.0, "misfit": sum(misfits), **means, "per_seed": {name: [m[name] for m in per_seed] for name in COLUMNS}})
-        print(f"{label:55s} " + " ".join(f"{means[n]:7.3f}" for n in COLUMNS)
-              + f"  misfit {rows[-1]['misfit']:.2f}" + ("  fits" if rows[-1]["fits"] else ""),
-              flush=True)
+        rows.append(
+            {
+                "candidate": label,
+                "rules": rules,
+                "default": rules == default_rules,
+                "fits": max(misfits) <= 1.0,
+                "misfit": sum(misfits),
+                **means,
+                "per_seed": {name: [m[name] for m in per_seed] for name in COLUMNS},
+            }
+        )
+        print(
+            f"{label:55s} "
+            + " ".join(f"{means[n]:7.3f}" for n in COLUMNS)
+            + f"  misfit {rows[-1]['misfit']:.2f}"
+            + ("  fits" if rows[-1]["fits"] else ""),
+            flush=True,
+        )
 
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "calibration_monte_carlo.json").write_text(json.dumps(
-        {"paper": PAPER, "tolerance": TOLERANCE, "episodes": args.episodes, "seeds": args.seeds, "rows": rows},
-        indent=2) + "\n")
+    (RESULTS / "calibration_monte_carlo.json").write_text(
+        json.dumps(
+            {"paper": PAPER, "tolerance": TOLERANCE, "episodes": args.episodes, "seeds": args.seeds, "rows": rows},
+            indent=2,
+        )
+        + "\n"
+    )
     lines = [
         f"Monte Carlo, {args.episodes} evaluation episodes × seeds {', '.join(map(str, args.seeds))} (mean); "
         "landings and types count the start pad, as the paper does.",
@@ -109,7 +137,8 @@ def main() -> None:
             f"| {'yes' if rules['airborne_hold'] else 'no'} | {'yes' if rules['land_at_departure'] else 'no'} "
             f"| {row['services_per_episode']:.2f} | {row['landings_per_agent_incl_start']:.3f} "
             f"| {row['vertiport_types_per_agent_incl_start']:.3f} | {row['aircraft_lost_per_episode']:.1f} "
-            f"| {'yes' if row['fits'] else 'no'} | {row['misfit']:.2f} |")
+            f"| {'yes' if row['fits'] else 'no'} | {row['misfit']:.2f} |"
+        )
     (RESULTS / "calibration_monte_carlo.md").write_text("\n".join(lines) + "\n")
     fitting = [row for row in rows if row["fits"]]
     best = min(fitting, key=lambda row: row["misfit"])["candidate"] if fitting else None

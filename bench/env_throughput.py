@@ -75,38 +75,50 @@ def measure(num_envs: int, device: str, steps: int, repeats: int, modes: list[bo
     for compiled, runner in runners.items():
         env_seconds, loop_seconds = zip(*times[compiled])
         agent_steps = steps * num_envs * runner.env.num_agents
-        rows.append({
-            "device": str(runner.env.device),
-            "compiled": runner.env.compiled,
-            "num_envs": num_envs,
-            "num_agents": runner.env.num_agents,
-            "steps": steps,
-            "warm_up_s": warm_up_s[compiled],
-            "env_seconds": list(env_seconds),
-            "loop_seconds": list(loop_seconds),
-            "agent_steps_per_s": agent_steps / min(env_seconds),
-            "loop_agent_steps_per_s": agent_steps / min(loop_seconds),
-            "ms_per_step": 1e3 * min(env_seconds) / steps,
-        })
+        rows.append(
+            {
+                "device": str(runner.env.device),
+                "compiled": runner.env.compiled,
+                "num_envs": num_envs,
+                "num_agents": runner.env.num_agents,
+                "steps": steps,
+                "warm_up_s": warm_up_s[compiled],
+                "env_seconds": list(env_seconds),
+                "loop_seconds": list(loop_seconds),
+                "agent_steps_per_s": agent_steps / min(env_seconds),
+                "loop_agent_steps_per_s": agent_steps / min(loop_seconds),
+                "ms_per_step": 1e3 * min(env_seconds) / steps,
+            }
+        )
     return rows
 
 
 def targets(rows: list[dict]) -> dict:
     """Issue #10's two targets, from the rows of this run (CPU)."""
+
     def best(num_envs: int, compiled: bool | None = None) -> float | None:
-        rates = [r["loop_agent_steps_per_s"] for r in rows if r["device"] == "cpu" and r["num_envs"] == num_envs
-                 and (compiled is None or r["compiled"] == compiled)]
+        rates = [
+            r["loop_agent_steps_per_s"]
+            for r in rows
+            if r["device"] == "cpu" and r["num_envs"] == num_envs and (compiled is None or r["compiled"] == compiled)
+        ]
         return max(rates) if rates else None
 
     out = {}
     fast = best(TARGET_NUM_ENVS)
     if fast is not None:
-        out["loop_4096_envs"] = {"agent_steps_per_s": fast, "target": TARGET_AGENT_STEPS_PER_S,
-                                 "met": fast >= TARGET_AGENT_STEPS_PER_S}
+        out["loop_4096_envs"] = {
+            "agent_steps_per_s": fast,
+            "target": TARGET_AGENT_STEPS_PER_S,
+            "met": fast >= TARGET_AGENT_STEPS_PER_S,
+        }
     eager_one, compiled_one = best(1, False), best(1, True)
     if eager_one is not None and compiled_one is not None:
-        out["loop_1_env_compiled_vs_eager"] = {"compiled": compiled_one, "eager": eager_one,
-                                               "met": compiled_one >= eager_one}
+        out["loop_1_env_compiled_vs_eager"] = {
+            "compiled": compiled_one,
+            "eager": eager_one,
+            "met": compiled_one >= eager_one,
+        }
     return out
 
 
@@ -130,23 +142,31 @@ def main() -> None:
             modes = [m for m in modes if not m] or [False]
         for n in args.num_envs:
             rows += measure(n, device, args.steps, args.repeats, modes)
-    print(f"{'device':8s} {'step':9s} {'num_envs':>9s} {'env agent-steps/s':>18s} {'env ms/step':>12s} "
-          f"{'loop agent-steps/s':>19s} {'warm-up s':>10s}")
+    print(
+        f"{'device':8s} {'step':9s} {'num_envs':>9s} {'env agent-steps/s':>18s} {'env ms/step':>12s} "
+        f"{'loop agent-steps/s':>19s} {'warm-up s':>10s}"
+    )
     for row in rows:
-        print(f"{row['device']:8s} {'compiled' if row['compiled'] else 'eager':9s} {row['num_envs']:9d} "
-              f"{row['agent_steps_per_s']:18,.0f} {row['ms_per_step']:12.2f} {row['loop_agent_steps_per_s']:19,.0f} "
-              f"{row['warm_up_s']:10.1f}")
+        print(
+            f"{row['device']:8s} {'compiled' if row['compiled'] else 'eager':9s} {row['num_envs']:9d} "
+            f"{row['agent_steps_per_s']:18,.0f} {row['ms_per_step']:12.2f} {row['loop_agent_steps_per_s']:19,.0f} "
+            f"{row['warm_up_s']:10.1f}"
+        )
     for device, reason in skipped.items():
         print(f"{device}: no compiled rows ({reason})")
     goals = targets(rows)
     if "loop_4096_envs" in goals:
         goal = goals["loop_4096_envs"]
-        print(f"target: whole loop at {TARGET_NUM_ENVS} envs >= {TARGET_AGENT_STEPS_PER_S / 1e6:.1f} M agent-steps/s: "
-              f"{goal['agent_steps_per_s'] / 1e6:.2f} M, {'met' if goal['met'] else 'NOT met'}")
+        print(
+            f"target: whole loop at {TARGET_NUM_ENVS} envs >= {TARGET_AGENT_STEPS_PER_S / 1e6:.1f} M agent-steps/s: "
+            f"{goal['agent_steps_per_s'] / 1e6:.2f} M, {'met' if goal['met'] else 'NOT met'}"
+        )
     if "loop_1_env_compiled_vs_eager" in goals:
         goal = goals["loop_1_env_compiled_vs_eager"]
-        print(f"target: 1 env compiled not slower than eager: {goal['compiled']:,.0f} vs {goal['eager']:,.0f} "
-              f"agent-steps/s, {'met' if goal['met'] else 'NOT met'}")
+        print(
+            f"target: 1 env compiled not slower than eager: {goal['compiled']:,.0f} vs {goal['eager']:,.0f} "
+            f"agent-steps/s, {'met' if goal['met'] else 'NOT met'}"
+        )
     report = {
         "benchmark": "env_throughput",
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import torch
 
-from uam_torchrl.evaluate import evaluate_checkpoint, evaluation_dir
 from uam_torchrl.checkpoint import load_checkpoint
 from uam_torchrl.config import to_run_config
+from uam_torchrl.evaluate import evaluate_checkpoint, evaluation_dir
 from uam_torchrl.report.runs import discover
 from uam_torchrl.report.stats import iqm_interval
 from uam_torchrl.rundir import METRICS, is_finished
@@ -55,16 +55,28 @@ def main() -> None:
             if not run.trains:
                 continue
             sampled = sampled_metrics(run.path)
-            rows.setdefault((run.label, run.obs), []).append({
-                "seed": run.seed, "deterministic": run.metrics["services_per_episode"],
-                "random": sampled["services_per_episode"],
-                "lost_deterministic": run.metrics["aircraft_lost_per_episode"],
-                "lost_random": sampled["aircraft_lost_per_episode"]})
+            rows.setdefault((run.label, run.obs), []).append(
+                {
+                    "seed": run.seed,
+                    "deterministic": run.metrics["services_per_episode"],
+                    "random": sampled["services_per_episode"],
+                    "lost_deterministic": run.metrics["aircraft_lost_per_episode"],
+                    "lost_random": sampled["aircraft_lost_per_episode"],
+                }
+            )
     greedy_iqm = {obs: iqm_interval(values).estimate for obs, values in greedy.items()}
-    report = {"benchmark": "eval_exploration", "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-              "sources": [str(s) for s in args.sweeps], "greedy_services_iqm": greedy_iqm, "settings": []}
-    lines = ["| algorithm | obs | seeds | services, most likely action (IQM [95 % CI]) | services, sampled action | "
-             "share of greedy: most likely / sampled | per seed (most likely → sampled) |", "|---|---|---|---|---|---|---|"]
+    report = {
+        "benchmark": "eval_exploration",
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "sources": [str(s) for s in args.sweeps],
+        "greedy_services_iqm": greedy_iqm,
+        "settings": [],
+    }
+    lines = [
+        "| algorithm | obs | seeds | services, most likely action (IQM [95 % CI]) | services, sampled action | "
+        "share of greedy: most likely / sampled | per seed (most likely → sampled) |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for (label, obs), seeds in sorted(rows.items()):
         seeds.sort(key=lambda r: r["seed"])
         det = iqm_interval([r["deterministic"] for r in seeds])
@@ -72,14 +84,28 @@ def main() -> None:
         base = greedy_iqm.get(obs) or greedy_iqm.get("pomdp")
         share = f"{det.estimate / base:.0%} / {rnd.estimate / base:.0%}" if base else "–"
         per_seed = ", ".join(f"{r['deterministic']:.1f} → {r['random']:.1f}" for r in seeds)
-        lines.append(f"| {label} | {obs.upper()} | {len(seeds)} | {det.format()} | {rnd.format()} | {share} | {per_seed} |")
-        report["settings"].append({"label": label, "obs": obs, "seeds": seeds, "deterministic_iqm": det.estimate,
-                                   "random_iqm": rnd.estimate})
-    note = (f"Greedy dispatcher (IQM over its seeds): " + ", ".join(f"{obs.upper()} {v:.2f}" for obs, v in
-                                                                    sorted(greedy_iqm.items())) + ".")
-    text = "\n".join([f"Sampled vs most likely action in evaluation (`python bench/eval_exploration.py "
-                      f"{' '.join(map(str, args.sweeps))}`), 100 evaluation episodes (eval.seed 2023).", "", *lines,
-                      "", note, ""])
+        lines.append(
+            f"| {label} | {obs.upper()} | {len(seeds)} | {det.format()} | {rnd.format()} | {share} | {per_seed} |"
+        )
+        report["settings"].append(
+            {"label": label, "obs": obs, "seeds": seeds, "deterministic_iqm": det.estimate, "random_iqm": rnd.estimate}
+        )
+    note = (
+        "Greedy dispatcher (IQM over its seeds): "
+        + ", ".join(f"{obs.upper()} {v:.2f}" for obs, v in sorted(greedy_iqm.items()))
+        + "."
+    )
+    text = "\n".join(
+        [
+            f"Sampled vs most likely action in evaluation (`python bench/eval_exploration.py "
+            f"{' '.join(map(str, args.sweeps))}`), 100 evaluation episodes (eval.seed 2023).",
+            "",
+            *lines,
+            "",
+            note,
+            "",
+        ]
+    )
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "eval_exploration.json").write_text(json.dumps(report, indent=2))
     (RESULTS / "eval_exploration.md").write_text(text)

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from _presets import algo_preset
+
 from uam_torchrl.config import EvalConfig, LoggerConfig, RunConfig, TrainConfig
 from uam_torchrl.env import EnvConfig, RewardWeights
 from uam_torchrl.report.paper import SERVICE
@@ -43,8 +44,11 @@ def mean_std(values: list[float]) -> tuple[float, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--algos", nargs="+", default=["commnet_ctde", "hybrid", "dnn", "iac", "dqn", "monte_carlo",
-                                                       "greedy", "commnet_mappo"])
+    parser.add_argument(
+        "--algos",
+        nargs="+",
+        default=["commnet_ctde", "hybrid", "dnn", "iac", "dqn", "monte_carlo", "greedy", "commnet_mappo"],
+    )
     parser.add_argument("--obs", nargs="+", default=["pomdp"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--episodes", type=int, default=5_500)
@@ -70,24 +74,37 @@ def main() -> None:
                         env=EnvConfig(obs_mode=obs, reward=RewardWeights(shaping=args.shaping)),
                         algo=algo_preset(algo, **extra),
                         train=TrainConfig(episodes=args.episodes, num_envs=args.num_envs, checkpoint_every=20),
-                        logger=LoggerConfig(), eval=EvalConfig(episodes=args.eval_episodes), seed=seed)
+                        logger=LoggerConfig(),
+                        eval=EvalConfig(episodes=args.eval_episodes),
+                        seed=seed,
+                    )
                     run_dir.mkdir(parents=True, exist_ok=True)
                     started = time.perf_counter()
                     train(run, run_dir)
                     print(f"{algo} {obs} seed {seed}: {time.perf_counter() - started:.0f} s", flush=True)
                 runs.append(json.loads(metrics_path.read_text()))
-            row = {"algo": algo, "obs": obs, "seeds": len(runs),
-                   "services_per_seed": [r["services_per_episode"] for r in runs]}
-            for name, key in (("services", "services_per_episode"), ("reward", "reward_per_episode"),
-                              ("landings", "landings_per_agent"), ("vertiport_types", "vertiport_types_per_agent"),
-                              ("aircraft_lost", "aircraft_lost_per_episode")):
+            row = {
+                "algo": algo,
+                "obs": obs,
+                "seeds": len(runs),
+                "services_per_seed": [r["services_per_episode"] for r in runs],
+            }
+            for name, key in (
+                ("services", "services_per_episode"),
+                ("reward", "reward_per_episode"),
+                ("landings", "landings_per_agent"),
+                ("vertiport_types", "vertiport_types_per_agent"),
+                ("aircraft_lost", "aircraft_lost_per_episode"),
+            ):
                 row[name], row[name + "_std"] = mean_std([r[key] for r in runs])
             for name in ("services", "landings", "vertiport_types"):
                 row[f"variance_{name}"] = statistics.fmean(r["per_agent_variance"][name] for r in runs)
             rows.append(row)
 
-    header = ("| algorithm | obs | seeds | services / episode | per seed | paper | reward / agent | landings / agent | "
-              "vertiport types / agent | aircraft lost | variance services / landings / types |")
+    header = (
+        "| algorithm | obs | seeds | services / episode | per seed | paper | reward / agent | landings / agent | "
+        "vertiport types / agent | aircraft lost | variance services / landings / types |"
+    )
     lines = [header, "|" + "---|" * 11]
     for r in rows:
         paper = SERVICE.get(r["algo"], {}).get("services")
@@ -96,14 +113,26 @@ def main() -> None:
             f"{', '.join(f'{v:.2f}' for v in r['services_per_seed'])} | "
             f"{'–' if paper is None else f'{paper:.2f}'} | {r['reward']:.1f} ± {r['reward_std']:.1f} | "
             f"{r['landings']:.2f} | {r['vertiport_types']:.2f} | {r['aircraft_lost']:.1f} | "
-            f"{r['variance_services']:.3f} / {r['variance_landings']:.3f} / {r['variance_vertiport_types']:.3f} |")
+            f"{r['variance_services']:.3f} / {r['variance_landings']:.3f} / {r['variance_vertiport_types']:.3f} |"
+        )
     table = "\n".join(lines)
     print(table)
     RESULTS.mkdir(exist_ok=True)
     stem = f"learning_{tag}_{'_'.join(args.obs)}"
-    (RESULTS / f"{stem}.json").write_text(json.dumps(
-        {"benchmark": "learning", "date": time.strftime("%Y-%m-%d %H:%M:%S"), "shaping": args.shaping,
-         "episodes": args.episodes, "overrides": overrides, "rows": rows}, indent=2) + "\n")
+    (RESULTS / f"{stem}.json").write_text(
+        json.dumps(
+            {
+                "benchmark": "learning",
+                "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+                "shaping": args.shaping,
+                "episodes": args.episodes,
+                "overrides": overrides,
+                "rows": rows,
+            },
+            indent=2,
+        )
+        + "\n"
+    )
     (RESULTS / f"{stem}.md").write_text(table + "\n")
 
 

@@ -5,8 +5,8 @@ per Inductor kernel).
 
 Phases are timed with wall clocks around the simulator's phases (``UAMEnv._phase``: ``_fly`` and
 ``_finish``, and when eager their parts: ``_spend_energy``, ``_move``, ``_alight``; ``_board``,
-``_geometry``, ``_check_safety``, ``_count``, ``_reward``, ``_observation``; the passenger arrivals; the packing into a TensorDict) and around the whole
-``_step``: cheap, accurate on a CPU. Operators come from
+``_geometry``, ``_check_safety``, ``_count``, ``_reward``, ``_observation``; the passenger
+arrivals; the packing into a TensorDict) and around the whole ``_step``: cheap, accurate on a CPU. Operators come from
 torch.profiler in a second pass, which adds its own overhead, so read its shares, not its
 milliseconds. Prints both and writes them to bench/results/env_profile[_compiled].txt.
 """
@@ -37,6 +37,7 @@ def _timed(seconds: dict[str, float], label_of, original):
             result = original(*args, **kwargs)
         seconds[label] = seconds.get(label, 0.0) + time.perf_counter() - start
         return result
+
     return timed
 
 
@@ -45,14 +46,26 @@ def _instrument(seconds: dict[str, float], compiled: bool) -> None:
     # inside what torch.compile traces would break its graph).
     UAMEnv._phase = _timed(seconds, lambda env, name, *args: f"phase {name}", UAMEnv._phase)
     if not compiled:
-        for name in ("_spend_energy", "_move", "_alight", "_board", "_geometry", "_check_safety", "_count",
-                     "_reward", "_observation"):
+        for name in (
+            "_spend_energy",
+            "_move",
+            "_alight",
+            "_board",
+            "_geometry",
+            "_check_safety",
+            "_count",
+            "_reward",
+            "_observation",
+        ):
             setattr(UAMEnv, name, _timed(seconds, lambda *args, _n=name: f"  {_n}", getattr(UAMEnv, name)))
     for name in ("_step", "_pack"):
         setattr(UAMEnv, name, _timed(seconds, lambda *args, _n=name: f"UAMEnv.{_n}", getattr(UAMEnv, name)))
     for name in ("arrive", "expire"):
-        setattr(PassengerQueues, name,
-                _timed(seconds, lambda *args, _n=name: f"PassengerQueues.{_n}", getattr(PassengerQueues, name)))
+        setattr(
+            PassengerQueues,
+            name,
+            _timed(seconds, lambda *args, _n=name: f"PassengerQueues.{_n}", getattr(PassengerQueues, name)),
+        )
 
 
 def main() -> None:
@@ -84,20 +97,30 @@ def main() -> None:
     seconds.clear()
     run(args.steps)
     step_total = seconds["UAMEnv._step"]
-    lines = [f"UAMEnv profile: num_envs={args.num_envs}, {args.steps} steps, {'compiled' if env.compiled else 'eager'}"
-             f" step, torch {torch.__version__}, {torch.get_num_threads()} threads", "",
-             f"{'phase (wall clock)':28s} {'ms/step':>9s} {'share of _step':>15s}"]
+    lines = [
+        f"UAMEnv profile: num_envs={args.num_envs}, {args.steps} steps, {'compiled' if env.compiled else 'eager'}"
+        f" step, torch {torch.__version__}, {torch.get_num_threads()} threads",
+        "",
+        f"{'phase (wall clock)':28s} {'ms/step':>9s} {'share of _step':>15s}",
+    ]
     for label, total in sorted(seconds.items(), key=lambda kv: -kv[1]):
         lines.append(f"{label:28s} {total / args.steps * 1e3:9.2f} {total / step_total:14.0%}")
     with profile(activities=[ProfilerActivity.CPU], record_shapes=True) as prof:
         run(args.steps)
     events = prof.key_averages()
-    lines += ["", "(_step includes every other row; resets run outside it)", "",
-              "Operators (torch.profiler, a second pass of the same length):"]
+    lines += [
+        "",
+        "(_step includes every other row; resets run outside it)",
+        "",
+        "Operators (torch.profiler, a second pass of the same length):",
+    ]
     lines.append(events.table(sort_by="self_cpu_time_total", row_limit=20, max_name_column_width=60))
     lines += ["", "Heaviest operator calls by input shape:"]
-    lines.append(prof.key_averages(group_by_input_shape=True).table(sort_by="self_cpu_time_total", row_limit=15,
-                                                                     max_name_column_width=60))
+    lines.append(
+        prof.key_averages(group_by_input_shape=True).table(
+            sort_by="self_cpu_time_total", row_limit=15, max_name_column_width=60
+        )
+    )
     text = "\n".join(lines)
     print(text)
     output.parent.mkdir(parents=True, exist_ok=True)

@@ -17,9 +17,9 @@ import time
 from pathlib import Path
 
 import torch
+from _presets import algo_preset
 from torch.profiler import ProfilerActivity, profile
 
-from _presets import algo_preset
 from uam_torchrl.algorithms import build_algorithm
 from uam_torchrl.env import EnvConfig, UAMEnv
 
@@ -52,15 +52,24 @@ def main() -> None:
             algo.update(batch.clone())
         wall = time.perf_counter() - start
         steps = algo.updates - steps_before
-        results[name] = {"ms_per_step": 1e3 * wall / steps, "steps": steps, "wall_seconds": wall,
-                         "seconds_per_55040_steps": wall / steps * 55_040}
+        results[name] = {
+            "ms_per_step": 1e3 * wall / steps,
+            "steps": steps,
+            "wall_seconds": wall,
+            "seconds_per_55040_steps": wall / steps * 55_040,
+        }
         print(f"{name:14s} {1e3 * wall / steps:6.3f} ms/step ({steps} steps, {wall:.1f} s)", flush=True)
         with profile(activities=[ProfilerActivity.CPU]) as prof:
             algo.update(batch.clone())
         tables.append(f"## {name}\n" + prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=25))
 
-    meta = {"benchmark": "update_profile", "date": time.strftime("%Y-%m-%d %H:%M:%S"), "torch": torch.__version__,
-            "threads": torch.get_num_threads(), "num_envs": args.num_envs}
+    meta = {
+        "benchmark": "update_profile",
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "torch": torch.__version__,
+        "threads": torch.get_num_threads(),
+        "num_envs": args.num_envs,
+    }
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "update_profile.json").write_text(json.dumps({**meta, "algorithms": results}, indent=2) + "\n")
     (RESULTS / "update_profile.txt").write_text("\n\n".join(tables) + "\n")

@@ -47,8 +47,14 @@ def main() -> None:
         for name, policy in policies.items():
             raw = run_episodes(policy, config, EvalConfig(episodes=args.episodes, num_envs=args.episodes))
             m = summarize(raw, algo=name, obs=config.obs_mode, seed=0)
-            rows.append({"shaping": shaping, "policy": name, "services_per_episode": m["services_per_episode"],
-                         "reward_per_episode": m["reward_per_episode"]})
+            rows.append(
+                {
+                    "shaping": shaping,
+                    "policy": name,
+                    "services_per_episode": m["services_per_episode"],
+                    "reward_per_episode": m["reward_per_episode"],
+                }
+            )
             print(f"{shaping:10s} {name:12s} {m['services_per_episode']:17.2f} {m['reward_per_episode']:13.1f}")
     RESULTS.parent.mkdir(exist_ok=True)
     RESULTS.write_text(json.dumps({"episodes": args.episodes, "rows": rows}, indent=2) + "\n")

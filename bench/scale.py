@@ -67,8 +67,12 @@ def measure_point(agents: int, vertiports: int, num_envs: int, nearest: bool, se
     before_mib = _rss_mib()
     # The eager step: the scaling law of the tensor code itself (bench/env_throughput.py has the
     # compiled rows at the paper's size).
-    config = EnvConfig(map_file=map_file, num_agents=agents, compile=False,
-                       observation=ObservationConfig(**NEAREST) if nearest else ObservationConfig())
+    config = EnvConfig(
+        map_file=map_file,
+        num_agents=agents,
+        compile=False,
+        observation=ObservationConfig(**NEAREST) if nearest else ObservationConfig(),
+    )
     built = time.perf_counter()
     env = UAMEnv(config, num_envs=num_envs, seed=0)
     build_s = time.perf_counter() - built
@@ -87,10 +91,19 @@ def measure_point(agents: int, vertiports: int, num_envs: int, nearest: bool, se
     steps = max(3, min(2_000, int(seconds / max(first / 3, 1e-6))))
     best_s = min(run(steps) for _ in range(3))
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    return {"agents": agents, "vertiports": vertiports, "num_envs": num_envs, "nearest": nearest,
-            "obs_size": env.obs_layout.size, "state_size": env.state_layout.size, "steps": steps,
-            "step_ms": 1e3 * best_s / steps, "agent_steps_per_s": steps * num_envs * agents / best_s,
-            "peak_mib": peak_mib - before_mib, "build_s": build_s}
+    return {
+        "agents": agents,
+        "vertiports": vertiports,
+        "num_envs": num_envs,
+        "nearest": nearest,
+        "obs_size": env.obs_layout.size,
+        "state_size": env.state_layout.size,
+        "steps": steps,
+        "step_ms": 1e3 * best_s / steps,
+        "agent_steps_per_s": steps * num_envs * agents / best_s,
+        "peak_mib": peak_mib - before_mib,
+        "build_s": build_s,
+    }
 
 
 def measure_training(agents: int, maps: Path, iterations: int = 2) -> dict:
@@ -104,18 +117,30 @@ def measure_training(agents: int, maps: Path, iterations: int = 2) -> dict:
 
     torch.set_num_threads(2)
     num_envs = max(2, 2_000 // agents)
-    run = to_run_config({
-        "algo": {"name": "commnet_mappo"}, "train": {"episodes": iterations * num_envs, "num_envs": num_envs},
-        "env": {"map_file": _map_file(20, maps), "num_agents": agents, "observation": NEAREST},
-        "logger": {"wandb": False}, "eval": {"episodes": 1, "num_envs": 1, "video": False}, "seed": 0})
+    run = to_run_config(
+        {
+            "algo": {"name": "commnet_mappo"},
+            "train": {"episodes": iterations * num_envs, "num_envs": num_envs},
+            "env": {"map_file": _map_file(20, maps), "num_agents": agents, "observation": NEAREST},
+            "logger": {"wandb": False},
+            "eval": {"episodes": 1, "num_envs": 1, "video": False},
+            "seed": 0,
+        }
+    )
     with tempfile.TemporaryDirectory() as run_dir:
         train(run, run_dir)
         with open(Path(run_dir) / TRAIN_LOG) as f:
             rows = list(csv.DictReader(f))
     last = rows[-1]  # the first iteration also pays for warm-up
-    return {"agents": agents, "vertiports": 20, "num_envs": num_envs, "episode_steps": 120,
-            "agent_frames_per_s": float(last["agent_frames_per_s"]), "collect_s": float(last["collect_s"]),
-            "update_s": float(last["update_s"])}
+    return {
+        "agents": agents,
+        "vertiports": 20,
+        "num_envs": num_envs,
+        "episode_steps": 120,
+        "agent_frames_per_s": float(last["agent_frames_per_s"]),
+        "collect_s": float(last["collect_s"]),
+        "update_s": float(last["update_s"]),
+    }
 
 
 TERMS = ("per step", "per aircraft", "per aircraft pair", "per aircraft x vertiport", "per vertiport")
@@ -162,8 +187,10 @@ def _agents_at(fit: dict, limit: float, num_envs: int = 1, vertiports: int = 20)
 
 def _slope(points: list[dict], value: str, nearest: bool, vertiports: int) -> float | None:
     """log-log slope of value per environment between the two largest fleets."""
-    line = sorted((p for p in points if p["nearest"] == nearest and p["vertiports"] == vertiports and value in p),
-                  key=lambda p: p["agents"])[-2:]
+    line = sorted(
+        (p for p in points if p["nearest"] == nearest and p["vertiports"] == vertiports and value in p),
+        key=lambda p: p["agents"],
+    )[-2:]
     if len(line) < 2:
         return None
     (p, q) = line
@@ -186,15 +213,29 @@ def _figure(points: list[dict], out: Path) -> None:
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
     for nearest, style in ((False, "-"), (True, "--")):
         for n, colour in zip(sorted({p["vertiports"] for p in points}), ("C0", "C1", "C2")):
-            line = sorted((p for p in points if p["vertiports"] == n and p["nearest"] == nearest and "step_ms" in p),
-                          key=lambda p: p["agents"])
+            line = sorted(
+                (p for p in points if p["vertiports"] == n and p["nearest"] == nearest and "step_ms" in p),
+                key=lambda p: p["agents"],
+            )
             if not line:
                 continue
             label = f"N = {n}{', k-nearest' if nearest else ''}"
-            left.plot([p["agents"] for p in line], [p["step_ms"] / p["num_envs"] for p in line], style, color=colour,
-                      marker="o", label=label)
-            right.plot([p["agents"] for p in line], [p["peak_mib"] / p["num_envs"] for p in line], style,
-                       color=colour, marker="o", label=label)
+            left.plot(
+                [p["agents"] for p in line],
+                [p["step_ms"] / p["num_envs"] for p in line],
+                style,
+                color=colour,
+                marker="o",
+                label=label,
+            )
+            right.plot(
+                [p["agents"] for p in line],
+                [p["peak_mib"] / p["num_envs"] for p in line],
+                style,
+                color=colour,
+                marker="o",
+                label=label,
+            )
     for axis, title in ((left, "time per environment-step (ms)"), (right, "peak memory per environment (MiB)")):
         axis.set_xscale("log")
         axis.set_yscale("log")
@@ -216,20 +257,38 @@ def _measure_all(args) -> tuple[list[dict], list[dict]]:
             for n in args.vertiports:
                 for j in args.agents:
                     b = max(1, args.agent_slots // j)
-                    point = _subprocess(["--seconds", str(args.seconds), "--point", str(j), str(n), str(b),
-                                         "1" if nearest else "0", maps])
+                    point = _subprocess(
+                        [
+                            "--seconds",
+                            str(args.seconds),
+                            "--point",
+                            str(j),
+                            str(n),
+                            str(b),
+                            "1" if nearest else "0",
+                            maps,
+                        ]
+                    )
                     point.update(agents=j, vertiports=n, num_envs=b, nearest=nearest)
                     points.append(point)
-                    shown = (f"{point['agent_steps_per_s'] / 1e6:6.3f} M agent-steps/s, {point['step_ms']:8.1f} ms "
-                             f"a step, {point['peak_mib']:7.0f} MiB" if "error" not in point else point["error"])
-                    print(f"J={j:5d} N={n:4d} envs={b:5d} {'k-nearest' if nearest else 'paper    '}: {shown}",
-                          flush=True)
+                    shown = (
+                        f"{point['agent_steps_per_s'] / 1e6:6.3f} M agent-steps/s, {point['step_ms']:8.1f} ms "
+                        f"a step, {point['peak_mib']:7.0f} MiB"
+                        if "error" not in point
+                        else point["error"]
+                    )
+                    print(
+                        f"J={j:5d} N={n:4d} envs={b:5d} {'k-nearest' if nearest else 'paper    '}: {shown}", flush=True
+                    )
         for j in args.train_agents:
             row = _subprocess(["--train-point", str(j), maps])
             row.setdefault("agents", j)
             training.append(row)
-            print(f"commnet_mappo J={j}: " + (f"{row['agent_frames_per_s']:,.0f} agent-frames/s"
-                                              if "error" not in row else row["error"]), flush=True)
+            print(
+                f"commnet_mappo J={j}: "
+                + (f"{row['agent_frames_per_s']:,.0f} agent-frames/s" if "error" not in row else row["error"]),
+                flush=True,
+            )
     return points, training
 
 
@@ -241,8 +300,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=3.0)
     parser.add_argument("--train-agents", type=int, nargs="*", default=[10, 100, 1000])
     parser.add_argument("--out", type=Path, default=RESULTS / "scale.json")
-    parser.add_argument("--summarize", type=Path, default=None,
-                        help="rewrite the fits, table and figure of an earlier --out JSON without measuring")
+    parser.add_argument(
+        "--summarize",
+        type=Path,
+        default=None,
+        help="rewrite the fits, table and figure of an earlier --out JSON without measuring",
+    )
     parser.add_argument("--point", nargs=5, help=argparse.SUPPRESS)  # J N num_envs nearest maps_dir (internal)
     parser.add_argument("--train-point", nargs=2, help=argparse.SUPPRESS)  # J maps_dir (internal)
     args = parser.parse_args(argv)
@@ -256,56 +319,94 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("agents", "vertiports", "train_agents"):
         bad = [v for v in getattr(args, name) if v < (2 if name == "vertiports" else 1)]
         if bad:
-            parser.error(f"--{name.replace('_', '-')} = {bad} is not allowed; expected integers >= "
-                         f"{2 if name == 'vertiports' else 1}")
+            parser.error(
+                f"--{name.replace('_', '-')} = {bad} is not allowed; expected integers >= "
+                f"{2 if name == 'vertiports' else 1}"
+            )
     if args.summarize is not None:
         earlier = json.loads(args.summarize.read_text())
         points, training = earlier["points"], earlier["training"]
         args.vertiports = sorted({p["vertiports"] for p in points})
     else:
         points, training = _measure_all(args)
-    fits = {f"{'nearest' if k else 'paper'}_{value}": _fit([p for p in points if p["nearest"] == k], value)
-            for k in (False, True) for value in ("step_ms", "peak_mib")}
+    fits = {
+        f"{'nearest' if k else 'paper'}_{value}": _fit([p for p in points if p["nearest"] == k], value)
+        for k in (False, True)
+        for value in ("step_ms", "peak_mib")
+    }
     limit = {}
     for k in (False, True):
         fit = fits[f"{'nearest' if k else 'paper'}_peak_mib"]
         if fit:  # the fleet whose peak memory fills the machine, one environment on 20 vertiports
-            limit["nearest" if k else "paper"] = {"agents_at_24_gib_one_env_n20": round(
-                _agents_at(fit, MACHINE_GIB * 1024))}
-    slopes = {f"{'nearest' if k else 'paper'}_{value}_n{n}": _slope(points, value, k, n)
-              for k in (False, True) for value in ("step_ms", "peak_mib") for n in args.vertiports}
-    report = {"points": points, "training": training, "fits": fits, "memory_limit": limit, "slopes": slopes,
-              "agent_slots": args.agent_slots, "machine": platform.machine(), "date": time.strftime("%Y-%m-%d")}
+            limit["nearest" if k else "paper"] = {
+                "agents_at_24_gib_one_env_n20": round(_agents_at(fit, MACHINE_GIB * 1024))
+            }
+    slopes = {
+        f"{'nearest' if k else 'paper'}_{value}_n{n}": _slope(points, value, k, n)
+        for k in (False, True)
+        for value in ("step_ms", "peak_mib")
+        for n in args.vertiports
+    }
+    report = {
+        "points": points,
+        "training": training,
+        "fits": fits,
+        "memory_limit": limit,
+        "slopes": slopes,
+        "agent_slots": args.agent_slots,
+        "machine": platform.machine(),
+        "date": time.strftime("%Y-%m-%d"),
+    }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2))
     _figure(points, args.out.with_suffix(".png"))
-    lines = ["| J | N | num_envs | observation | obs size | agent-steps/s | ms per step | peak MiB |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| J | N | num_envs | observation | obs size | agent-steps/s | ms per step | peak MiB |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for p in points:
         if "error" in p:
-            lines.append(f"| {p['agents']} | {p['vertiports']} | {p['num_envs']} | "
-                         f"{'k-nearest' if p['nearest'] else 'paper'} | – | {p['error']} | | |")
+            lines.append(
+                f"| {p['agents']} | {p['vertiports']} | {p['num_envs']} | "
+                f"{'k-nearest' if p['nearest'] else 'paper'} | – | {p['error']} | | |"
+            )
         else:
-            lines.append(f"| {p['agents']} | {p['vertiports']} | {p['num_envs']} | "
-                         f"{'k-nearest' if p['nearest'] else 'paper'} | {p['obs_size']} | "
-                         f"{p['agent_steps_per_s'] / 1e6:.3f} M | {p['step_ms']:.1f} | {p['peak_mib']:.0f} |")
-    lines += ["", "Fits, value = c0 + num_envs × (c1·J + c2·J² + c3·J·N + c4·N):", "",
-              "| fit | " + " | ".join(TERMS) + " | largest error |", "|---|" + "---|" * (len(TERMS) + 1)]
+            lines.append(
+                f"| {p['agents']} | {p['vertiports']} | {p['num_envs']} | "
+                f"{'k-nearest' if p['nearest'] else 'paper'} | {p['obs_size']} | "
+                f"{p['agent_steps_per_s'] / 1e6:.3f} M | {p['step_ms']:.1f} | {p['peak_mib']:.0f} |"
+            )
+    lines += [
+        "",
+        "Fits, value = c0 + num_envs × (c1·J + c2·J² + c3·J·N + c4·N):",
+        "",
+        "| fit | " + " | ".join(TERMS) + " | largest error |",
+        "|---|" + "---|" * (len(TERMS) + 1),
+    ]
     for name, fit in fits.items():
         if fit:
-            lines.append(f"| {name} | " + " | ".join(f"{fit[t]:.3g}" for t in TERMS)
-                         + f" | {100 * fit['max_relative_error']:.0f} % |")
-    lines += ["", "log-log slope per environment between the two largest fleets: "
-              + ", ".join(f"{k} {v:.2f}" for k, v in slopes.items() if v is not None),
-              "", "Fleet that fills 24 GiB (one environment, N = 20, from the memory fit): "
-              + ", ".join(f"{k} J ≈ {v['agents_at_24_gib_one_env_n20']:,}" for k, v in limit.items())]
+            lines.append(
+                f"| {name} | "
+                + " | ".join(f"{fit[t]:.3g}" for t in TERMS)
+                + f" | {100 * fit['max_relative_error']:.0f} % |"
+            )
+    lines += [
+        "",
+        "log-log slope per environment between the two largest fleets: "
+        + ", ".join(f"{k} {v:.2f}" for k, v in slopes.items() if v is not None),
+        "",
+        "Fleet that fills 24 GiB (one environment, N = 20, from the memory fit): "
+        + ", ".join(f"{k} J ≈ {v['agents_at_24_gib_one_env_n20']:,}" for k, v in limit.items()),
+    ]
     lines += ["", "| commnet_mappo J | num_envs | agent-frames/s | collect s | update s |", "|---|---|---|---|---|"]
     for row in training:
         if "error" in row:
             lines.append(f"| {row['agents']} | | {row['error']} | | |")
         else:
-            lines.append(f"| {row['agents']} | {row['num_envs']} | {row['agent_frames_per_s']:,.0f} | "
-                         f"{row['collect_s']:.1f} | {row['update_s']:.1f} |")
+            lines.append(
+                f"| {row['agents']} | {row['num_envs']} | {row['agent_frames_per_s']:,.0f} | "
+                f"{row['collect_s']:.1f} | {row['update_s']:.1f} |"
+            )
     args.out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     print(f"-> {args.out}, {args.out.with_suffix('.md')}, {args.out.with_suffix('.png')}")

@@ -47,8 +47,11 @@ def _evaluation(checkpoint: Path, overrides: dict, out: Path) -> dict:
 
 
 def _sampled(run_dir: Path, episodes: int) -> dict:
-    return _evaluation(run_dir, {"eval": {"exploration": "random", "episodes": episodes, "num_envs": episodes,
-                                          "video": False}}, run_dir / EVALUATIONS / f"sampled_episodes{episodes}")
+    return _evaluation(
+        run_dir,
+        {"eval": {"exploration": "random", "episodes": episodes, "num_envs": episodes, "video": False}},
+        run_dir / EVALUATIONS / f"sampled_episodes{episodes}",
+    )
 
 
 def _best_window(run_dir: Path, window: int, log: list[dict]) -> dict | None:
@@ -61,10 +64,12 @@ def _best_window(run_dir: Path, window: int, log: list[dict]) -> dict | None:
     best = best_window_iteration(services, window, run_dir / CHECKPOINTS)
     if best is None:
         return None
-    metrics = _evaluation(iteration_file(run_dir / CHECKPOINTS, best), {"eval": {"video": False}},
-                          run_dir / EVALUATIONS / f"best_window{window}_iter{best}")
-    return {"iteration": best, "services": metrics["services_per_episode"],
-            "minutes": _training_minutes(log)}
+    metrics = _evaluation(
+        iteration_file(run_dir / CHECKPOINTS, best),
+        {"eval": {"video": False}},
+        run_dir / EVALUATIONS / f"best_window{window}_iter{best}",
+    )
+    return {"iteration": best, "services": metrics["services_per_episode"], "minutes": _training_minutes(log)}
 
 
 def _meets_target(result: dict | None) -> bool:
@@ -86,8 +91,9 @@ def _target_counts(rows: list[dict], best_window: int | None) -> dict:
     return counts
 
 
-def summarize(sweep: Path, best_window: int | None = None, baselines: Path | None = None,
-              iterations: int | None = None) -> dict:
+def summarize(
+    sweep: Path, best_window: int | None = None, baselines: Path | None = None, iterations: int | None = None
+) -> dict:
     """``baselines``: a sweep on the same map whose Monte Carlo and greedy runs stand in for the
     sweep's own (for learner runs trained alone, outside the preset's sweep). ``iterations``: read
     longer runs as if they had stopped there (training minutes and best windows from their first
@@ -95,15 +101,22 @@ def summarize(sweep: Path, best_window: int | None = None, baselines: Path | Non
     runs = []
     metrics_files = sorted(sweep.glob("*/metrics.json"))
     if baselines is not None:
-        metrics_files += [f for f in sorted(baselines.glob("*/metrics.json"))
-                          if json.loads(f.read_text())["algo"] in BASELINES]
+        metrics_files += [
+            f for f in sorted(baselines.glob("*/metrics.json")) if json.loads(f.read_text())["algo"] in BASELINES
+        ]
     for metrics_file in metrics_files:
         metrics = json.loads(metrics_file.read_text())
         run_dir = metrics_file.parent
         log = _train_log(run_dir)
-        row = {"run": run_dir.name, "algo": metrics["algo"], "seed": metrics["seed"],
-               "services": metrics["services_per_episode"], "aircraft_lost": metrics["aircraft_lost_per_episode"],
-               "arrived": metrics["passengers_arrived_per_episode"], "minutes": _training_minutes(log)}
+        row = {
+            "run": run_dir.name,
+            "algo": metrics["algo"],
+            "seed": metrics["seed"],
+            "services": metrics["services_per_episode"],
+            "aircraft_lost": metrics["aircraft_lost_per_episode"],
+            "arrived": metrics["passengers_arrived_per_episode"],
+            "minutes": _training_minutes(log),
+        }
         if metrics["algo"] not in BASELINES:
             row["services_sampled"] = _sampled(run_dir, metrics["episodes"])["services_per_episode"]
             if best_window:
@@ -114,8 +127,9 @@ def summarize(sweep: Path, best_window: int | None = None, baselines: Path | Non
     by_algo: dict[str, list[dict]] = {}
     for row in runs:
         by_algo.setdefault(row["algo"], []).append(row)
-    baseline = statistics.mean(r["services"] for r in by_algo.get("monte_carlo", [])) if "monte_carlo" in by_algo \
-        else None
+    baseline = (
+        statistics.mean(r["services"] for r in by_algo.get("monte_carlo", [])) if "monte_carlo" in by_algo else None
+    )
     greedy = statistics.mean(r["services"] for r in by_algo["greedy"]) if "greedy" in by_algo else None
     for row in runs:
         if baseline:
@@ -124,15 +138,23 @@ def summarize(sweep: Path, best_window: int | None = None, baselines: Path | Non
                 row["x_monte_carlo_sampled"] = row["services_sampled"] / baseline
             if row.get("best_window"):
                 row["best_window"]["x_monte_carlo"] = row["best_window"]["services"] / baseline
-    report = {"sweep": str(sweep), "runs": runs, "monte_carlo_mean": baseline, "greedy_mean": greedy,
-              "target": f">= {TARGET_MULTIPLE:g}x Monte Carlo (deterministic evaluation) within "
-              f"{TARGET_MINUTES:g} min of training, in >= 3 seeds of each learner", "iterations": iterations,
-              "learners": {algo: _target_counts(rows, best_window) for algo, rows in by_algo.items()
-                           if algo not in BASELINES}}
+    report = {
+        "sweep": str(sweep),
+        "runs": runs,
+        "monte_carlo_mean": baseline,
+        "greedy_mean": greedy,
+        "target": f">= {TARGET_MULTIPLE:g}x Monte Carlo (deterministic evaluation) within "
+        f"{TARGET_MINUTES:g} min of training, in >= 3 seeds of each learner",
+        "iterations": iterations,
+        "learners": {
+            algo: _target_counts(rows, best_window) for algo, rows in by_algo.items() if algo not in BASELINES
+        },
+    }
     # Each learner is held to the target on its own seeds: two learners with 2 seeds each are not 4.
     for suffix in _checkpoint_suffixes(best_window):
         report[f"target_met{suffix}"] = bool(report["learners"]) and all(
-            counts[f"target_met{suffix}"] for counts in report["learners"].values())
+            counts[f"target_met{suffix}"] for counts in report["learners"].values()
+        )
     return report
 
 
@@ -140,50 +162,82 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("sweep", nargs="?", type=Path, default=Path("multirun/scale-main"))
     parser.add_argument("--out", type=Path, default=RESULTS / "scale_learning.json")
-    parser.add_argument("--best-window", type=int, default=None, metavar="K",
-                        help="also evaluate each learner's checkpoint that ends its best K-iteration training window")
-    parser.add_argument("--baselines", type=Path, default=None, metavar="SWEEP",
-                        help="take Monte Carlo and greedy from this sweep on the same map (for learners run alone)")
-    parser.add_argument("--iterations", type=int, default=None, metavar="N",
-                        help="with --best-window: choose among the windows of the first N iterations and count "
-                             "their training minutes, as if the runs had stopped there")
+    parser.add_argument(
+        "--best-window",
+        type=int,
+        default=None,
+        metavar="K",
+        help="also evaluate each learner's checkpoint that ends its best K-iteration training window",
+    )
+    parser.add_argument(
+        "--baselines",
+        type=Path,
+        default=None,
+        metavar="SWEEP",
+        help="take Monte Carlo and greedy from this sweep on the same map (for learners run alone)",
+    )
+    parser.add_argument(
+        "--iterations",
+        type=int,
+        default=None,
+        metavar="N",
+        help="with --best-window: choose among the windows of the first N iterations and count "
+        "their training minutes, as if the runs had stopped there",
+    )
     args = parser.parse_args(argv)
     if args.iterations is not None and (args.iterations < 1 or not args.best_window):
         parser.error(f"--iterations {args.iterations}: expected an integer >= 1, with --best-window")
     if args.baselines is not None and not args.baselines.is_dir():
         parser.error(f"--baselines {args.baselines}: no such directory")
     report = summarize(args.sweep, args.best_window, args.baselines, args.iterations)
-    lines = ["| algorithm | seed | services per episode | sampled actions | × Monte Carlo | aircraft lost | "
-             "training min |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| algorithm | seed | services per episode | sampled actions | × Monte Carlo | aircraft lost | training min |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in report["runs"]:
         sampled = f"{r['services_sampled']:.1f}" if "services_sampled" in r else "–"
         multiple = f"{r['x_monte_carlo']:.2f}" if "x_monte_carlo" in r else "–"
-        lines.append(f"| {r['algo']} | {r['seed']} | {r['services']:.2f} | {sampled} | {multiple} | "
-                     f"{r['aircraft_lost']:.2f} | {r['minutes']:.1f} |")
+        lines.append(
+            f"| {r['algo']} | {r['seed']} | {r['services']:.2f} | {sampled} | {multiple} | "
+            f"{r['aircraft_lost']:.2f} | {r['minutes']:.1f} |"
+        )
     chosen = [r for r in report["runs"] if r.get("best_window")]
     if chosen:
-        lines += ["", f"Best {args.best_window}-iteration training window's checkpoint, deterministic evaluation:", "",
-                  "| algorithm | seed | iteration | services per episode | × Monte Carlo | training min |",
-                  "|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            f"Best {args.best_window}-iteration training window's checkpoint, deterministic evaluation:",
+            "",
+            "| algorithm | seed | iteration | services per episode | × Monte Carlo | training min |",
+            "|---|---|---|---|---|---|",
+        ]
         for r in chosen:
             best = r["best_window"]
             multiple = f"{best['x_monte_carlo']:.2f}" if "x_monte_carlo" in best else "–"
-            lines.append(f"| {r['algo']} | {r['seed']} | {best['iteration']} | {best['services']:.2f} | {multiple} | "
-                         f"{best['minutes']:.1f} |")
+            lines.append(
+                f"| {r['algo']} | {r['seed']} | {best['iteration']} | {best['services']:.2f} | {multiple} | "
+                f"{best['minutes']:.1f} |"
+            )
 
     def shown(value):
         return "–" if value is None else f"{value:.2f}"
 
-    lines += ["", f"Monte Carlo mean {shown(report['monte_carlo_mean'])}, greedy mean {shown(report['greedy_mean'])} "
-              f"services per episode; target {report['target']}:"]
+    lines += [
+        "",
+        f"Monte Carlo mean {shown(report['monte_carlo_mean'])}, greedy mean {shown(report['greedy_mean'])} "
+        f"services per episode; target {report['target']}:",
+    ]
     scope = f" within the first {args.iterations} iterations" if args.iterations else ""
     for algo, counts in report["learners"].items():
-        line = (f"- {algo}: {counts['seeds_meeting_target']} of {counts['seeds']} seeds, "
-                f"{'met' if counts['target_met'] else 'not met'}")
+        line = (
+            f"- {algo}: {counts['seeds_meeting_target']} of {counts['seeds']} seeds, "
+            f"{'met' if counts['target_met'] else 'not met'}"
+        )
         if "target_met_best_window" in counts:
-            line += (f"; with the best {args.best_window}-iteration window{scope}: "
-                     f"{counts['seeds_meeting_target_best_window']} of {counts['seeds']} seeds, "
-                     f"{'met' if counts['target_met_best_window'] else 'not met'}")
+            line += (
+                f"; with the best {args.best_window}-iteration window{scope}: "
+                f"{counts['seeds_meeting_target_best_window']} of {counts['seeds']} seeds, "
+                f"{'met' if counts['target_met_best_window'] else 'not met'}"
+            )
         lines.append(line + ".")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2))

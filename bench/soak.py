@@ -10,8 +10,8 @@ the test suite runs 10^5 (tests/test_soak.py).
 Per config: a random map (2..5 of the Dallas sites, random arrival rates, a wider or tighter area)
 or the packaged one, and random values for every rule that changes the dynamics (agents, seats,
 step length, episode length, observability and range, landing radius, depletion, hover, demand,
-queues, patience, initial pads, battery charge, shaping, k-nearest observation). Per step, one of: a valid random action;
-any action (masked ones are executed as HOLD); a per-agent mix; each given as indices of a random
+queues, patience, initial pads, battery charge, shaping, k-nearest observation). Per step, one of:
+a valid random action; any action (masked ones are executed as HOLD); a per-agent mix; each given as indices of a random
 integer dtype or as a one-hot of a random dtype. One step in 20 first submits an input the env must
 refuse (float or bool indices, NaN or two-hot one-hots, an index out of range, a wrong shape, no
 action key, a step past the end) and checks that it raised the documented error and changed nothing.
@@ -50,9 +50,20 @@ ENV_STATE = ("t", "position_m", "pad", "energy_kwh", "seats", "lost", "visited",
 def random_map(rng: random.Random, directory: Path, index: int) -> str:
     dallas = load_map("dallas")
     sites = rng.sample(list(dallas.vertiports), rng.randint(2, len(dallas.vertiports)))
-    raw = {"name": f"soak{index}", "area_half_width_m": rng.choice([30_000.0, 32_000.0, 45_000.0, 80_000.0]),
-           "vertiports": [{"id": v.id, "name": v.name, "latitude": v.latitude_deg, "longitude": v.longitude_deg,
-                           "arrivals_per_h": rng.choice([0.0, 2.0, 30.0, 200.0])} for v in sites]}
+    raw = {
+        "name": f"soak{index}",
+        "area_half_width_m": rng.choice([30_000.0, 32_000.0, 45_000.0, 80_000.0]),
+        "vertiports": [
+            {
+                "id": v.id,
+                "name": v.name,
+                "latitude": v.latitude_deg,
+                "longitude": v.longitude_deg,
+                "arrivals_per_h": rng.choice([0.0, 2.0, 30.0, 200.0]),
+            }
+            for v in sites
+        ],
+    }
     path = directory / f"soak{index}.yaml"
     path.write_text(yaml.safe_dump(raw))
     return str(path)
@@ -65,12 +76,17 @@ def random_config(rng: random.Random, directory: Path, index: int) -> EnvConfig:
         num_agents=rng.choice([1, 2, 3, 5, 10, 16]),
         aircraft=AircraftParams(seats=rng.choice([1, 2, 4, 6])),
         battery=BatteryParams(initial_soc=rng.choice([0.05, 0.2, 0.6, 1.0])),
-        demand=DemandConfig(demand_scale=rng.choice([0.0, 0.5, 1.0, 8.0]), queue_capacity=rng.choice([1, 4, 32]),
-                            patience_s=rng.choice([60.0, 600.0, 1800.0]), initial_queue_s=rng.choice([0.0, 600.0]),
-                            gravity_exponent=rng.choice([0.0, 1.1, 3.0])),
+        demand=DemandConfig(
+            demand_scale=rng.choice([0.0, 0.5, 1.0, 8.0]),
+            queue_capacity=rng.choice([1, 4, 32]),
+            patience_s=rng.choice([60.0, 600.0, 1800.0]),
+            initial_queue_s=rng.choice([0.0, 600.0]),
+            gravity_exponent=rng.choice([0.0, 1.1, 3.0]),
+        ),
         reward=RewardWeights(shaping=rng.choice(["paper", "potential"]), landing=rng.choice([0.0, 1.0])),
-        observation=ObservationConfig(nearest_aircraft=rng.choice([None, None, 1, 3, 8]),
-                                      nearest_vertiports=rng.choice([None, None, 1, 3])),
+        observation=ObservationConfig(
+            nearest_aircraft=rng.choice([None, None, 1, 3, 8]), nearest_vertiports=rng.choice([None, None, 1, 3])
+        ),
         dt_s=dt_s,
         episode_length_s=dt_s * rng.choice([3, 8, 40, 120]),
         obs_mode=rng.choice(["pomdp", "fomdp"]),
@@ -212,15 +228,28 @@ def soak(agent_steps: int, seed: int = 0, log=print) -> dict:
                     record(check.partial_reset(given, reset, td))
                     td = td.exclude("_reset")
                     totals["resets"] += int(reset.sum())
-            log(f"config {index:4d}: {totals['agent_steps']:>11,d} agent-steps, "
-                f"{sum(violations.values())} violations, {time.perf_counter() - started:7.1f} s")
+            log(
+                f"config {index:4d}: {totals['agent_steps']:>11,d} agent-steps, "
+                f"{sum(violations.values())} violations, {time.perf_counter() - started:7.1f} s"
+            )
     seconds = time.perf_counter() - started
-    return {"agent_steps": totals["agent_steps"], "steps": totals["steps"], "resets": totals["resets"],
-            "configs": totals["configs"], "refused_inputs": totals["refused_inputs"], "seed": seed,
-            "violations": dict(violations), "violation_count": sum(violations.values()), "examples": examples,
-            "refused_configs": refused_configs[:10], "seconds": round(seconds, 1),
-            "agent_steps_per_s": round(totals["agent_steps"] / seconds), "torch": torch.__version__,
-            "machine": platform.machine(), "threads": torch.get_num_threads()}
+    return {
+        "agent_steps": totals["agent_steps"],
+        "steps": totals["steps"],
+        "resets": totals["resets"],
+        "configs": totals["configs"],
+        "refused_inputs": totals["refused_inputs"],
+        "seed": seed,
+        "violations": dict(violations),
+        "violation_count": sum(violations.values()),
+        "examples": examples,
+        "refused_configs": refused_configs[:10],
+        "seconds": round(seconds, 1),
+        "agent_steps_per_s": round(totals["agent_steps"] / seconds),
+        "torch": torch.__version__,
+        "machine": platform.machine(),
+        "threads": torch.get_num_threads(),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -235,9 +264,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.agent_steps < 1:
         parser.error(f"--agent-steps = {args.agent_steps} is not allowed; expected an integer >= 1")
     report = soak(args.agent_steps, args.seed)
-    print(f"{report['agent_steps']:,} agent-steps ({report['steps']:,} steps, {report['resets']:,} sub-environment "
-          f"resets, {report['configs']} configs, {report['refused_inputs']:,} refused inputs) in "
-          f"{report['seconds']} s: {report['violation_count']} invariant violations")
+    print(
+        f"{report['agent_steps']:,} agent-steps ({report['steps']:,} steps, {report['resets']:,} sub-environment "
+        f"resets, {report['configs']} configs, {report['refused_inputs']:,} refused inputs) in "
+        f"{report['seconds']} s: {report['violation_count']} invariant violations"
+    )
     for name, count in sorted(report["violations"].items()):
         print(f"  {count:8d}  {name}\n            first in {report['examples'].get(name, '-')}")
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -30,12 +30,21 @@ RESULTS = ROOT / "bench" / "results"
 # (name, what the lever is, its overrides); rung k runs with the overrides of rungs 0..k.
 RUNGS: list[tuple[str, str, list[str]]] = [
     ("literal", "the paper read literally (algo=commnet_ctde_literal)", []),
-    ("potential", "reward shaping: the energy and seat-distance terms paid as a potential difference",
-     ["env.reward.shaping=potential"]),
-    ("importance", "truncated importance weights min(1, π/μ) on the replayed actor step",
-     ["algo.importance_weight_clip=1.0"]),
-    ("actor_lr", "actor learning rate 1e-4 instead of Table IV's 1e-2 (= the commnet_ctde preset)",
-     ["algo.lr_actor=0.0001"]),
+    (
+        "potential",
+        "reward shaping: the energy and seat-distance terms paid as a potential difference",
+        ["env.reward.shaping=potential"],
+    ),
+    (
+        "importance",
+        "truncated importance weights min(1, π/μ) on the replayed actor step",
+        ["algo.importance_weight_clip=1.0"],
+    ),
+    (
+        "actor_lr",
+        "actor learning rate 1e-4 instead of Table IV's 1e-2 (= the commnet_ctde preset)",
+        ["algo.lr_actor=0.0001"],
+    ),
 ]
 # One change to the preset each: leave one stabiliser out, or add one more.
 VARIANTS: list[tuple[str, str, list[str]]] = [
@@ -74,8 +83,7 @@ def run_one(out: Path, name: str, args: list[str]) -> dict:
     run_dir = out / name
     metrics = run_dir / METRICS
     if not metrics.exists():
-        command = [sys.executable, "run.py", *args, "obs=pomdp", "threads=1", "logger=csv",
-                   f"hydra.run.dir={run_dir}"]
+        command = [sys.executable, "run.py", *args, "obs=pomdp", "threads=1", "logger=csv", f"hydra.run.dir={run_dir}"]
         log = out / f"{name}.log"
         with log.open("w") as f:
             done = subprocess.run(command, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT)
@@ -88,8 +96,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds of rungs and variants")
     parser.add_argument("--preset-seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
-    parser.add_argument("--rungs", type=int, nargs="*", default=list(range(len(RUNGS) - 1)),
-                        help="ladder rungs to run besides the preset (the last rung)")
+    parser.add_argument(
+        "--rungs",
+        type=int,
+        nargs="*",
+        default=list(range(len(RUNGS) - 1)),
+        help="ladder rungs to run besides the preset (the last rung)",
+    )
     parser.add_argument("--variants", nargs="*", default=[name for name, _, _ in VARIANTS])
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", type=Path, default=ROOT / "multirun" / "stabilizers")
@@ -103,8 +116,11 @@ def main() -> None:
     jobs[(REFERENCE, 0)] = [f"algo={REFERENCE}", "seed=0"]  # deterministic: one seed is all seeds
     # Then what each stabiliser does alone (leave one out), the ladder, and the extra levers.
     variants = {name: (lever, overrides) for name, lever, overrides in VARIANTS if name in args.variants}
-    ordered = [v for v in variants if v.startswith("without_")] + [("rung", r) for r in args.rungs] + [
-        v for v in variants if not v.startswith("without_")]
+    ordered = (
+        [v for v in variants if v.startswith("without_")]
+        + [("rung", r) for r in args.rungs]
+        + [v for v in variants if not v.startswith("without_")]
+    )
     for item in ordered:
         for seed in args.seeds:
             if isinstance(item, tuple):
@@ -119,25 +135,34 @@ def main() -> None:
     baseline = {seed: metrics[(BASELINE, seed)]["services_per_episode"] for seed in all_seeds}
     table = [(rung, RUNGS[rung][0], RUNGS[rung][1], overrides_for(rung), args.seeds) for rung in args.rungs]
     table.append((len(RUNGS) - 1, PRESET, RUNGS[-1][1], [f"algo={PRESET}"], args.preset_seeds))
-    table += [("–", name, lever, [f"algo={PRESET}", *overrides], args.seeds) for name, (lever, overrides) in variants.items()]
+    table += [
+        ("–", name, lever, [f"algo={PRESET}", *overrides], args.seeds) for name, (lever, overrides) in variants.items()
+    ]
     rows = []
     for rung, name, lever, overrides, seeds in table:
         per_seed = [metrics[(name, seed)] for seed in seeds]
         services = [m["services_per_episode"] for m in per_seed]
-        rows.append({
-            "rung": rung, "name": name, "lever": lever, "overrides": overrides, "seeds": seeds,
-            "services_per_seed": services,
-            "times_monte_carlo": [s / max(baseline[seed], 1e-9) for s, seed in zip(services, seeds)],
-            "aircraft_lost_per_seed": [m["aircraft_lost_per_episode"] for m in per_seed],
-            "landings_incl_start": [m["landings_per_agent_incl_start"] for m in per_seed],
-            "types_incl_start": [m["vertiport_types_per_agent_incl_start"] for m in per_seed],
-            "min_soc": [m["min_soc"] for m in per_seed],
-        })
+        rows.append(
+            {
+                "rung": rung,
+                "name": name,
+                "lever": lever,
+                "overrides": overrides,
+                "seeds": seeds,
+                "services_per_seed": services,
+                "times_monte_carlo": [s / max(baseline[seed], 1e-9) for s, seed in zip(services, seeds)],
+                "aircraft_lost_per_seed": [m["aircraft_lost_per_episode"] for m in per_seed],
+                "landings_incl_start": [m["landings_per_agent_incl_start"] for m in per_seed],
+                "types_incl_start": [m["vertiport_types_per_agent_incl_start"] for m in per_seed],
+                "min_soc": [m["min_soc"] for m in per_seed],
+            }
+        )
     greedy = metrics[(REFERENCE, 0)]["services_per_episode"]
     preset_mean = sum(rows[len(args.rungs)]["services_per_seed"]) / len(args.preset_seeds)
     lines = [
         "commnet_ctde, POMDP, the paper's budget (5 500 episodes), 100 evaluation episodes. Monte Carlo serves "
-        + ", ".join(f"{baseline[s]:.2f} (seed {s})" for s in all_seeds) + " on the same evaluation episodes; "
+        + ", ".join(f"{baseline[s]:.2f} (seed {s})" for s in all_seeds)
+        + " on the same evaluation episodes; "
         f"the greedy dispatcher {greedy:.2f}, and the preset's mean ({preset_mean:.2f}) is "
         f"{100 * preset_mean / greedy:.0f} % of it.",
         "",
@@ -154,11 +179,15 @@ def main() -> None:
             f"| {', '.join(f'{x:.1f}' for x in row['times_monte_carlo'])} "
             f"| {'yes' if min(row['times_monte_carlo']) >= 5 else 'no'} "
             f"| {mean(row['landings_incl_start']):.3f} | {mean(row['types_incl_start']):.3f} "
-            f"| {mean(row['min_soc']):.2f} | {mean(row['aircraft_lost_per_seed']):.1f} |")
+            f"| {mean(row['min_soc']):.2f} | {mean(row['aircraft_lost_per_seed']):.1f} |"
+        )
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "stabilizers.json").write_text(json.dumps(
-        {"seeds": args.seeds, "monte_carlo_services": baseline, "greedy_services": greedy, "rows": rows},
-        indent=2) + "\n")
+    (RESULTS / "stabilizers.json").write_text(
+        json.dumps(
+            {"seeds": args.seeds, "monte_carlo_services": baseline, "greedy_services": greedy, "rows": rows}, indent=2
+        )
+        + "\n"
+    )
     (RESULTS / "stabilizers.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -20,12 +20,11 @@ import json
 import time
 from pathlib import Path
 
+import profile_update
 import torch
 from torch import nn
 from torch.func import functional_call, stack_module_state, vmap
 from torchrl.modules.models.multiagent import MultiAgentNetBase
-
-import profile_update
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -74,10 +73,13 @@ class StackedSeeds:
         self.params = {k: v.detach().clone().requires_grad_(True) for k, v in params.items()}
         config = algos[0].config
         self.max_grad_norm = config.max_grad_norm
-        self.groups = {part: [p for k, p in self.params.items() if k.startswith(part + ".")]
-                       for part in ("actor", "critic")}
-        self.optimizers = [torch.optim.Adam(self.groups["actor"], lr=config.lr_actor, fused=True),
-                           torch.optim.Adam(self.groups["critic"], lr=config.lr_critic, fused=True)]
+        self.groups = {
+            part: [p for k, p in self.params.items() if k.startswith(part + ".")] for part in ("actor", "critic")
+        }
+        self.optimizers = [
+            torch.optim.Adam(self.groups["actor"], lr=config.lr_actor, fused=True),
+            torch.optim.Adam(self.groups["critic"], lr=config.lr_critic, fused=True),
+        ]
         self.loss = vmap(lambda params, sample: functional_call(self.template, params, (sample,)))
 
     def _clip(self, params) -> None:
@@ -146,18 +148,34 @@ def main() -> None:
         for sample in check:
             together.step(sample)
             for s, single in enumerate(alone):
-                single.step({key: value[s:s + 1] for key, value in sample.items()})
-        max_diff = max((together.params[k][s] - single.params[k][0]).abs().max().item()
-                       for s, single in enumerate(alone) for k in together.params)
-        results[name] = {"separate_ms_per_seed_step": separate_ms, "stacked_ms_per_seed_step": stacked_ms,
-                         "speedup": separate_ms / stacked_ms, "stacked_equals_alone_bitwise": max_diff == 0.0,
-                         "max_abs_param_difference": max_diff}
-        print(f"{name:14s} separate {separate_ms:.3f} ms, stacked x{args.seeds} {stacked_ms:.3f} ms per seed-step "
-              f"({separate_ms / stacked_ms:.2f}x); seed in stack == seed alone: {max_diff == 0.0} "
-              f"(max |diff| {max_diff:.3g} after {args.check_steps} steps)", flush=True)
+                single.step({key: value[s : s + 1] for key, value in sample.items()})
+        max_diff = max(
+            (together.params[k][s] - single.params[k][0]).abs().max().item()
+            for s, single in enumerate(alone)
+            for k in together.params
+        )
+        results[name] = {
+            "separate_ms_per_seed_step": separate_ms,
+            "stacked_ms_per_seed_step": stacked_ms,
+            "speedup": separate_ms / stacked_ms,
+            "stacked_equals_alone_bitwise": max_diff == 0.0,
+            "max_abs_param_difference": max_diff,
+        }
+        print(
+            f"{name:14s} separate {separate_ms:.3f} ms, stacked x{args.seeds} {stacked_ms:.3f} ms per seed-step "
+            f"({separate_ms / stacked_ms:.2f}x); seed in stack == seed alone: {max_diff == 0.0} "
+            f"(max |diff| {max_diff:.3g} after {args.check_steps} steps)",
+            flush=True,
+        )
 
-    meta = {"benchmark": "stacked_update", "date": time.strftime("%Y-%m-%d %H:%M:%S"), "torch": torch.__version__,
-            "threads": torch.get_num_threads(), "seeds": args.seeds, "steps": args.steps}
+    meta = {
+        "benchmark": "stacked_update",
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "torch": torch.__version__,
+        "threads": torch.get_num_threads(),
+        "seeds": args.seeds,
+        "steps": args.steps,
+    }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({**meta, "algorithms": results}, indent=2) + "\n")
     print(f"wrote {args.out}")

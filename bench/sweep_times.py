@@ -40,22 +40,36 @@ def main() -> None:
         for run in runs:
             if (run.path / TRAIN_LOG).is_file():
                 by_setting.setdefault((run.label, run.obs), []).append(training_seconds(run.path))
-    lines = ["| algorithm | obs | runs | training time per run, mean (min–max) | iterations | gradient updates |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "| algorithm | obs | runs | training time per run, mean (min–max) | iterations | gradient updates |",
+        "|---|---|---|---|---|---|",
+    ]
     summary = []
     for (label, obs), items in sorted(by_setting.items()):
         seconds = [s for s, _, _ in items]
-        lines.append(f"| {label} | {obs.upper()} | {len(items)} | {statistics.fmean(seconds) / 60:.1f} min "
-                     f"({min(seconds) / 60:.1f}–{max(seconds) / 60:.1f}) | {items[0][1]} | {items[0][2]} |")
-        summary.append({"label": label, "obs": obs, "seconds": seconds, "iterations": items[0][1],
-                        "updates": items[0][2]})
+        lines.append(
+            f"| {label} | {obs.upper()} | {len(items)} | {statistics.fmean(seconds) / 60:.1f} min "
+            f"({min(seconds) / 60:.1f}–{max(seconds) / 60:.1f}) | {items[0][1]} | {items[0][2]} |"
+        )
+        summary.append(
+            {"label": label, "obs": obs, "seconds": seconds, "iterations": items[0][1], "updates": items[0][2]}
+        )
     total = sum(s for items in by_setting.values() for s, _, _ in items)
-    text = "\n".join([f"Training time per run (`python bench/sweep_times.py {' '.join(map(str, args.sweeps))}`), "
-                      "as the sweep ran them:", "", *lines, "",
-                      f"All runs together: {total / 60:.0f} job-minutes of training.", ""])
+    text = "\n".join(
+        [
+            f"Training time per run (`python bench/sweep_times.py {' '.join(map(str, args.sweeps))}`), "
+            "as the sweep ran them:",
+            "",
+            *lines,
+            "",
+            f"All runs together: {total / 60:.0f} job-minutes of training.",
+            "",
+        ]
+    )
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.with_suffix(".json").write_text(json.dumps({"sources": [str(s) for s in args.sweeps],
-                                                         "settings": summary, "total_seconds": total}, indent=2))
+    args.out.with_suffix(".json").write_text(
+        json.dumps({"sources": [str(s) for s in args.sweeps], "settings": summary, "total_seconds": total}, indent=2)
+    )
     args.out.with_suffix(".md").write_text(text)
     print(text)
 

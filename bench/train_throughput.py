@@ -18,8 +18,8 @@ import time
 from pathlib import Path
 
 import torch
-
 from _presets import run_preset
+
 from uam_torchrl.config import EvalConfig, LoggerConfig, TrainConfig
 from uam_torchrl.rundir import TRAIN_LOG
 from uam_torchrl.train import train
@@ -69,9 +69,11 @@ def main() -> None:
     RESULTS.mkdir(exist_ok=True)
     out = RESULTS / f"train_throughput_{args.algo}.json"
     out.write_text(json.dumps(report, indent=2) + "\n")
-    print(f"{args.algo}: {episodes} episodes in {seconds:.1f} s wall ({collect:.1f} s collecting, {update:.1f} s "
-          f"updating, {report['gradient_updates']} gradient updates), {report['agent_frames_per_s']:,.0f} "
-          f"agent-frames/s -> {out}")
+    print(
+        f"{args.algo}: {episodes} episodes in {seconds:.1f} s wall ({collect:.1f} s collecting, {update:.1f} s "
+        f"updating, {report['gradient_updates']} gradient updates), {report['agent_frames_per_s']:,.0f} "
+        f"agent-frames/s -> {out}"
+    )
 
 
 if __name__ == "__main__":

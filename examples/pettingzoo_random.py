@@ -1,6 +1,6 @@
 """A masked random agent through the PettingZoo API: one episode of the UAM simulator.
 
-    python examples/pettingzoo_random.py
+python examples/pettingzoo_random.py
 """
 
 import numpy as np
@@ -13,8 +13,7 @@ observations, infos = env.reset(seed=0)
 rng = np.random.default_rng(0)
 total_reward = 0.0
 while env.agents:  # empty once the hour is over (every agent truncated)
-    actions = {agent: int(rng.choice(np.flatnonzero(observations[agent]["action_mask"])))
-               for agent in env.agents}
+    actions = {agent: int(rng.choice(np.flatnonzero(observations[agent]["action_mask"]))) for agent in env.agents}
     observations, rewards, terminations, truncations, infos = env.step(actions)
     total_reward += sum(rewards.values())
 served = sum(info["services"] for info in infos.values())

@@ -46,14 +46,24 @@ def make_env(num_envs: int = 2, seed: int = 0, **overrides) -> UAMEnv:
 
 ROOT = Path(__file__).resolve().parents[1]
 # A 4-iteration commnet_ctde run with checkpoints at iterations 2 and 4: a few seconds.
-FOUR_ITERATIONS = ["algo=commnet_ctde", "train=smoke", "train.episodes=8", "train.num_envs=2",
-                   "train.checkpoint_every=2", "logger=csv", "eval.episodes=2", "eval.num_envs=2", "eval.video=false"]
+FOUR_ITERATIONS = [
+    "algo=commnet_ctde",
+    "train=smoke",
+    "train.episodes=8",
+    "train.num_envs=2",
+    "train.checkpoint_every=2",
+    "logger=csv",
+    "eval.episodes=2",
+    "eval.num_envs=2",
+    "eval.video=false",
+]
 
 
 def run_py(cwd: Path, *args: str, **kwargs) -> subprocess.CompletedProcess:
     """``python run.py args`` in ``cwd``, as a user runs it."""
-    return subprocess.run([sys.executable, str(ROOT / "run.py"), *args], capture_output=True, text=True, cwd=cwd,
-                          **kwargs)
+    return subprocess.run(
+        [sys.executable, str(ROOT / "run.py"), *args], capture_output=True, text=True, cwd=cwd, **kwargs
+    )
 
 
 @pytest.fixture(scope="session")

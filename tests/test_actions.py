@@ -3,20 +3,37 @@ import math
 
 import pytest
 import torch
+from conftest import write_map
 
 from uam_torchrl.env import EnvConfig, UAMEnv, load_map
-from uam_torchrl.env.actions import (MOVE_ACTIONS, NUM_ACTIONS, Action, move_table_m, random_valid_action,
-                                     route_search_limit, shortest_route)
-
-from conftest import write_map
+from uam_torchrl.env.actions import (
+    MOVE_ACTIONS,
+    NUM_ACTIONS,
+    Action,
+    move_table_m,
+    random_valid_action,
+    route_search_limit,
+    shortest_route,
+)
 
 STEP_M = 73.762 * 30
 
 
 def test_action_table():
     assert NUM_ACTIONS == 11
-    assert [a.name for a in Action] == ["HOLD", "EAST", "NORTH_EAST", "NORTH", "NORTH_WEST", "WEST",
-                                        "SOUTH_WEST", "SOUTH", "SOUTH_EAST", "TAKE_OFF", "LAND"]
+    assert [a.name for a in Action] == [
+        "HOLD",
+        "EAST",
+        "NORTH_EAST",
+        "NORTH",
+        "NORTH_WEST",
+        "WEST",
+        "SOUTH_WEST",
+        "SOUTH",
+        "SOUTH_EAST",
+        "TAKE_OFF",
+        "LAND",
+    ]
     table = move_table_m(STEP_M)
     lengths = table.norm(dim=-1)
     for a in Action:
@@ -30,8 +47,9 @@ def test_every_vertiport_reaches_every_other_on_the_move_lattice(landing_radius_
     m = load_map("dallas")
     table = move_table_m(STEP_M, dtype=torch.float64)
     for i, j in itertools.permutations(range(m.num_vertiports), 2):
-        route = shortest_route(m.xy_m()[i], m.xy_m()[j], step_m=STEP_M, landing_radius_m=landing_radius_m,
-                               half_width_m=m.area_half_width_m)
+        route = shortest_route(
+            m.xy_m()[i], m.xy_m()[j], step_m=STEP_M, landing_radius_m=landing_radius_m, half_width_m=m.area_half_width_m
+        )
         assert route is not None, (m.ids[i], m.ids[j])
         # Replay the route: inside the area all along, ending within the landing radius.
         x, y = m.xy_m()[i]
@@ -45,10 +63,18 @@ def test_every_vertiport_reaches_every_other_on_the_move_lattice(landing_radius_
 
 def test_route_respects_the_area_boundary():
     # Start near the east edge: the only way west-to-east past it is forbidden, so a detour is not possible.
-    assert shortest_route((31_000.0, 0.0), (40_000.0, 0.0), step_m=STEP_M, landing_radius_m=100.0,
-                          half_width_m=32_000.0, max_expansions=2_000) is None
-    route = shortest_route((0.0, 0.0), (0.0, 10_000.0), step_m=STEP_M, landing_radius_m=1_600.0,
-                           half_width_m=32_000.0)
+    assert (
+        shortest_route(
+            (31_000.0, 0.0),
+            (40_000.0, 0.0),
+            step_m=STEP_M,
+            landing_radius_m=100.0,
+            half_width_m=32_000.0,
+            max_expansions=2_000,
+        )
+        is None
+    )
+    route = shortest_route((0.0, 0.0), (0.0, 10_000.0), step_m=STEP_M, landing_radius_m=1_600.0, half_width_m=32_000.0)
     assert route == [Action.NORTH] * 4
 
 

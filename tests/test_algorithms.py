@@ -27,8 +27,17 @@ def test_greedy_dispatcher_serves_passengers_and_keeps_the_fleet():
 
 def test_dqn_explores_only_valid_actions_and_anneals_epsilon():
     env = UAMEnv(num_envs=4, seed=0)
-    config = AlgoConfig(name="dqn", actor="q_network", critic="none", reward="individual", epsilon_init=0.9,
-                        epsilon_end=0.1, epsilon_decay=0.1, updates_per_batch=3, replay_batch_size=8)
+    config = AlgoConfig(
+        name="dqn",
+        actor="q_network",
+        critic="none",
+        reward="individual",
+        epsilon_init=0.9,
+        epsilon_end=0.1,
+        epsilon_decay=0.1,
+        updates_per_batch=3,
+        replay_batch_size=8,
+    )
     algo = build_algorithm(config, env)
     with set_exploration_type(ExplorationType.RANDOM):
         rollout = env.rollout(60, policy=algo.policy, break_when_any_done=False)

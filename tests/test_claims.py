@@ -9,18 +9,40 @@ import numpy as np
 import pytest
 
 from uam_torchrl.report.claims import (
-    FAILS, HOLDS, INCONCLUSIVE, NOT_CHECKED, Evidence, check_claims, combine, compare, greedy_share,
-    per_seed_fold_claim, verdict_of)
+    FAILS,
+    HOLDS,
+    INCONCLUSIVE,
+    NOT_CHECKED,
+    Evidence,
+    check_claims,
+    combine,
+    compare,
+    greedy_share,
+    per_seed_fold_claim,
+    verdict_of,
+)
 from uam_torchrl.report.runs import Run, Setting
 from uam_torchrl.report.stats import iqm_interval, iqm_ratio, probability_of_improvement
 
 
 def setting(label: str, services: list[float], obs: str = "pomdp", lost: float = 0.0) -> Setting:
-    runs = [Run(Path(f"/{label}_{seed}"), f"{label}_{seed}", {
-        "algo": label, "obs": obs, "seed": seed, "services_per_episode": value, "aircraft_lost_per_episode": lost,
-        "per_agent_variance": {key: 1.0 / (1 + value) for key in ("services", "landings_incl_start",
-                                                                "vertiport_types_incl_start")}})
-        for seed, value in enumerate(services)]
+    runs = [
+        Run(
+            Path(f"/{label}_{seed}"),
+            f"{label}_{seed}",
+            {
+                "algo": label,
+                "obs": obs,
+                "seed": seed,
+                "services_per_episode": value,
+                "aircraft_lost_per_episode": lost,
+                "per_agent_variance": {
+                    key: 1.0 / (1 + value) for key in ("services", "landings_incl_start", "vertiport_types_incl_start")
+                },
+            },
+        )
+        for seed, value in enumerate(services)
+    ]
     return Setting(label, obs, runs)
 
 
@@ -74,8 +96,19 @@ def test_greedy_share_reads_the_best_learned_policy():
 
 def test_every_claim_gets_a_verdict_from_a_full_set_of_settings():
     rng = np.random.default_rng(0)
-    means = {"commnet_ctde": 25, "iac": 30, "hybrid": 20, "dnn": 15, "dqn": 20, "monte_carlo": 2.4,
-             "greedy": 70, "commnet_mappo": 45, "hybrid_mappo": 40, "dnn_mappo": 35, "commnet_ippo": 44}
+    means = {
+        "commnet_ctde": 25,
+        "iac": 30,
+        "hybrid": 20,
+        "dnn": 15,
+        "dqn": 20,
+        "monte_carlo": 2.4,
+        "greedy": 70,
+        "commnet_mappo": 45,
+        "hybrid_mappo": 40,
+        "dnn_mappo": 35,
+        "commnet_ippo": 44,
+    }
     settings = {}
     for label, mean in means.items():
         for obs in ("pomdp", "fomdp"):

@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 import torch
 import yaml
-
 from conftest import DALLAS_SITES, ROOT, run_py
+
 from uam_torchrl import cli
 
 SMOKE = ["train=smoke", "logger=csv", "eval.episodes=2", "eval.num_envs=2", "eval.video=false"]
@@ -67,7 +67,10 @@ CASES = [
     (["label='  '"], r"label = '  ' is not allowed"),
     (["device=tpu"], r"device = 'tpu' is not allowed; expected 'cpu', 'cuda', 'cuda:<index>' or 'mps'"),
     (["device=cuda:99"] if torch.cuda.is_available() else ["device=cuda"], r"device = 'cuda(:99)?' is not allowed"),
-    (["logger.wandb_mode=cloud"], r"logger.wandb_mode = 'cloud' is not allowed; expected one of \('offline', 'online'\)"),
+    (
+        ["logger.wandb_mode=cloud"],
+        r"logger.wandb_mode = 'cloud' is not allowed; expected one of \('offline', 'online'\)",
+    ),
     # The env's values.
     (["env.num_agents=0"], r"EnvConfig.num_agents = 0 is not allowed; expected an integer >= 1"),
     (["env.dt_s=-30"], r"EnvConfig.dt_s = -30.0 .*> 0"),
@@ -87,8 +90,11 @@ CASES = [
     (["env.demand.demand_scale=-1"], r"EnvConfig.demand.demand_scale = -1.0 .*>= 0"),
     (["env.demand.arrivals_per_h=[1.0,2.0]"], r"arrivals_per_h = \[1.0, 2.0\] .*5 vertiports"),
     (["env.reward.service=inf"], r"EnvConfig.reward.service = inf .*finite"),
-    (["env.observation.nearest_aircraft=0"], r"EnvConfig.observation.nearest_aircraft = 0 is not allowed; expected an "
-                                             r"integer >= 1"),
+    (
+        ["env.observation.nearest_aircraft=0"],
+        r"EnvConfig.observation.nearest_aircraft = 0 is not allowed; expected an "
+        r"integer >= 1",
+    ),
     (["env.reward.shaping=dense"], r"EnvConfig.reward.shaping = 'dense'"),
     # The map: a name, a path, and each kind of bad field (blamed on its own site).
     (["env.map_file=atlantis"], r"env.map_file = 'atlantis' is not a packaged map \(dallas, dfw_metro\)"),
@@ -114,30 +120,47 @@ CASES = [
     (["train.num_envs=0"], r"train.num_envs = 0 is not allowed"),
     (["train.checkpoint_every=0"], r"train.checkpoint_every = 0 is not allowed"),
     (["train.keep_best=0"], r"train.keep_best = 0 is not allowed"),
-    (["train.checkpoint_every=10", "train.keep_best=25"],
-     r"train.keep_best = 25 is not allowed with train.checkpoint_every = 10: every window must end on a "
-     r"checkpoint; expected a multiple of 10"),
+    (
+        ["train.checkpoint_every=10", "train.keep_best=25"],
+        r"train.keep_best = 25 is not allowed with train.checkpoint_every = 10: every window must end on a "
+        r"checkpoint; expected a multiple of 10",
+    ),
     (["train.episodes=-1"], r"train.episodes = -1 is not allowed; expected an integer >= 0"),
     (["eval.episodes=0"], r"eval.episodes = 0 is not allowed"),
     (["eval.num_envs=0"], r"eval.num_envs = 0 is not allowed"),
     (["eval.exploration=greedy"], r"eval.exploration = 'greedy' is not allowed; expected one of"),
     # Run directories: a finished run is never written to, a new run never lands in a used directory.
-    (["hydra.run.dir={finished}", "seed=7"], r"hydra.run.dir = '.*finished' holds a finished run \(metrics.json\); "
-                                             r"its results are never overwritten"),
-    (["hydra.run.dir={cut}"], r"hydra.run.dir = '.*cut' holds a run that did not finish \(.hydra, checkpoints, "
-                              r"config.yaml, .*\); it is never overwritten: use resume=.*cut to continue it"),
+    (
+        ["hydra.run.dir={finished}", "seed=7"],
+        r"hydra.run.dir = '.*finished' holds a finished run \(metrics.json\); "
+        r"its results are never overwritten",
+    ),
+    (
+        ["hydra.run.dir={cut}"],
+        r"hydra.run.dir = '.*cut' holds a run that did not finish \(.hydra, checkpoints, "
+        r"config.yaml, .*\); it is never overwritten: use resume=.*cut to continue it",
+    ),
     (["hydra.run.dir={notes}"], r"hydra.run.dir = '.*notes' already holds notes.txt; a new run needs a new or empty"),
     # Resuming, and the checkpoint files it reads.
     (["resume={workspace}/nowhere"], r"resume = '.*nowhere': no such directory"),
     (["resume={empty}"], r"resume=.*empty: no checkpoint and no config.yaml there"),
     (["resume={finished}"], r"resume = '.*finished' is a finished run \(metrics.json is written\): nothing to resume"),
-    (["resume={cut}", "seed=5"], r"seed beside resume=.*cut is not allowed: a resumed run continues with its own "
-                                 r"config \(only threads may be given\)"),
+    (
+        ["resume={cut}", "seed=5"],
+        r"seed beside resume=.*cut is not allowed: a resumed run continues with its own "
+        r"config \(only threads may be given\)",
+    ),
     (["resume={cut}", "hydra.run.dir={workspace}/elsewhere"], r"hydra.run.dir beside resume=.* is not allowed"),
-    (["resume={truncated}"], r"no checkpoint in .*truncated/checkpoints loads: .*latest.pt: not a readable "
-                             r"checkpoint \(EOFError.*iter_000002.pt: not a readable checkpoint \(UnpicklingError"),
-    (["resume={zipbroken}"], r"no checkpoint in .*zipbroken/checkpoints loads: .*latest.pt: not a readable "
-                             r"checkpoint \(RuntimeError"),
+    (
+        ["resume={truncated}"],
+        r"no checkpoint in .*truncated/checkpoints loads: .*latest.pt: not a readable "
+        r"checkpoint \(EOFError.*iter_000002.pt: not a readable checkpoint \(UnpicklingError",
+    ),
+    (
+        ["resume={zipbroken}"],
+        r"no checkpoint in .*zipbroken/checkpoints loads: .*latest.pt: not a readable "
+        r"checkpoint \(RuntimeError",
+    ),
     (["resume={foreign}"], r"foreign/checkpoints/latest.pt: not a checkpoint of this project \(no 'iteration' entry\)"),
     (["resume={impossible}"], r"algo.gamma = 1.5 is not allowed"),
 ]
@@ -163,26 +186,35 @@ def workspace(finished_run, tmp_path_factory) -> tuple[Path, dict[str, str]]:
     (root / "empty").mkdir()
     (root / "notes").mkdir()
     (root / "notes" / "notes.txt").write_text("a user's own file\n")
-    for name, content in {"truncated": {"latest.pt": b"", "iter_000002.pt": b"garbage"},
-                          "zipbroken": {"latest.pt": b"PK\x03\x04broken zip"}}.items():
+    for name, content in {
+        "truncated": {"latest.pt": b"", "iter_000002.pt": b"garbage"},
+        "zipbroken": {"latest.pt": b"PK\x03\x04broken zip"},
+    }.items():
         (root / name / "checkpoints").mkdir(parents=True)
         for file, data in content.items():
             (root / name / "checkpoints" / file).write_bytes(data)
     (root / "foreign" / "checkpoints").mkdir(parents=True)
     torch.save({"weights": torch.zeros(2)}, root / "foreign" / "checkpoints" / "latest.pt")
     (root / "impossible" / "checkpoints").mkdir(parents=True)
-    torch.save({"iteration": 2, "config": {"algo": {"name": "dnn", "gamma": 1.5}}},
-               root / "impossible" / "checkpoints" / "latest.pt")
+    torch.save(
+        {"iteration": 2, "config": {"algo": {"name": "dnn", "gamma": 1.5}}},
+        root / "impossible" / "checkpoints" / "latest.pt",
+    )
     maps = root / "maps"
     maps.mkdir()
     for name, raw in MAPS.items():
         (maps / f"{name}.yaml").write_text(yaml.safe_dump(raw))
     (maps / "not_yaml.yaml").write_text("name: [unclosed\n  : :")
     (maps / "top_list.yaml").write_text(yaml.safe_dump([1, 2]))
-    paths = {"workspace": str(root), "missing_map": str(maps / "missing.yaml"),
-             **{name: str(root / name) for name in ("finished", "cut", "empty", "notes", "truncated", "zipbroken",
-                                                    "foreign", "impossible")},
-             **{name: str(maps / f"{name}.yaml") for name in [*MAPS, "not_yaml", "top_list"]}}
+    paths = {
+        "workspace": str(root),
+        "missing_map": str(maps / "missing.yaml"),
+        **{
+            name: str(root / name)
+            for name in ("finished", "cut", "empty", "notes", "truncated", "zipbroken", "foreign", "impossible")
+        },
+        **{name: str(maps / f"{name}.yaml") for name in [*MAPS, "not_yaml", "top_list"]},
+    }
     return root, paths
 
 
@@ -212,8 +244,9 @@ def test_a_bad_input_is_one_line_and_changes_nothing(workspace, argv, message, c
 def test_from_the_shell_a_refusal_is_one_line_and_creates_no_directory(tmp_path):
     done = run_py(tmp_path, *SMOKE, "algo.gamma=1.5")
     assert done.returncode == 2
-    assert done.stderr.strip().splitlines() == ["run.py: error: algo.gamma = 1.5 is not allowed; expected a number "
-                                                "in [0, 1]"]
+    assert done.stderr.strip().splitlines() == [
+        "run.py: error: algo.gamma = 1.5 is not allowed; expected a number in [0, 1]"
+    ]
     assert list(tmp_path.iterdir()) == []
 
 
@@ -235,11 +268,13 @@ def test_a_failure_while_running_is_one_line_that_points_to_its_traceback(capsys
     assert cli.main(fails, ["train=smoke"]) == cli.FAILED
     assert capsys.readouterr().err.strip().splitlines() == [
         "run.py: error: RuntimeError: the collector lost a worker (traceback in outputs/x/error.txt) "
-        "(HYDRA_FULL_ERROR=1 shows the traceback)"]
+        "(HYDRA_FULL_ERROR=1 shows the traceback)"
+    ]
 
 
 def test_hydra_flags_go_to_hydra_unchecked(tmp_path):
-    done = subprocess.run([sys.executable, str(ROOT / "run.py"), "--cfg", "job", "algo=dnn"], capture_output=True,
-                          text=True, cwd=tmp_path)
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "run.py"), "--cfg", "job", "algo=dnn"], capture_output=True, text=True, cwd=tmp_path
+    )
     assert done.returncode == 0 and "name: dnn" in done.stdout
     assert list(tmp_path.iterdir()) == []

@@ -13,8 +13,10 @@ from uam_torchrl.env import compile as step_compile
 from uam_torchrl.env.actions import random_valid_action
 from uam_torchrl.env.config import SPEC_V1_RULES
 
-NEEDS_COMPILER = pytest.mark.skipif(step_compile.unavailable_reason(torch.device("cpu")) is not None,
-                                    reason=f"{step_compile.unavailable_reason(torch.device('cpu'))}")
+NEEDS_COMPILER = pytest.mark.skipif(
+    step_compile.unavailable_reason(torch.device("cpu")) is not None,
+    reason=f"{step_compile.unavailable_reason(torch.device('cpu'))}",
+)
 
 
 def rollout(config: EnvConfig, *, num_envs: int = 6, steps: int = 250, seed: int = 3) -> list:
@@ -41,13 +43,21 @@ def assert_same_bits(eager: list, compiled: list) -> None:
 
 
 @NEEDS_COMPILER
-@pytest.mark.parametrize("rules", [
-    {},  # the calibrated default, POMDP
-    # SPEC's first rules (aircraft lost at 0 kWh, hover, the paper's reward shaping), FOMDP, k nearest,
-    # first visits paid for at most 2 pads
-    {**SPEC_V1_RULES, "obs_mode": "fomdp", "observation": {"nearest_aircraft": 4, "nearest_vertiports": 3},
-     "reward": {**SPEC_V1_RULES["reward"], "vertiport_visit_limit": 2}},
-], ids=["default", "spec_v1_fomdp_nearest"])
+@pytest.mark.parametrize(
+    "rules",
+    [
+        {},  # the calibrated default, POMDP
+        # SPEC's first rules (aircraft lost at 0 kWh, hover, the paper's reward shaping), FOMDP, k nearest,
+        # first visits paid for at most 2 pads
+        {
+            **SPEC_V1_RULES,
+            "obs_mode": "fomdp",
+            "observation": {"nearest_aircraft": 4, "nearest_vertiports": 3},
+            "reward": {**SPEC_V1_RULES["reward"], "vertiport_visit_limit": 2},
+        },
+    ],
+    ids=["default", "spec_v1_fomdp_nearest"],
+)
 def test_compiled_step_gives_the_eager_bits(rules):
     eager_env, eager = rollout(EnvConfig(**rules, compile=False))
     compiled_env, compiled = rollout(EnvConfig(**rules, compile=True))
@@ -69,8 +79,11 @@ def test_auto_compiles_only_large_cpu_batches(monkeypatch):
 
 
 def test_a_missing_compiler_is_named_and_the_env_runs_eager(monkeypatch):
-    monkeypatch.setattr(step_compile, "unavailable_reason",
-                        lambda device: "no C++ compiler ('g++', 'c++') is on PATH for Inductor's CPU code")
+    monkeypatch.setattr(
+        step_compile,
+        "unavailable_reason",
+        lambda device: "no C++ compiler ('g++', 'c++') is on PATH for Inductor's CPU code",
+    )
     with pytest.warns(UserWarning, match=r"env.compile=true: no C\+\+ compiler \('g\+\+', 'c\+\+'\) is on PATH.*eager"):
         env = UAMEnv(EnvConfig(compile=True), num_envs=2, seed=0)
     assert not env.compiled
@@ -92,13 +105,17 @@ def test_a_failing_compile_warns_and_the_step_goes_on_eager(monkeypatch):
     def failing(method):
         def run(*args):
             raise torch._dynamo.exc.TorchDynamoException("backend 'inductor' raised: cannot find cl.exe")
+
         return run
 
     monkeypatch.setattr(step_compile, "compiled", failing)
     monkeypatch.setattr(step_compile, "unavailable_reason", lambda device: None)
     config = EnvConfig(compile=True)
-    with pytest.warns(UserWarning, match=r"env.compile: torch.compile failed \(backend 'inductor' raised: cannot "
-                                         r"find cl.exe\); the simulator runs its eager step"):
+    with pytest.warns(
+        UserWarning,
+        match=r"env.compile: torch.compile failed \(backend 'inductor' raised: cannot "
+        r"find cl.exe\); the simulator runs its eager step",
+    ):
         env, outputs = rollout(config, steps=130)
     assert not env.compiled
     _, eager = rollout(EnvConfig(compile=False), steps=130)
@@ -107,6 +124,9 @@ def test_a_failing_compile_warns_and_the_step_goes_on_eager(monkeypatch):
 
 @pytest.mark.parametrize("value", ["yes", 1, 0.5])
 def test_compile_must_be_a_bool_or_none(value):
-    with pytest.raises(ValueError, match=rf"EnvConfig.compile = {value!r} is not allowed; expected true, false or "
-                                         r"null \(auto\)"):
+    with pytest.raises(
+        ValueError,
+        match=rf"EnvConfig.compile = {value!r} is not allowed; expected true, false or "
+        r"null \(auto\)",
+    ):
         EnvConfig(compile=value)

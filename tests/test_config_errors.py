@@ -13,7 +13,10 @@ from uam_torchrl.env.energy import AircraftParams, BatteryParams
 @pytest.mark.parametrize(
     "kwargs,match",
     [
-        ({"obs_mode": "partial"}, r"EnvConfig.obs_mode = 'partial' is not allowed; expected one of \('pomdp', 'fomdp'\)"),
+        (
+            {"obs_mode": "partial"},
+            r"EnvConfig.obs_mode = 'partial' is not allowed; expected one of \('pomdp', 'fomdp'\)",
+        ),
         ({"num_agents": 0}, r"EnvConfig.num_agents = 0 .*integer >= 1"),
         ({"num_agents": 2.5}, r"EnvConfig.num_agents = 2.5 .*integer"),
         ({"dt_s": -30.0}, r"EnvConfig.dt_s = -30.0 .*> 0"),
@@ -33,10 +36,16 @@ from uam_torchrl.env.energy import AircraftParams, BatteryParams
         ({"demand": DemandConfig(arrivals_per_h="lots")}, r"EnvConfig.demand.arrivals_per_h = 'lots'"),
         ({"reward": RewardWeights(service=math.inf)}, r"EnvConfig.reward.service = inf .*finite"),
         ({"reward": RewardWeights(shaping="dense")}, r"EnvConfig.reward.shaping = .dense. .*\(.paper., .potential.\)"),
-        ({"reward": RewardWeights(vertiport_visit_limit=0)}, r"EnvConfig.reward.vertiport_visit_limit = 0 .*integer >= 1"),
+        (
+            {"reward": RewardWeights(vertiport_visit_limit=0)},
+            r"EnvConfig.reward.vertiport_visit_limit = 0 .*integer >= 1",
+        ),
         ({"reward": RewardWeights(shaping_gamma=1.5)}, r"EnvConfig.reward.shaping_gamma = 1.5 .*>= 0 <= 1"),
-        ({"reward": RewardWeights(shaping="paper", shaping_gamma=0.98)},
-         r"EnvConfig.reward.shaping_gamma = 0.98 is not allowed with EnvConfig.reward.shaping = 'paper'.*expected 1.0"),
+        (
+            {"reward": RewardWeights(shaping="paper", shaping_gamma=0.98)},
+            r"EnvConfig.reward.shaping_gamma = 0.98 is not allowed with "
+            r"EnvConfig.reward.shaping = 'paper'.*expected 1.0",
+        ),
         ({"demand": {"demand_scale": -1.0}}, r"EnvConfig.demand.demand_scale = -1.0 .*>= 0"),
     ],
 )
@@ -72,8 +81,10 @@ def test_bad_actions():
         env.step(bad)
 
 
-@pytest.mark.parametrize("override, match", [({"threads": 0}, "threads = 0 is not allowed"),
-                                             ({"label": "  "}, "label = '  ' is not allowed")])
+@pytest.mark.parametrize(
+    "override, match",
+    [({"threads": 0}, "threads = 0 is not allowed"), ({"label": "  "}, "label = '  ' is not allowed")],
+)
 def test_run_level_values_are_checked(override, match):
     from uam_torchrl.config import to_run_config
 
@@ -81,10 +92,13 @@ def test_run_level_values_are_checked(override, match):
         to_run_config({"algo": {"name": "dnn"}, **override})
 
 
-@pytest.mark.parametrize("device,match", [
-    ("tpu", r"device = 'tpu' is not allowed; expected 'cpu', 'cuda', 'cuda:<index>' or 'mps'"),
-    ("gpu0", r"device = 'gpu0' is not allowed; expected"),
-])
+@pytest.mark.parametrize(
+    "device,match",
+    [
+        ("tpu", r"device = 'tpu' is not allowed; expected 'cpu', 'cuda', 'cuda:<index>' or 'mps'"),
+        ("gpu0", r"device = 'gpu0' is not allowed; expected"),
+    ],
+)
 def test_an_unknown_device_is_named(device, match):
     from uam_torchrl.config import check_device
 

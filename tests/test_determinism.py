@@ -53,8 +53,14 @@ def test_partial_reset_touches_only_the_masked_environments():
     after = env.reset(td)
     keep = torch.tensor([1, 3])
     fresh = torch.tensor([0, 2])
-    for key in (("agents", "observation"), ("agents", "action_mask"), "state", ("agents", "info", "position_m"),
-                ("agents", "info", "energy_used_kwh"), ("info", "passengers_arrived")):
+    for key in (
+        ("agents", "observation"),
+        ("agents", "action_mask"),
+        "state",
+        ("agents", "info", "position_m"),
+        ("agents", "info", "energy_used_kwh"),
+        ("info", "passengers_arrived"),
+    ):
         assert torch.equal(after[key][keep], before[key][keep]), key
     assert torch.equal(env.queues.count[keep], queue_before[keep])
     assert (after["agents", "observation"][fresh][..., env.obs_layout["time_left"]] == 1.0).all()

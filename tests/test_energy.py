@@ -2,13 +2,12 @@ import dataclasses
 
 import pytest
 import torch
+from scripted import act
 
 from uam_torchrl.env import AircraftParams, BatteryParams, EnvConfig, UAMEnv, cruise_power_w, hover_power_w
 from uam_torchrl.env.actions import Action
 from uam_torchrl.env.config import SPEC_V1_RULES
 from uam_torchrl.env.energy import blade_profile_power_w, charge_step_kwh, energy_kwh, induced_power_w
-
-from scripted import act
 
 HOVER_STEP_KWH = 636.9 * 30 / 3600  # 5.31 kWh
 CRUISE_STEP_KWH = 261.6 * 30 / 3600  # 2.18 kWh

@@ -36,14 +36,25 @@ def test_one_hots_of_any_dtype_act_like_their_indices():
         assert torch.equal(again.step(_with_action(td, one_hot))["next", GROUP, "observation"], reference), dtype
 
 
-@pytest.mark.parametrize("make,error,message", [
-    (lambda b, j: torch.full((b, j), 3.7), TypeError, r"dtype torch.float32; action indices must be integers"),
-    (lambda b, j: torch.zeros(b, j, dtype=torch.bool), TypeError, r"dtype torch.bool; action indices must be integers"),
-    (lambda b, j: torch.full((b, j, NUM_ACTIONS), float("nan")), ValueError, r"holds NaN"),
-    (lambda b, j: torch.full((b, j, NUM_ACTIONS), 0.5), ValueError, r"is not a one-hot"),
-    (lambda b, j: torch.ones(b, j, NUM_ACTIONS, dtype=torch.long), ValueError, r"is not a one-hot"),
-    (lambda b, j: torch.full((b, j), NUM_ACTIONS), ValueError, rf"holds {NUM_ACTIONS}; allowed action indices are 0..10"),
-])
+@pytest.mark.parametrize(
+    "make,error,message",
+    [
+        (lambda b, j: torch.full((b, j), 3.7), TypeError, r"dtype torch.float32; action indices must be integers"),
+        (
+            lambda b, j: torch.zeros(b, j, dtype=torch.bool),
+            TypeError,
+            r"dtype torch.bool; action indices must be integers",
+        ),
+        (lambda b, j: torch.full((b, j, NUM_ACTIONS), float("nan")), ValueError, r"holds NaN"),
+        (lambda b, j: torch.full((b, j, NUM_ACTIONS), 0.5), ValueError, r"is not a one-hot"),
+        (lambda b, j: torch.ones(b, j, NUM_ACTIONS, dtype=torch.long), ValueError, r"is not a one-hot"),
+        (
+            lambda b, j: torch.full((b, j), NUM_ACTIONS),
+            ValueError,
+            rf"holds {NUM_ACTIONS}; allowed action indices are 0..10",
+        ),
+    ],
+)
 def test_bad_actions_are_refused_by_name(make, error, message):
     env, td = _env_and_td()
     with pytest.raises(error, match=message):
@@ -107,10 +118,16 @@ def test_a_given_mask_cannot_allow_what_the_state_forbids_and_a_missing_one_is_t
     assert (without.step(_with_action(td, land).exclude((GROUP, "action_mask")))["next"] == hold).all()
 
 
-@pytest.mark.parametrize("mask,message", [
-    (lambda b, j: torch.ones(b, j, NUM_ACTIONS - 1, dtype=torch.bool), r"has shape \(3, 10, 10\)"),
-    (lambda b, j: torch.ones(b, j, NUM_ACTIONS), r"has shape \(3, 10, 11\) and dtype torch.float32; expected \(3, 10, 11\) torch.bool"),
-])
+@pytest.mark.parametrize(
+    "mask,message",
+    [
+        (lambda b, j: torch.ones(b, j, NUM_ACTIONS - 1, dtype=torch.bool), r"has shape \(3, 10, 10\)"),
+        (
+            lambda b, j: torch.ones(b, j, NUM_ACTIONS),
+            r"has shape \(3, 10, 11\) and dtype torch.float32; expected \(3, 10, 11\) torch.bool",
+        ),
+    ],
+)
 def test_a_bad_mask_in_the_input_is_refused_by_name(mask, message):
     env, td = _env_and_td()
     td = _with_action(td, torch.zeros(3, env.num_agents, dtype=torch.long))

@@ -120,8 +120,19 @@ def test_the_literal_preset_is_table_iv_and_the_stabilised_one_differs_in_three_
     literal, preset = _composed("algo=commnet_ctde_literal"), _composed("algo=commnet_ctde")
     assert literal.algo.name == preset.algo.name == "commnet_ctde"
     assert literal.label == "commnet_ctde (literal)" and preset.label is None
-    assert (literal.algo.lr_actor, literal.algo.importance_weight_clip, literal.env.reward.shaping) == (1e-2, None, "paper")
-    assert (preset.algo.lr_actor, preset.algo.importance_weight_clip, preset.env.reward.shaping) == (1e-4, 1.0, "potential")
-    literal.algo.lr_actor, literal.algo.importance_weight_clip = preset.algo.lr_actor, preset.algo.importance_weight_clip
+    assert (literal.algo.lr_actor, literal.algo.importance_weight_clip, literal.env.reward.shaping) == (
+        1e-2,
+        None,
+        "paper",
+    )
+    assert (preset.algo.lr_actor, preset.algo.importance_weight_clip, preset.env.reward.shaping) == (
+        1e-4,
+        1.0,
+        "potential",
+    )
+    literal.algo.lr_actor, literal.algo.importance_weight_clip = (
+        preset.algo.lr_actor,
+        preset.algo.importance_weight_clip,
+    )
     literal.env.reward.shaping = preset.env.reward.shaping
     assert literal.algo == preset.algo and literal.env == preset.env

@@ -3,16 +3,23 @@ import math
 
 import pytest
 import yaml
+from conftest import DALLAS_SITES, write_map
 
 from uam_torchrl.env import EnvConfig, UAMEnv
 from uam_torchrl.env.map import MapError, haversine_m, load_map, resolve_map_path
 
-from conftest import DALLAS_SITES, write_map
-
 # SPEC §1 great-circle distances in km.
 SPEC_DISTANCES_KM = {
-    ("A", "B"): 31.5, ("A", "C"): 26.5, ("A", "D"): 18.6, ("A", "E"): 34.4, ("B", "C"): 50.0,
-    ("B", "D"): 45.9, ("B", "E"): 64.6, ("C", "D"): 9.4, ("C", "E"): 41.7, ("D", "E"): 33.9,
+    ("A", "B"): 31.5,
+    ("A", "C"): 26.5,
+    ("A", "D"): 18.6,
+    ("A", "E"): 34.4,
+    ("B", "C"): 50.0,
+    ("B", "D"): 45.9,
+    ("B", "E"): 64.6,
+    ("C", "D"): 9.4,
+    ("C", "E"): 41.7,
+    ("D", "E"): 33.9,
 }
 
 
@@ -153,8 +160,9 @@ def test_the_dfw_metro_map_is_real_sourced_and_holds_the_papers_five():
     raw = yaml.safe_load(resolve_map_path("dfw_metro").read_text())
     assert all(site.get("source") for site in raw["vertiports"])
     paper = {v.id: (v.latitude_deg, v.longitude_deg, v.arrivals_per_h) for v in dallas.vertiports}
-    assert {v.id: (v.latitude_deg, v.longitude_deg, v.arrivals_per_h) for v in metro.vertiports
-            if v.id in paper} == paper
+    assert {
+        v.id: (v.latitude_deg, v.longitude_deg, v.arrivals_per_h) for v in metro.vertiports if v.id in paper
+    } == paper
     env = UAMEnv(EnvConfig(map_file="dfw_metro", num_agents=30), num_envs=2, seed=0)  # every route exists
     assert env.reset()["agents", "observation"].shape[-1] == env.obs_layout.size
 
@@ -176,18 +184,24 @@ def test_a_generated_city_loads_is_reproducible_and_reachable(tmp_path):
         write_map(raw, out, command="test")
 
 
-@pytest.mark.parametrize("args,message", [
-    (["--vertiports", "1"], "--vertiports = 1 is not allowed; expected an integer >= 2"),
-    (["--vertiports", "400", "--half-width-m", "5000"], "do not fit 2000 m apart"),
-    (["--vertiports", "5", "--mean-arrivals-per-h", "-1"], "--mean-arrivals-per-h = -1.0 is not allowed"),
-])
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["--vertiports", "1"], "--vertiports = 1 is not allowed; expected an integer >= 2"),
+        (["--vertiports", "400", "--half-width-m", "5000"], "do not fit 2000 m apart"),
+        (["--vertiports", "5", "--mean-arrivals-per-h", "-1"], "--mean-arrivals-per-h = -1.0 is not allowed"),
+    ],
+)
 def test_the_generator_cli_names_bad_values(tmp_path, args, message):
     import subprocess
     import sys
 
     out = tmp_path / "city.yaml"
-    done = subprocess.run([sys.executable, "-m", "uam_torchrl.env.maps", "generate", *args, "--out", str(out)],
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        [sys.executable, "-m", "uam_torchrl.env.maps", "generate", *args, "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
     assert done.returncode == 2 and message in done.stderr and len(done.stderr.strip().splitlines()) == 1
     assert not out.exists()
 
@@ -197,8 +211,18 @@ def test_the_generator_cli_writes_a_map_the_env_loads(tmp_path):
     import sys
 
     out = tmp_path / "city.yaml"
-    command = [sys.executable, "-m", "uam_torchrl.env.maps", "generate", "--vertiports", "12", "--seed", "3",
-               "--out", str(out)]
+    command = [
+        sys.executable,
+        "-m",
+        "uam_torchrl.env.maps",
+        "generate",
+        "--vertiports",
+        "12",
+        "--seed",
+        "3",
+        "--out",
+        str(out),
+    ]
     done = subprocess.run(command, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert f"env.map_file={out}" in done.stdout and "generate --vertiports 12 --seed 3" in out.read_text()

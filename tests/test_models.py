@@ -3,7 +3,13 @@ import torch
 
 from uam_torchrl.env import EnvConfig, UAMEnv
 from uam_torchrl.models import (
-    CentralizedCritic, CommNet, HybridActorNet, independent_critics, masked_policy, mean_of_others, mlp_actor_net,
+    CentralizedCritic,
+    CommNet,
+    HybridActorNet,
+    independent_critics,
+    masked_policy,
+    mean_of_others,
+    mlp_actor_net,
     q_network,
 )
 
@@ -130,8 +136,16 @@ def test_per_agent_mlp_computes_what_multi_agent_mlp_does():
 
     from uam_torchrl.models import PerAgentMLP
 
-    reference = MultiAgentMLP(n_agent_inputs=F, n_agent_outputs=2, n_agents=J, centralized=False, share_params=False,
-                              depth=2, num_cells=8, activation_class=torch.nn.ReLU)
+    reference = MultiAgentMLP(
+        n_agent_inputs=F,
+        n_agent_outputs=2,
+        n_agents=J,
+        centralized=False,
+        share_params=False,
+        depth=2,
+        num_cells=8,
+        activation_class=torch.nn.ReLU,
+    )
     batched = PerAgentMLP(in_features=F, out_features=2, n_agents=J, hidden=8, depth=2)
     weights = [value for key, value in sorted(reference.params.flatten_keys().items()) if key.endswith("weight")]
     biases = [value for key, value in sorted(reference.params.flatten_keys().items()) if key.endswith("bias")]

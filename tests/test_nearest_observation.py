@@ -29,12 +29,15 @@ def _rollout(env: UAMEnv, steps: int, seed: int = 0):
 
 @pytest.mark.parametrize("obs_mode", ["pomdp", "fomdp"])
 def test_the_layout_has_k_entries_and_the_specs_agree(obs_mode):
-    config = EnvConfig(num_agents=12, obs_mode=obs_mode,
-                       observation=ObservationConfig(nearest_aircraft=4, nearest_vertiports=2))
+    config = EnvConfig(
+        num_agents=12, obs_mode=obs_mode, observation=ObservationConfig(nearest_aircraft=4, nearest_vertiports=2)
+    )
     env = UAMEnv(config, num_envs=3, seed=1)
     layout = env.obs_layout
-    assert (layout["aircraft_distance"].stop - layout["aircraft_distance"].start,
-            layout["vertiport_distance"].stop - layout["vertiport_distance"].start) == (4, 2)
+    assert (
+        layout["aircraft_distance"].stop - layout["aircraft_distance"].start,
+        layout["vertiport_distance"].stop - layout["vertiport_distance"].start,
+    ) == (4, 2)
     assert env.observation_spec["agents", "observation"].shape[-1] == layout.size == 3 + 4 + 2 + 4 * 5 + 4
     check_env_specs(env)
     frames = _rollout(env, 40)
@@ -49,8 +52,13 @@ def test_the_layout_has_k_entries_and_the_specs_agree(obs_mode):
 def test_with_k_at_least_j_the_fomdp_distances_are_the_full_layout_sorted():
     """Same seed and actions, so the same trajectory: the layout changes what is seen, not what happens."""
     full = UAMEnv(EnvConfig(num_agents=6, obs_mode="fomdp"), num_envs=2, seed=3)
-    k = UAMEnv(EnvConfig(num_agents=6, obs_mode="fomdp",
-                         observation=ObservationConfig(nearest_aircraft=8, nearest_vertiports=5)), num_envs=2, seed=3)
+    k = UAMEnv(
+        EnvConfig(
+            num_agents=6, obs_mode="fomdp", observation=ObservationConfig(nearest_aircraft=8, nearest_vertiports=5)
+        ),
+        num_envs=2,
+        seed=3,
+    )
     for a, b in zip(_rollout(full, 25, seed=4), _rollout(k, 25, seed=4)):
         assert torch.equal(a["state"], b["state"])
         for name, count in (("aircraft_distance", 5), ("vertiport_distance", 5)):
@@ -70,14 +78,18 @@ def test_unset_is_the_papers_layout():
 def test_hydra_keys_and_bad_values():
     run = to_run_config({"algo": {"name": "dnn"}, "env": {"observation": {"nearest_aircraft": 8}}})
     assert run.env.observation.nearest_aircraft == 8 and run.env.observation.nearest_vertiports is None
-    with pytest.raises(ValueError, match=r"EnvConfig.observation.nearest_vertiports = 0 is not allowed; expected an "
-                                         r"integer >= 1"):
+    with pytest.raises(
+        ValueError,
+        match=r"EnvConfig.observation.nearest_vertiports = 0 is not allowed; expected an "
+        r"integer >= 1",
+    ):
         EnvConfig(observation=ObservationConfig(nearest_vertiports=0))
 
 
 def test_a_fleet_of_300_on_the_metro_map_keeps_a_fixed_observation():
-    config = EnvConfig(map_file="dfw_metro", num_agents=300,
-                       observation=ObservationConfig(nearest_aircraft=8, nearest_vertiports=6))
+    config = EnvConfig(
+        map_file="dfw_metro", num_agents=300, observation=ObservationConfig(nearest_aircraft=8, nearest_vertiports=6)
+    )
     env = UAMEnv(config, num_envs=2, seed=0)
     small = UAMEnv(EnvConfig(map_file="dfw_metro", num_agents=10, observation=config.observation), num_envs=2, seed=0)
     assert env.obs_layout.size == small.obs_layout.size
@@ -88,9 +100,18 @@ def test_a_fleet_of_300_on_the_metro_map_keeps_a_fixed_observation():
 def test_commnet_mappo_trains_on_the_k_nearest_observation(tmp_path):
     from uam_torchrl.train import train
 
-    run = to_run_config({"algo": {"name": "commnet_mappo"}, "train": {"episodes": 2, "num_envs": 2},
-                         "env": {"num_agents": 20, "episode_length_s": 600.0,
-                                 "observation": {"nearest_aircraft": 4, "nearest_vertiports": 3}},
-                         "logger": {"wandb": False}, "eval": {"episodes": 2, "num_envs": 2, "video": False}})
+    run = to_run_config(
+        {
+            "algo": {"name": "commnet_mappo"},
+            "train": {"episodes": 2, "num_envs": 2},
+            "env": {
+                "num_agents": 20,
+                "episode_length_s": 600.0,
+                "observation": {"nearest_aircraft": 4, "nearest_vertiports": 3},
+            },
+            "logger": {"wandb": False},
+            "eval": {"episodes": 2, "num_envs": 2, "video": False},
+        }
+    )
     metrics = train(run, tmp_path)
     assert metrics["episodes"] == 2 and (tmp_path / "train_log.csv").is_file()

@@ -8,6 +8,7 @@ import re
 
 import pytest
 import torch
+from scripted import act
 from tensordict import TensorDict
 
 from uam_torchrl.algorithms import build_algorithm
@@ -20,8 +21,6 @@ from uam_torchrl.report.runs import ReportError, discover, group_settings
 from uam_torchrl.report.stats import Estimate
 from uam_torchrl.report.tables import service_table, variance_table
 from uam_torchrl.rundir import EPISODES_CSV, write_json_atomic
-
-from scripted import act
 
 COUNTS = ("landings", "vertiport_types", "landings_incl_start", "vertiport_types_incl_start")
 DFW, LOVE_FIELD = 0, 1  # vertiport indices on the dfw_love map
@@ -47,8 +46,13 @@ def pads_of(env: UAMEnv, td) -> torch.Tensor:
 def fly(env: UAMEnv, td, origin: int, goal: int):
     """Take off from ``origin``, fly the shortest route and land on ``goal`` (every env, every agent alike)."""
     vmap = env.vertiport_map
-    route = shortest_route(vmap.xy_m()[origin], vmap.xy_m()[goal], step_m=env.step_m,
-                           landing_radius_m=env.config.landing_radius_m, half_width_m=vmap.area_half_width_m)
+    route = shortest_route(
+        vmap.xy_m()[origin],
+        vmap.xy_m()[goal],
+        step_m=env.step_m,
+        landing_radius_m=env.config.landing_radius_m,
+        half_width_m=vmap.area_half_width_m,
+    )
     assert route is not None
     agents = env.num_agents
     td = act(env, td, [Action.TAKE_OFF] * agents)

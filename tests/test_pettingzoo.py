@@ -123,12 +123,15 @@ def test_an_action_outside_the_mask_is_carried_out_as_hold():
     assert after_hold[1] == after_invalid[1]
 
 
-@pytest.mark.parametrize("actions,error,message", [
-    ({"uam_0": 0}, KeyError, r"missing \['uam_1'"),
-    ({**{f"uam_{j}": 0 for j in range(10)}, "uam_99": 0}, KeyError, r"unknown \['uam_99'\]"),
-    ({**{f"uam_{j}": 0 for j in range(10)}, "uam_2": 11}, ValueError, r"action of uam_2 = 11 .* 0\.\.10"),
-    ({**{f"uam_{j}": 0 for j in range(10)}, "uam_2": 3.7}, ValueError, r"action of uam_2 = 3\.7 .* integer"),
-])
+@pytest.mark.parametrize(
+    "actions,error,message",
+    [
+        ({"uam_0": 0}, KeyError, r"missing \['uam_1'"),
+        ({**{f"uam_{j}": 0 for j in range(10)}, "uam_99": 0}, KeyError, r"unknown \['uam_99'\]"),
+        ({**{f"uam_{j}": 0 for j in range(10)}, "uam_2": 11}, ValueError, r"action of uam_2 = 11 .* 0\.\.10"),
+        ({**{f"uam_{j}": 0 for j in range(10)}, "uam_2": 3.7}, ValueError, r"action of uam_2 = 3\.7 .* integer"),
+    ],
+)
 def test_bad_actions_are_named(actions, error, message):
     env = parallel_env(SHORT)
     env.reset(seed=0)
@@ -158,9 +161,13 @@ def _wrapped(config: EnvConfig) -> TransformedEnv:
     """TorchRL's own wrapper around the adapter, its nested observation flattened to our key."""
     pz = parallel_env(config)
     wrapped = PettingZooWrapper(pz, use_mask=True, return_state=True, group_map={GROUP: pz.possible_agents})
-    return TransformedEnv(wrapped, Compose(
-        RenameTransform([(GROUP, "observation", "observation")], [(GROUP, "flat_observation")]),
-        RenameTransform([(GROUP, "flat_observation")], [(GROUP, "observation")])))
+    return TransformedEnv(
+        wrapped,
+        Compose(
+            RenameTransform([(GROUP, "observation", "observation")], [(GROUP, "flat_observation")]),
+            RenameTransform([(GROUP, "flat_observation")], [(GROUP, "observation")]),
+        ),
+    )
 
 
 def test_torchrls_pettingzoo_wrapper_round_trip_passes_check_env_specs():
@@ -176,11 +183,20 @@ def test_torchrls_pettingzoo_wrapper_round_trip_passes_check_env_specs():
 def test_commnet_mappo_trains_a_few_iterations_on_the_wrapped_env():
     torch.manual_seed(0)
     env = _wrapped(SHORT)
-    algo = build_algorithm(AlgoConfig(name="commnet_mappo", actor="commnet", critic="centralized", reward="team",
-                                      ppo_epochs=2, minibatches=2), env)
+    algo = build_algorithm(
+        AlgoConfig(
+            name="commnet_mappo", actor="commnet", critic="centralized", reward="team", ppo_epochs=2, minibatches=2
+        ),
+        env,
+    )
     before = [p.detach().clone() for p in algo.policy.parameters()]
-    collector = Collector(env, algo.policy, frames_per_batch=2 * SHORT.num_steps, total_frames=3 * 2 * SHORT.num_steps,
-                          auto_register_policy_transforms=False)
+    collector = Collector(
+        env,
+        algo.policy,
+        frames_per_batch=2 * SHORT.num_steps,
+        total_frames=3 * 2 * SHORT.num_steps,
+        auto_register_policy_transforms=False,
+    )
     iterations = 0
     for batch in collector:
         logs = algo.update(batch)
@@ -193,8 +209,9 @@ def test_commnet_mappo_trains_a_few_iterations_on_the_wrapped_env():
 
 
 def test_the_example_runs():
-    done = subprocess.run([sys.executable, str(ROOT / "examples" / "pettingzoo_random.py")], capture_output=True,
-                          text=True, cwd=ROOT)
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "pettingzoo_random.py")], capture_output=True, text=True, cwd=ROOT
+    )
     assert done.returncode == 0, done.stderr[-2000:]
     assert "passengers served" in done.stdout
     assert len((ROOT / "examples" / "pettingzoo_random.py").read_text().splitlines()) <= 30

@@ -4,12 +4,12 @@ import torch
 from hypothesis import given
 from hypothesis import strategies as st
 
+from uam_torchrl.algorithms import build_algorithm
+from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import NUM_ACTIONS, EnvConfig, UAMEnv
 from uam_torchrl.env.config import DemandConfig
 from uam_torchrl.env.invariants import InvariantChecker
 
-from uam_torchrl.algorithms import build_algorithm
-from uam_torchrl.config import AlgoConfig
 
 def biased_valid_action(mask, preference, generator):
     """Random valid action, with per-action preference weights so that rare events (landing) happen."""
@@ -27,8 +27,9 @@ def biased_valid_action(mask, preference, generator):
 )
 def test_invariants_over_random_valid_rollouts(seed, policy_seed, demand_scale, preference, obs_mode, purposeful):
     """``purposeful`` is the share of agents following the greedy dispatcher each step; the rest act at random."""
-    config = EnvConfig(obs_mode=obs_mode, demand=DemandConfig(demand_scale=demand_scale, queue_capacity=16),
-                       episode_length_s=1800.0)
+    config = EnvConfig(
+        obs_mode=obs_mode, demand=DemandConfig(demand_scale=demand_scale, queue_capacity=16), episode_length_s=1800.0
+    )
     env = UAMEnv(config, num_envs=3, seed=seed)
     generator = torch.Generator().manual_seed(policy_seed)
     weights = torch.tensor(preference)

@@ -26,9 +26,22 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
 @pytest.fixture(scope="module")
 def trained_run(tmp_path_factory) -> Path:
     run_dir = tmp_path_factory.mktemp("render") / "run"
-    done = subprocess.run([sys.executable, str(ROOT / "run.py"), "algo=commnet_ctde", "train=smoke", "logger=csv",
-                           f"env.episode_length_s={EPISODE_S}", "eval.episodes=4", "eval.num_envs=2",
-                           f"hydra.run.dir={run_dir}"], capture_output=True, text=True, cwd=run_dir.parent)
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "run.py"),
+            "algo=commnet_ctde",
+            "train=smoke",
+            "logger=csv",
+            f"env.episode_length_s={EPISODE_S}",
+            "eval.episodes=4",
+            "eval.num_envs=2",
+            f"hydra.run.dir={run_dir}",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=run_dir.parent,
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     return run_dir
 
@@ -62,12 +75,15 @@ def test_the_cli_writes_an_mp4(trained_run, tmp_path):
     assert frames.shape[0] == EnvConfig(episode_length_s=EPISODE_S).num_steps + 1 and frames.shape[-1] == 3
 
 
-@pytest.mark.parametrize("args,message", [
-    (["episode=4"], "episode = 4 is not allowed; the evaluation has episodes 0..3"),
-    (["out=video.avi"], "out = 'video.avi' is not allowed; expected a file ending in .gif or .mp4"),
-    (["fps=0"], "fps = 0 is not allowed; expected an integer >= 1"),
-    (["speed=2"], "unknown argument(s) ['speed']"),
-])
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["episode=4"], "episode = 4 is not allowed; the evaluation has episodes 0..3"),
+        (["out=video.avi"], "out = 'video.avi' is not allowed; expected a file ending in .gif or .mp4"),
+        (["fps=0"], "fps = 0 is not allowed; expected an integer >= 1"),
+        (["speed=2"], "unknown argument(s) ['speed']"),
+    ],
+)
 def test_bad_cli_values_are_named(trained_run, tmp_path, args, message):
     out = [a for a in args if a.startswith("out=")] or [f"out={tmp_path / 'v.gif'}"]
     args = [a for a in args if not a.startswith("out=")]

@@ -4,8 +4,8 @@ failed jobs and bad input."""
 from __future__ import annotations
 
 import json
-import os
 import math
+import os
 import shutil
 import statistics
 import subprocess
@@ -25,8 +25,12 @@ T_975_ONE_DOF = 12.706  # Student's t, two-sided 95 %, 1 degree of freedom (two 
 
 
 def sweep(directory: Path, *overrides: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(ROOT / "run.py"), "-m", *SMOKE, *overrides,
-                           f"hydra.sweep.dir={directory}"], capture_output=True, text=True, cwd=directory.parent)
+    return subprocess.run(
+        [sys.executable, str(ROOT / "run.py"), "-m", *SMOKE, *overrides, f"hydra.sweep.dir={directory}"],
+        capture_output=True,
+        text=True,
+        cwd=directory.parent,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -96,7 +100,9 @@ def test_results_md_values_match_the_runs_metrics(report, smoke_sweep):
     table1 = report.results_md.read_text().split("### Table ①")[1].split("### Table ②")[0]
     for column, obs in ((1, "pomdp"), (3, "fomdp")):
         runs = [m for m in metrics if m["algo"] == "monte_carlo" and m["obs"] == obs]
-        assert _row(table1, display_name("monte_carlo"))[column] == _expected([m["reward_per_episode"] for m in runs], 2)
+        assert _row(table1, display_name("monte_carlo"))[column] == _expected(
+            [m["reward_per_episode"] for m in runs], 2
+        )
 
 
 def test_claims_are_each_given_a_verdict(report):
@@ -131,9 +137,18 @@ def _chromium() -> str:
 
 
 def _headless(chromium: str, profile: Path, *args: str) -> subprocess.CompletedProcess:
-    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-quic",
-             "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-extensions",
-             f"--user-data-dir={profile}"]
+    flags = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-background-networking",
+        "--disable-quic",
+        "--disable-component-update",
+        "--disable-sync",
+        "--no-first-run",
+        "--disable-extensions",
+        f"--user-data-dir={profile}",
+    ]
     return subprocess.run([chromium, *flags, *args], capture_output=True, text=True, timeout=180)
 
 
@@ -168,8 +183,14 @@ def test_dashboard_opens_in_a_headless_browser(report, tmp_path):
     chromium = _chromium()
     url = report.index_html.resolve().as_uri()
     shot, net_log = tmp_path / "index.png", tmp_path / "net.json"
-    done = _headless(chromium, tmp_path / "profile-a", f"--screenshot={shot}", "--window-size=1280,2400",
-                     f"--log-net-log={net_log}", url)
+    done = _headless(
+        chromium,
+        tmp_path / "profile-a",
+        f"--screenshot={shot}",
+        "--window-size=1280,2400",
+        f"--log-net-log={net_log}",
+        url,
+    )
     assert shot.is_file(), done.stderr[-2000:]
     import matplotlib.image
 
@@ -182,8 +203,9 @@ def test_dashboard_opens_in_a_headless_browser(report, tmp_path):
     for algo in ("commnet_ctde", "monte_carlo"):
         assert display_name(algo) in dom.replace("&amp;", "&")
     run_page = next((report.out_dir / "runs").glob("*commnet_ctde_pomdp*.html"))
-    dom = _headless(chromium, tmp_path / "profile-c", "--dump-dom", "--virtual-time-budget=2000",
-                    run_page.resolve().as_uri()).stdout
+    dom = _headless(
+        chromium, tmp_path / "profile-c", "--dump-dom", "--virtual-time-budget=2000", run_page.resolve().as_uri()
+    ).stdout
     assert "step 0 / " in dom, "the episode viewer's script did not run"
 
 
@@ -195,8 +217,11 @@ def test_a_failed_job_is_named_and_the_others_reported(tmp_path):
     runs, failed = discover(directory)
     assert len(runs) == 1 and len(failed) == 1
     assert "algo.hidden" in failed[0].reason and (failed[0].path / "error.txt").is_file()
-    cli = subprocess.run([sys.executable, "-m", "uam_torchrl.report", str(directory), "--out", str(tmp_path / "r")],
-                         capture_output=True, text=True)
+    cli = subprocess.run(
+        [sys.executable, "-m", "uam_torchrl.report", str(directory), "--out", str(tmp_path / "r")],
+        capture_output=True,
+        text=True,
+    )
     assert cli.returncode == 1
     assert failed[0].name in cli.stderr and "algo.hidden" in cli.stderr
     results = (tmp_path / "r" / "results.md").read_text()
@@ -206,8 +231,14 @@ def test_a_failed_job_is_named_and_the_others_reported(tmp_path):
 
 def test_submitit_local_launcher_runs_a_smoke_sweep(tmp_path):
     directory = tmp_path / "submitit"
-    done = sweep(directory, "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=10", "algo=monte_carlo",
-                 "seed=0,1", "obs=pomdp")
+    done = sweep(
+        directory,
+        "hydra/launcher=submitit_local",
+        "hydra.launcher.timeout_min=10",
+        "algo=monte_carlo",
+        "seed=0,1",
+        "obs=pomdp",
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     runs, failed = discover(directory)
     assert sorted(run.seed for run in runs) == [0, 1] and not failed

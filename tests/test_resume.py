@@ -7,18 +7,17 @@ from __future__ import annotations
 import csv
 import json
 import random
-import time
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
+from conftest import ROOT
+from conftest import run_py as _run_py
 
 from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
-
-from conftest import FOUR_ITERATIONS, ROOT
-from conftest import run_py as _run_py
 
 
 @pytest.fixture
@@ -89,8 +88,10 @@ def test_a_directory_that_is_no_run_is_refused(tmp_path):
     assert done.returncode != 0 and f"resume={tmp_path}: no checkpoint and no config.yaml" in done.stderr
 
 
-@pytest.mark.parametrize("content,reason", [(b"", "EOFError"), (b"not a checkpoint", "UnpicklingError"),
-                                            (b"PK\x03\x04broken zip", "RuntimeError")])
+@pytest.mark.parametrize(
+    "content,reason",
+    [(b"", "EOFError"), (b"not a checkpoint", "UnpicklingError"), (b"PK\x03\x04broken zip", "RuntimeError")],
+)
 def test_an_unreadable_checkpoint_file_is_named(tmp_path, content, reason):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(content)
@@ -99,10 +100,15 @@ def test_an_unreadable_checkpoint_file_is_named(tmp_path, content, reason):
     (tmp_path / "latest.pt").write_bytes(content)
     with pytest.raises(CheckpointError, match=rf"no checkpoint in {tmp_path} loads: .*latest.pt: not a readable"):
         load_checkpoint(tmp_path)
-    done = subprocess.run([sys.executable, "-m", "uam_torchrl.evaluate", f"checkpoint={bad}"], capture_output=True,
-                          text=True, cwd=tmp_path)
+    done = subprocess.run(
+        [sys.executable, "-m", "uam_torchrl.evaluate", f"checkpoint={bad}"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert done.returncode != 0 and done.stderr.strip().splitlines() == [
-        f"{bad}: not a readable checkpoint " + done.stderr.strip().split("not a readable checkpoint ", 1)[1]]
+        f"{bad}: not a readable checkpoint " + done.stderr.strip().split("not a readable checkpoint ", 1)[1]
+    ]
 
 
 TIMING = ("agent_frames_per_s", "collect_s", "update_s")
@@ -140,8 +146,18 @@ def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_run(tmp_pat
     """12 SIGKILLs (at random moments, while a checkpoint is written, just after one), a resume after
     each: the same train_log.csv (timing columns aside) and the same metrics.json as the run that was
     never killed."""
-    args = ["algo=commnet_ctde", "train=smoke", "train.episodes=48", "train.num_envs=2", "train.checkpoint_every=1",
-            "logger=csv", "eval.episodes=2", "eval.num_envs=2", "eval.video=false", "env.episode_length_s=900"]
+    args = [
+        "algo=commnet_ctde",
+        "train=smoke",
+        "train.episodes=48",
+        "train.num_envs=2",
+        "train.checkpoint_every=1",
+        "logger=csv",
+        "eval.episodes=2",
+        "eval.num_envs=2",
+        "eval.video=false",
+        "env.episode_length_s=900",
+    ]
     reference = tmp_path / "reference"
     assert _run_py(tmp_path, *args, f"hydra.run.dir={reference}").returncode == 0
 
@@ -182,8 +198,13 @@ def test_a_resumed_logger_drops_what_was_logged_after_the_checkpoint(tmp_path):
     assert [int(row["iteration"]) for row in resumed.csv.read()] == [1, 2, 3, 4, 5]
     events = EventAccumulator(str(tmp_path / "tensorboard" / "run"))
     events.Reload()
-    assert [(e.step, e.value) for e in events.Scalars("services")] == [(1, 1.0), (2, 2.0), (3, 30.0), (4, 40.0),
-                                                                       (5, 50.0)]
+    assert [(e.step, e.value) for e in events.Scalars("services")] == [
+        (1, 1.0),
+        (2, 2.0),
+        (3, 30.0),
+        (4, 40.0),
+        (5, 50.0),
+    ]
 
 
 def test_a_resumed_wandb_run_holds_the_whole_history_once(tmp_path, monkeypatch):

@@ -30,9 +30,21 @@ def test_the_report_does_not_import_training_evaluation_or_loggers_for_file_name
 
 
 def test_a_finished_run_holds_only_what_the_contract_names(finished_run):
-    named = {rundir.HYDRA_DIR, rundir.RUN_LOG, rundir.CONFIG, rundir.TRAIN_LOG, rundir.CHECKPOINTS,
-             rundir.EPISODES_CSV, rundir.STEPS_CSV, rundir.VIDEO_GIF, rundir.METRICS, rundir.ERROR,
-             rundir.EVALUATIONS, rundir.TENSORBOARD, rundir.WANDB}
+    named = {
+        rundir.HYDRA_DIR,
+        rundir.RUN_LOG,
+        rundir.CONFIG,
+        rundir.TRAIN_LOG,
+        rundir.CHECKPOINTS,
+        rundir.EPISODES_CSV,
+        rundir.STEPS_CSV,
+        rundir.VIDEO_GIF,
+        rundir.METRICS,
+        rundir.ERROR,
+        rundir.EVALUATIONS,
+        rundir.TENSORBOARD,
+        rundir.WANDB,
+    }
     held = {p.name for p in finished_run.iterdir()}
     assert held <= named, held - named
     assert {rundir.CONFIG, rundir.TRAIN_LOG, rundir.CHECKPOINTS, rundir.METRICS, rundir.EPISODES_CSV} <= held

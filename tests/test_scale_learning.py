@@ -20,25 +20,55 @@ def test_each_learner_meets_the_target_on_its_own_seeds():
     two = scale_learning._target_counts([row(0, 6.0), row(1, 5.5), row(2, 4.0)], best_window=None)
     assert two == {"seeds": 3, "seeds_meeting_target": 2, "target_met": False}
     # Over the time budget does not count; a seed run twice counts once.
-    three = scale_learning._target_counts([row(0, 6.0), row(1, 7.0), row(1, 7.0), row(2, 9.0, minutes=31.0),
-                                           row(3, 5.0)], best_window=None)
+    three = scale_learning._target_counts(
+        [row(0, 6.0), row(1, 7.0), row(1, 7.0), row(2, 9.0, minutes=31.0), row(3, 5.0)], best_window=None
+    )
     assert three["seeds"] == 4 and three["seeds_meeting_target"] == 3 and three["target_met"] is True
-    best = scale_learning._target_counts([row(0, 4.0, best_multiple=5.1), row(1, 4.0, best_multiple=6.0),
-                                          row(2, 4.0, best_multiple=4.9)], best_window=25)
+    best = scale_learning._target_counts(
+        [row(0, 4.0, best_multiple=5.1), row(1, 4.0, best_multiple=6.0), row(2, 4.0, best_multiple=4.9)], best_window=25
+    )
     assert best["seeds_meeting_target"] == 0
     assert best["seeds_meeting_target_best_window"] == 2 and best["target_met_best_window"] is False
 
 
 def test_the_scale_sweep_runs_and_is_summarised_against_monte_carlo(tmp_path):
     sweep = tmp_path / "scale"
-    done = subprocess.run([sys.executable, str(ROOT / "run.py"), "-m", "+experiment=scale", "seed=0",
-                           "env.num_agents=12", "env.episode_length_s=600", "train.episodes=4", "train.num_envs=2",
-                           "eval.episodes=2", "eval.num_envs=2", "eval.video=false", "logger=csv",
-                           f"hydra.sweep.dir={sweep}"], capture_output=True, text=True, cwd=tmp_path)
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "run.py"),
+            "-m",
+            "+experiment=scale",
+            "seed=0",
+            "env.num_agents=12",
+            "env.episode_length_s=600",
+            "train.episodes=4",
+            "train.num_envs=2",
+            "eval.episodes=2",
+            "eval.num_envs=2",
+            "eval.video=false",
+            "logger=csv",
+            f"hydra.sweep.dir={sweep}",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     out = tmp_path / "summary.json"
-    summary = subprocess.run([sys.executable, str(ROOT / "bench" / "scale_learning.py"), str(sweep), "--out",
-                              str(out), "--best-window", "1"], capture_output=True, text=True)
+    summary = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "bench" / "scale_learning.py"),
+            str(sweep),
+            "--out",
+            str(out),
+            "--best-window",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert summary.returncode == 0, summary.stderr[-3000:]
     report = json.loads(out.read_text())
     assert sorted(r["algo"] for r in report["runs"]) == ["commnet_mappo", "greedy", "monte_carlo"]
@@ -57,26 +87,63 @@ def test_the_scale_sweep_runs_and_is_summarised_against_monte_carlo(tmp_path):
     alone = tmp_path / "alone"
     shutil.copytree(sweep / learner["run"], alone / learner["run"])
     out_alone = tmp_path / "alone.json"
-    summary = subprocess.run([sys.executable, str(ROOT / "bench" / "scale_learning.py"), str(alone), "--out",
-                              str(out_alone), "--baselines", str(sweep)], capture_output=True, text=True)
+    summary = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "bench" / "scale_learning.py"),
+            str(alone),
+            "--out",
+            str(out_alone),
+            "--baselines",
+            str(sweep),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert summary.returncode == 0, summary.stderr[-3000:]
     alone_report = json.loads(out_alone.read_text())
     assert sorted(r["algo"] for r in alone_report["runs"]) == ["commnet_mappo", "greedy", "monte_carlo"]
     assert alone_report["monte_carlo_mean"] == report["monte_carlo_mean"]
     assert alone_report["greedy_mean"] == report["greedy_mean"]
-    missing = subprocess.run([sys.executable, str(ROOT / "bench" / "scale_learning.py"), str(alone), "--baselines",
-                              str(tmp_path / "nowhere")], capture_output=True, text=True)
+    missing = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "bench" / "scale_learning.py"),
+            str(alone),
+            "--baselines",
+            str(tmp_path / "nowhere"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert missing.returncode == 2 and "nowhere: no such directory" in missing.stderr
     # Read as if the runs had stopped after iteration 1: no checkpoint ends a window there.
-    first = subprocess.run([sys.executable, str(ROOT / "bench" / "scale_learning.py"), str(sweep), "--out",
-                            str(tmp_path / "first.json"), "--best-window", "1", "--iterations", "1"],
-                           capture_output=True, text=True)
+    first = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "bench" / "scale_learning.py"),
+            str(sweep),
+            "--out",
+            str(tmp_path / "first.json"),
+            "--best-window",
+            "1",
+            "--iterations",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert first.returncode == 0, first.stderr[-3000:]
     first_report = json.loads((tmp_path / "first.json").read_text())
     assert next(r for r in first_report["runs"] if r["algo"] == "commnet_mappo")["best_window"] is None
     assert first_report["learners"]["commnet_mappo"]["seeds_meeting_target_best_window"] == 0
     assert first_report["target_met_best_window"] is False
     assert report["learners"]["commnet_mappo"]["seeds_meeting_target_best_window"] <= 1
-    alone_cli = subprocess.run([sys.executable, str(ROOT / "bench" / "scale_learning.py"), str(alone),
-                                "--iterations", "3"], capture_output=True, text=True)
-    assert alone_cli.returncode == 2 and "--iterations 3: expected an integer >= 1, with --best-window" in alone_cli.stderr
+    alone_cli = subprocess.run(
+        [sys.executable, str(ROOT / "bench" / "scale_learning.py"), str(alone), "--iterations", "3"],
+        capture_output=True,
+        text=True,
+    )
+    assert (
+        alone_cli.returncode == 2 and "--iterations 3: expected an integer >= 1, with --best-window" in alone_cli.stderr
+    )

@@ -2,14 +2,13 @@
 
 import pytest
 import torch
+from scripted import act, reward
 
 from uam_torchrl.algorithms import build_algorithm
 from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import Action, EnvConfig, RewardWeights, UAMEnv
-from uam_torchrl.env.config import SPEC_V1_RULES
 from uam_torchrl.env.actions import shortest_route
-
-from scripted import act, reward
+from uam_torchrl.env.config import SPEC_V1_RULES
 
 HOVER_STEP_KWH = 636.9 * 30 / 3600
 CRUISE_STEP_KWH = 261.6 * 30 / 3600
@@ -21,8 +20,9 @@ def info(td, name):
 
 def test_scripted_flight_dfw_to_love_field(dfw_love_map):
     # The paper's per-step reward, so the landing step's reward below is the paper's sum of terms.
-    config = EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin",
-                       reward=RewardWeights(shaping="paper"))
+    config = EnvConfig(
+        map_file=dfw_love_map, num_agents=1, initial_pads="round_robin", reward=RewardWeights(shaping="paper")
+    )
     env = UAMEnv(config, seed=3)
     td = env.reset()
     # At DFW, the aircraft boards the first four of the waiting passengers (all bound for Love Field).
@@ -34,8 +34,13 @@ def test_scripted_flight_dfw_to_love_field(dfw_love_map):
     assert seats[:, 1].tolist() == [1.0, 1.0, 1.0, 1.0]  # every seat bound for vertiport 1 (Love Field)
 
     vmap = env.vertiport_map
-    route = shortest_route(vmap.xy_m()[0], vmap.xy_m()[1], step_m=env.step_m,
-                           landing_radius_m=env.config.landing_radius_m, half_width_m=vmap.area_half_width_m)
+    route = shortest_route(
+        vmap.xy_m()[0],
+        vmap.xy_m()[1],
+        step_m=env.step_m,
+        landing_radius_m=env.config.landing_radius_m,
+        half_width_m=vmap.area_half_width_m,
+    )
     assert route is not None and 5 <= len(route) <= 12  # 18.6 km at 2.2 km per step
     td = act(env, td, [Action.TAKE_OFF])
     assert td["agents", "info", "position_m"][0, 0, 2].item() == pytest.approx(600.0)
@@ -62,8 +67,10 @@ def test_scripted_flight_dfw_to_love_field(dfw_love_map):
     assert info(td, "energy_kwh").item() == pytest.approx(min(150.0, expected_kwh + 30.0), abs=0.02)
     assert td["info", "passengers_aboard"][0].item() == 0
     arrived = td["info", "passengers_arrived"][0].item()
-    accounted = sum(td["info", k][0].item() for k in
-                    ("passengers_waiting", "passengers_aboard", "passengers_served", "passengers_lost"))
+    accounted = sum(
+        td["info", k][0].item()
+        for k in ("passengers_waiting", "passengers_aboard", "passengers_served", "passengers_lost")
+    )
     assert arrived == accounted
 
 
@@ -157,7 +164,7 @@ def test_no_hover_in_the_air_by_default(dfw_love_map):
     assert bool(td["agents", "action_mask"][0, 0, Action.HOLD])  # standing on a pad (charging)
     td = act(env, td, [Action.TAKE_OFF])
     mask = td["agents", "action_mask"][0, 0]
-    assert not bool(mask[Action.HOLD]) and bool(mask[Action.EAST:Action.SOUTH_EAST + 1].all())
+    assert not bool(mask[Action.HOLD]) and bool(mask[Action.EAST : Action.SOUTH_EAST + 1].all())
     first = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin", **SPEC_V1_RULES), seed=0)
     td = act(first, first.reset(), [Action.TAKE_OFF])
     assert bool(td["agents", "action_mask"][0, 0, Action.HOLD])
@@ -168,8 +175,13 @@ def test_a_flight_cannot_land_where_it_took_off_by_default(dfw_love_map):
     td = act(env, env.reset(), [Action.TAKE_OFF])
     assert not bool(td["agents", "action_mask"][0, 0, Action.LAND])  # right above its own pad
     vmap = env.vertiport_map
-    route = shortest_route(vmap.xy_m()[0], vmap.xy_m()[1], step_m=env.step_m,
-                           landing_radius_m=env.config.landing_radius_m, half_width_m=vmap.area_half_width_m)
+    route = shortest_route(
+        vmap.xy_m()[0],
+        vmap.xy_m()[1],
+        step_m=env.step_m,
+        landing_radius_m=env.config.landing_radius_m,
+        half_width_m=vmap.area_half_width_m,
+    )
     for move in route:
         td = act(env, td, [move])
     assert bool(td["agents", "action_mask"][0, 0, Action.LAND])  # above the other pad
@@ -229,9 +241,14 @@ def test_potential_shaping_telescopes_to_the_change_of_the_state_terms():
     assert rollout["next", "agents", "info", "services"][:, -1].sum() > 0  # passengers were flown home
     assert torch.allclose(total, expected, atol=1e-3)
     # The paper's reading pays the state terms every step instead.
-    paper = UAMEnv(EnvConfig(reward=RewardWeights(service=0.0, vertiport_visit=0.0, common=0.0, lost_penalty=0.0,
-                                                  shaping="paper"),
-                             collision_distance_m=0.0), num_envs=4, seed=0)
+    paper = UAMEnv(
+        EnvConfig(
+            reward=RewardWeights(service=0.0, vertiport_visit=0.0, common=0.0, lost_penalty=0.0, shaping="paper"),
+            collision_distance_m=0.0,
+        ),
+        num_envs=4,
+        seed=0,
+    )
     rollout = paper.rollout(40, policy=dispatcher)
     steps = [state_potential(paper, rollout["next"][:, t]) for t in range(40)]
     assert torch.allclose(rollout["next", "agents", "reward"][..., 0].sum(1), torch.stack(steps, 1).sum(1), atol=1e-3)
@@ -240,8 +257,9 @@ def test_potential_shaping_telescopes_to_the_change_of_the_state_terms():
 def test_discounted_potential_shaping_telescopes_under_its_gamma():
     """With shaping_gamma = γ each step pays γ·Φ(s') − Φ(s): its γ-discounted sum is γ^T·Φ(s_T) − Φ(s_0)."""
     gamma, steps = 0.9, 40
-    weights = RewardWeights(service=0.0, vertiport_visit=0.0, common=0.0, lost_penalty=0.0, shaping="potential",
-                            shaping_gamma=gamma)
+    weights = RewardWeights(
+        service=0.0, vertiport_visit=0.0, common=0.0, lost_penalty=0.0, shaping="potential", shaping_gamma=gamma
+    )
     env = UAMEnv(EnvConfig(reward=weights, collision_distance_m=0.0), num_envs=4, seed=0)
     dispatcher = greedy_dispatcher(env)
     rollout = env.rollout(steps, policy=dispatcher)
@@ -263,8 +281,9 @@ def test_discounted_potential_shaping_telescopes_under_its_gamma():
 @pytest.mark.parametrize("limit", [None, 2])
 def test_vertiport_visit_limit_pays_only_the_first_visits(limit):
     """With only the visit term on, an aircraft's rewards sum to its vertiport types, capped at the limit."""
-    weights = RewardWeights(service=0.0, seat_distance=0.0, energy=0.0, common=0.0, lost_penalty=0.0,
-                            vertiport_visit_limit=limit)
+    weights = RewardWeights(
+        service=0.0, seat_distance=0.0, energy=0.0, common=0.0, lost_penalty=0.0, vertiport_visit_limit=limit
+    )
     env = UAMEnv(EnvConfig(reward=weights, collision_distance_m=0.0), num_envs=4, seed=0)
     dispatcher = greedy_dispatcher(env)
     rollout = env.rollout(60, policy=dispatcher)

@@ -23,8 +23,11 @@ from soak import soak  # noqa: E402
 
 def test_a_short_soak_breaks_no_invariant(tmp_path):
     out = tmp_path / "soak.json"
-    done = subprocess.run([sys.executable, str(ROOT / "bench" / "soak.py"), "--agent-steps", "100000", "--seed", "3",
-                           "--out", str(out)], capture_output=True, text=True)
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "bench" / "soak.py"), "--agent-steps", "100000", "--seed", "3", "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     report = json.loads(out.read_text())
     assert report["agent_steps"] >= 100_000 and report["violation_count"] == 0, report["violations"]
@@ -53,6 +56,7 @@ def _set_first(value):
     def change(x):
         x.view(-1)[0] = value
         return x
+
     return change
 
 

@@ -25,12 +25,19 @@ from uam_torchrl.env.config import SPEC_V1_RULES
 RULES = {
     "default": {},
     # SPEC's first rules (lost at 0 kWh, hover, the paper's reward), FOMDP, k nearest, a visit limit
-    "spec_v1_fomdp_nearest": {**SPEC_V1_RULES, "obs_mode": "fomdp",
-                              "observation": {"nearest_aircraft": 4, "nearest_vertiports": 3},
-                              "reward": {**SPEC_V1_RULES["reward"], "vertiport_visit_limit": 2}},
+    "spec_v1_fomdp_nearest": {
+        **SPEC_V1_RULES,
+        "obs_mode": "fomdp",
+        "observation": {"nearest_aircraft": 4, "nearest_vertiports": 3},
+        "reward": {**SPEC_V1_RULES["reward"], "vertiport_visit_limit": 2},
+    },
     # the 28-site metro map with 30 aircraft, round-robin start pads, k-nearest in POMDP
-    "metro_j30": {"map_file": "dfw_metro", "num_agents": 30, "initial_pads": "round_robin",
-                  "observation": {"nearest_aircraft": 8}},
+    "metro_j30": {
+        "map_file": "dfw_metro",
+        "num_agents": 30,
+        "initial_pads": "round_robin",
+        "observation": {"nearest_aircraft": 8},
+    },
 }
 FINGERPRINTS = {
     "default": "7fb43d6090847e6b8f44e2044bc727f6fa42ff5e1a0ec7c0b47ef97b2379cc37",

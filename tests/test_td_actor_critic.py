@@ -14,8 +14,15 @@ def _collected(algo, env):
     return algo.prepare(batch).reshape(-1)
 
 
-@pytest.mark.parametrize("critic,actor,entropy", [("centralized", "commnet", 0.0), ("independent", "commnet", 0.01),
-                                                   ("centralized", "mlp", 0.0), ("centralized", "hybrid", 0.01)])
+@pytest.mark.parametrize(
+    "critic,actor,entropy",
+    [
+        ("centralized", "commnet", 0.0),
+        ("independent", "commnet", 0.01),
+        ("centralized", "mlp", 0.0),
+        ("centralized", "hybrid", 0.01),
+    ],
+)
 def test_step_equals_torchrls_a2c_loss_with_td0(critic, actor, entropy):
     torch.manual_seed(0)
     env = UAMEnv(EnvConfig(episode_length_s=600.0), num_envs=3, seed=0)
@@ -106,32 +113,37 @@ def test_truncated_importance_weights_stop_pushing_actions_the_policy_no_longer_
     with torch.no_grad():
         sample = _collected(algo, env)[:16]
     # On-policy (μ = π) the weights are 1: the paper's step.
-    assert torch.allclose(algo.losses(sample.clone())["loss_objective"], plain.losses(sample.clone())["loss_objective"],
-                          atol=1e-6)
+    assert torch.allclose(
+        algo.losses(sample.clone())["loss_objective"], plain.losses(sample.clone())["loss_objective"], atol=1e-6
+    )
     # A behaviour policy far likelier than π to take the action: weight π/μ, here e^-5.
     stale = sample.clone()
     stale[GROUP, "action_log_prob"] = stale[GROUP, "action_log_prob"] + 5.0
     ratio_loss = algo.losses(stale)["loss_objective"]
-    assert torch.allclose(ratio_loss, plain.losses(sample.clone())["loss_objective"] * torch.exp(torch.tensor(-5.0)),
-                          rtol=1e-4, atol=1e-7)
+    assert torch.allclose(
+        ratio_loss, plain.losses(sample.clone())["loss_objective"] * torch.exp(torch.tensor(-5.0)), rtol=1e-4, atol=1e-7
+    )
     # A behaviour policy less likely than π: the weight is truncated at the clip.
     rare = sample.clone()
     rare[GROUP, "action_log_prob"] = rare[GROUP, "action_log_prob"] - 5.0
-    assert torch.allclose(algo.losses(rare)["loss_objective"], plain.losses(sample.clone())["loss_objective"], atol=1e-6)
+    assert torch.allclose(
+        algo.losses(rare)["loss_objective"], plain.losses(sample.clone())["loss_objective"], atol=1e-6
+    )
 
 
 def test_a_checkpointed_replay_holds_only_its_transitions_and_refills_the_same_slots(tmp_path):
     env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=2, seed=0)
-    config = AlgoConfig(name="commnet_ctde", replay=True, replay_size=25, updates_per_episode=1,
-                        replay_batch_size=8)
+    config = AlgoConfig(name="commnet_ctde", replay=True, replay_size=25, updates_per_episode=1, replay_batch_size=8)
     algo = build_algorithm(config, env)
     algo.update(env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False))  # 2·10 of 25 slots
     state = algo.replay_state_dict()
     assert len(state["transitions"]) == 2 * env.num_steps and "replay" not in algo.state_dict()
 
     torch.save(state, tmp_path / "small.pt")
-    big = build_algorithm(AlgoConfig(name="commnet_ctde", replay=True, replay_size=50_000, updates_per_episode=1,
-                                     replay_batch_size=8), env)
+    big = build_algorithm(
+        AlgoConfig(name="commnet_ctde", replay=True, replay_size=50_000, updates_per_episode=1, replay_batch_size=8),
+        env,
+    )
     big.load_replay_state_dict(state)
     torch.save(big.replay_state_dict(), tmp_path / "big.pt")  # the capacity's unfilled slots are not saved
     assert (tmp_path / "big.pt").stat().st_size < 1.2 * (tmp_path / "small.pt").stat().st_size
@@ -152,7 +164,8 @@ def test_a_replay_larger_than_the_configured_one_is_refused():
     config = AlgoConfig(name="commnet_ctde", replay=True, replay_size=50, updates_per_episode=1, replay_batch_size=8)
     algo = build_algorithm(config, env)
     algo.update(env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False))
-    small = build_algorithm(AlgoConfig(name="commnet_ctde", replay=True, replay_size=5, updates_per_episode=1,
-                                       replay_batch_size=2), env)
+    small = build_algorithm(
+        AlgoConfig(name="commnet_ctde", replay=True, replay_size=5, updates_per_episode=1, replay_batch_size=2), env
+    )
     with pytest.raises(ValueError, match="holds 20 transitions, more than algo.replay_size = 5"):
         small.load_replay_state_dict(algo.replay_state_dict())

@@ -19,14 +19,25 @@ from uam_torchrl.train import train
 
 ROOT = Path(__file__).resolve().parents[1]
 register_configs()
-METRIC_KEYS = {"algo", "obs", "seed", "episodes", "services_per_episode", "reward_per_episode", "per_agent",
-               "per_agent_variance", "services_per_episode_std", "reward_per_episode_std"}
+METRIC_KEYS = {
+    "algo",
+    "obs",
+    "seed",
+    "episodes",
+    "services_per_episode",
+    "reward_per_episode",
+    "per_agent",
+    "per_agent_variance",
+    "services_per_episode_std",
+    "reward_per_episode_std",
+}
 
 
 def compose_run(*overrides: str):
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
-        cfg = compose("config", overrides=["train=smoke", "logger=csv", "eval.episodes=2", "eval.num_envs=2",
-                                           *overrides])
+        cfg = compose(
+            "config", overrides=["train=smoke", "logger=csv", "eval.episodes=2", "eval.num_envs=2", *overrides]
+        )
     return to_run_config(cfg)
 
 
@@ -48,15 +59,25 @@ def run_py(cwd: Path, *args: str) -> subprocess.CompletedProcess:
 def test_every_algorithm_trains_and_evaluates_through_run_py(tmp_path, algo, obs):
     run_dir = tmp_path / "run"
     video = algo == "commnet_ctde" and obs == "pomdp"  # one run draws its video (tests/test_render.py: the rest)
-    done = run_py(tmp_path, f"algo={algo}", f"obs={obs}", "train=smoke", "logger=csv", "eval.episodes=2",
-                  "eval.num_envs=2", f"eval.video={str(video).lower()}", f"hydra.run.dir={run_dir}")
+    done = run_py(
+        tmp_path,
+        f"algo={algo}",
+        f"obs={obs}",
+        "train=smoke",
+        "logger=csv",
+        "eval.episodes=2",
+        "eval.num_envs=2",
+        f"eval.video={str(video).lower()}",
+        f"hydra.run.dir={run_dir}",
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     check_metrics(run_dir / "metrics.json", algo, obs)
     assert (run_dir / "eval_episode0.gif").is_file() == video
     assert (run_dir / "checkpoints" / "latest.pt").is_file()
     assert (run_dir / "eval_episodes.csv").read_text().count("\n") == 1 + 2 * 10
     learned = {"dqn": ("loss_q", "grad_norm_q", "epsilon"), "monte_carlo": None, "greedy": None}.get(
-        algo, ("loss_actor", "loss_critic", "grad_norm_actor", "grad_norm_critic"))
+        algo, ("loss_actor", "loss_critic", "grad_norm_actor", "grad_norm_critic")
+    )
     if algo in ("commnet_ctde", "hybrid", "dnn", "iac"):
         learned = (*learned, "entropy", "td_error_mean")
     if learned is None:
@@ -97,14 +118,23 @@ def test_config_errors_in_process():
 def handmade_batch(env, reward, terminated, action):
     b, j = 3, env.num_agents
     td = env.reset()
-    batch = TensorDict({
-        "agents": {"observation": td["agents", "observation"], "action_mask": td["agents", "action_mask"],
-                   "action": torch.full((b, j), action)},
-        "state": td["state"],
-        "next": {"state": td["state"], "agents": {"reward": torch.full((b, j, 1), reward),
-                                                 "observation": td["agents", "observation"]},
-                 "done": torch.full((b, 1), terminated), "terminated": torch.full((b, 1), terminated)},
-    }, batch_size=[b])
+    batch = TensorDict(
+        {
+            "agents": {
+                "observation": td["agents", "observation"],
+                "action_mask": td["agents", "action_mask"],
+                "action": torch.full((b, j), action),
+            },
+            "state": td["state"],
+            "next": {
+                "state": td["state"],
+                "agents": {"reward": torch.full((b, j, 1), reward), "observation": td["agents", "observation"]},
+                "done": torch.full((b, 1), terminated),
+                "terminated": torch.full((b, 1), terminated),
+            },
+        },
+        batch_size=[b],
+    )
     return batch[:, None]  # (num_envs, T=1)
 
 
@@ -193,8 +223,7 @@ def test_checkpoints_are_written_atomically(tmp_path, monkeypatch):
 def test_evaluate_cli_writes_metrics_next_to_the_run(tmp_path):
     run = compose_run("algo=dnn")
     train(run, tmp_path)
-    cmd = [sys.executable, "-m", "uam_torchrl.evaluate", f"checkpoint={tmp_path}", "eval.episodes=3",
-           "eval.num_envs=3"]
+    cmd = [sys.executable, "-m", "uam_torchrl.evaluate", f"checkpoint={tmp_path}", "eval.episodes=3", "eval.num_envs=3"]
     done = subprocess.run(cmd, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
     out = tmp_path / "evaluations" / "iter000002_seed2023_episodes3" / "metrics.json"
@@ -208,8 +237,11 @@ def test_evaluate_cli_writes_metrics_next_to_the_run(tmp_path):
 
     sampled, target = evaluate_checkpoint(tmp_path, {"eval": {"episodes": 3, "num_envs": 3, "exploration": "random"}})
     assert target.name == "iter000002_seed2023_episodes3_random" and sampled["eval_exploration"] == "random"
-    with pytest.raises(ValueError, match=r"eval.exploration = 'greedy' is not allowed; expected one of "
-                                         r"\['deterministic', 'random'\]"):
+    with pytest.raises(
+        ValueError,
+        match=r"eval.exploration = 'greedy' is not allowed; expected one of "
+        r"\['deterministic', 'random'\]",
+    ):
         evaluate_checkpoint(tmp_path, {"eval": {"exploration": "greedy"}})
 
 
@@ -248,7 +280,9 @@ def test_evaluation_files_agree_with_each_other(tmp_path):
     energy = torch.tensor([float(r["energy_kwh"]) for r in steps]).view(3, horizon + 1, agents)
     minimum = torch.tensor([float(r["min_energy_kwh"]) for r in episodes]).view(3, agents)
     assert torch.allclose(energy.amin(1), minimum, atol=1e-3)
-    assert metrics["min_soc"] == pytest.approx((minimum / run.env.battery.capacity_kwh).amin(-1).mean().item(), abs=1e-5)
+    assert metrics["min_soc"] == pytest.approx(
+        (minimum / run.env.battery.capacity_kwh).amin(-1).mean().item(), abs=1e-5
+    )
     assert torch.allclose(torch.tensor(metrics["energy_kwh_over_time"]), energy.mean(0).T, atol=1e-3)
     assert {int(float(r["action"])) for r in steps if r["step"] == "0"} == {-1}
     assert jain_index(torch.tensor([2.0, 2.0])) == 1.0 and jain_index(torch.tensor([1.0, 0.0])) == 0.5
@@ -273,8 +307,8 @@ def test_keep_best_evaluates_the_checkpoint_of_the_best_training_window(tmp_path
     import csv
 
     import uam_torchrl.train as training
-    from uam_torchrl.rundir import iteration_file
     from uam_torchrl.evaluate import evaluate_checkpoint
+    from uam_torchrl.rundir import iteration_file
 
     evaluated = []
 

@@ -17,7 +17,7 @@ def best_window_iteration(services: Sequence[float], window: int, directory: str
     ends = [k for k in range(window, len(services) + 1, window) if iteration_file(directory, k).is_file()]
     if not ends:
         return None
-    return max(ends, key=lambda k: sum(services[k - window:k]) / window)
+    return max(ends, key=lambda k: sum(services[k - window : k]) / window)
 
 
 def save_checkpoint(directory: str | Path, state: dict, iteration: int, *, latest_only: dict | None = None) -> Path:
@@ -56,8 +56,10 @@ def _load_file(path: Path) -> dict:
     try:
         state = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as error:  # torch raises RuntimeError, UnpicklingError, EOFError, ... for a bad file
-        raise CheckpointError(f"{path}: not a readable checkpoint ({type(error).__name__}: "
-                              f"{str(error).splitlines()[0] if str(error) else 'empty'})") from None
+        raise CheckpointError(
+            f"{path}: not a readable checkpoint ({type(error).__name__}: "
+            f"{str(error).splitlines()[0] if str(error) else 'empty'})"
+        ) from None
     if not isinstance(state, dict) or "iteration" not in state:
         raise CheckpointError(f"{path}: not a checkpoint of this project (no 'iteration' entry)")
     return state
@@ -85,5 +87,6 @@ def load_checkpoint(path: str | Path) -> dict:
             unreadable.append(str(error))
     if unreadable:
         raise CheckpointError(f"no checkpoint in {directory} loads: " + "; ".join(unreadable))
-    raise FileNotFoundError(f"no checkpoint at {path} (looked for the file, {LATEST_CHECKPOINT} and iter_*.pt, also under "
-                            "checkpoints/)")
+    raise FileNotFoundError(
+        f"no checkpoint at {path} (looked for the file, {LATEST_CHECKPOINT} and iter_*.pt, also under checkpoints/)"
+    )

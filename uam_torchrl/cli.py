@@ -73,7 +73,8 @@ def one_line(error: BaseException) -> str:
 def _hydra_flags(argv: list[str]) -> bool:
     """Anything Hydra's own parser handles (-m, --cfg, --help, ...): not a plain single run."""
     return any(arg.startswith("-") for arg in argv) or any(
-        arg.replace(" ", "").lower() == "hydra.mode=multirun" for arg in argv)
+        arg.replace(" ", "").lower() == "hydra.mode=multirun" for arg in argv
+    )
 
 
 def _quote(value: str) -> str:
@@ -101,8 +102,9 @@ def resume_config(run_dir: Path) -> tuple[dict | None, DictConfig | dict]:
     except FileNotFoundError:
         saved = rundir.saved_config(run_dir)
         if saved is None:
-            raise FileNotFoundError(f"resume={run_dir}: no checkpoint and no config.yaml there, so not a run "
-                                    "directory of this project") from None
+            raise FileNotFoundError(
+                f"resume={run_dir}: no checkpoint and no config.yaml there, so not a run directory of this project"
+            ) from None
         return None, OmegaConf.load(saved)
 
 
@@ -117,16 +119,20 @@ def refuse_used_run_dir(run_dir: Path, *, key: str, made_by_hydra: tuple[str, ..
     before the task started); raises FileExistsError naming what is there."""
     if not run_dir.exists():
         return
-    held = sorted(p.name for p in run_dir.iterdir() if p.name not in made_by_hydra) if run_dir.is_dir() \
-        else [run_dir.name]
+    held = (
+        sorted(p.name for p in run_dir.iterdir() if p.name not in made_by_hydra) if run_dir.is_dir() else [run_dir.name]
+    )
     shown = ", ".join(held[:4]) + (", ..." if len(held) > 4 else "")
     where = f"{key} = {str(run_dir)!r}"
     if rundir.METRICS in held:
-        raise FileExistsError(f"{where} holds a finished run (metrics.json); its results are never "
-                              "overwritten: choose a new directory")
+        raise FileExistsError(
+            f"{where} holds a finished run (metrics.json); its results are never overwritten: choose a new directory"
+        )
     if set(held) & set(rundir.RUN_RECORDS):
-        raise FileExistsError(f"{where} holds a run that did not finish ({shown}); it is never "
-                              f"overwritten: use resume={run_dir} to continue it, or a new directory")
+        raise FileExistsError(
+            f"{where} holds a run that did not finish ({shown}); it is never "
+            f"overwritten: use resume={run_dir} to continue it, or a new directory"
+        )
     if held:
         raise FileExistsError(f"{where} already holds {shown}; a new run needs a new or empty directory")
 
@@ -158,14 +164,19 @@ def preflight(argv: list[str]) -> list[str]:
     run_dir = Path(run.resume)
     extra = [k for k in keys if k != "resume" and k.lstrip("+~") not in RESUME_KEEPS]
     if extra:
-        raise ValueError(f"{', '.join(extra)} beside resume={run.resume} is not allowed: a resumed run continues "
-                         f"with its own config (only {', '.join(RESUME_KEEPS)} may be given)")
+        raise ValueError(
+            f"{', '.join(extra)} beside resume={run.resume} is not allowed: a resumed run continues "
+            f"with its own config (only {', '.join(RESUME_KEEPS)} may be given)"
+        )
     if not run_dir.is_dir():
-        raise FileNotFoundError(f"resume = {run.resume!r}: no such directory; expected a run directory "
-                                "(outputs/<date>/<run>)")
+        raise FileNotFoundError(
+            f"resume = {run.resume!r}: no such directory; expected a run directory (outputs/<date>/<run>)"
+        )
     if rundir.is_finished(run_dir):
-        raise FileExistsError(f"resume = {run.resume!r} is a finished run (metrics.json is written): nothing to "
-                              "resume, and its results are never overwritten")
+        raise FileExistsError(
+            f"resume = {run.resume!r} is a finished run (metrics.json is written): nothing to "
+            "resume, and its results are never overwritten"
+        )
     state, saved = resume_config(run_dir)
     resumed = to_run_config(saved)
     _check_buildable(resumed)

@@ -85,13 +85,17 @@ class AlgoConfig:
         if self.updates_per_episode is not None:
             check_int("algo.updates_per_episode", self.updates_per_episode, low=1)
             if not self.replay:
-                raise ValueError(f"algo.updates_per_episode = {self.updates_per_episode!r} needs algo.replay = true "
-                                 "(Algorithm 1 draws its mini-batches from the replay); set updates_per_episode=null")
+                raise ValueError(
+                    f"algo.updates_per_episode = {self.updates_per_episode!r} needs algo.replay = true "
+                    "(Algorithm 1 draws its mini-batches from the replay); set updates_per_episode=null"
+                )
         if self.comm_range_m is not None:
             check_number("algo.comm_range_m", self.comm_range_m, low=0.0)
         if not 0 <= self.epsilon_end <= self.epsilon_init <= 1:
-            raise ValueError(f"algo.epsilon_init = {self.epsilon_init!r}, algo.epsilon_end = {self.epsilon_end!r} "
-                             "are not allowed; expected 0 <= epsilon_end <= epsilon_init <= 1")
+            raise ValueError(
+                f"algo.epsilon_init = {self.epsilon_init!r}, algo.epsilon_end = {self.epsilon_end!r} "
+                "are not allowed; expected 0 <= epsilon_end <= epsilon_init <= 1"
+            )
         for name in ("epsilon_decay", "target_tau", "clip_epsilon"):
             check_number(f"algo.{name}", getattr(self, name), low=0.0)
         if self.importance_weight_clip is not None:
@@ -103,8 +107,9 @@ class AlgoConfig:
         for name in ("ppo_epochs", "minibatches"):
             check_int(f"algo.{name}", getattr(self, name), low=1)
         if self.actor not in ("random", "greedy", "q_network") and self.critic == "none":
-            raise ValueError(f"algo.critic = 'none' is not allowed with algo.actor = {self.actor!r}: "
-                             "a learning actor needs a critic")
+            raise ValueError(
+                f"algo.critic = 'none' is not allowed with algo.actor = {self.actor!r}: a learning actor needs a critic"
+            )
 
 
 @dataclass
@@ -124,9 +129,11 @@ class TrainConfig:
         if self.keep_best is not None:
             check_int("train.keep_best", self.keep_best, low=1)
             if self.keep_best % self.checkpoint_every:
-                raise ValueError(f"train.keep_best = {self.keep_best} is not allowed with train.checkpoint_every = "
-                                 f"{self.checkpoint_every}: every window must end on a checkpoint; expected a "
-                                 f"multiple of {self.checkpoint_every}")
+                raise ValueError(
+                    f"train.keep_best = {self.keep_best} is not allowed with train.checkpoint_every = "
+                    f"{self.checkpoint_every}: every window must end on a checkpoint; expected a "
+                    f"multiple of {self.checkpoint_every}"
+                )
 
 
 WANDB_MODES = ("offline", "online")
@@ -167,8 +174,9 @@ class EvalConfig:
             raise ValueError(f"eval.video = {self.video!r} is not allowed; expected true or false")
         check_int("eval.num_envs", self.num_envs, low=1)
         if self.exploration not in EVAL_EXPLORATION:
-            raise ValueError(f"eval.exploration = {self.exploration!r} is not allowed; expected one of "
-                             f"{sorted(EVAL_EXPLORATION)}")
+            raise ValueError(
+                f"eval.exploration = {self.exploration!r} is not allowed; expected one of {sorted(EVAL_EXPLORATION)}"
+            )
 
 
 @dataclass
@@ -206,14 +214,20 @@ def check_device(device: str) -> None:
     try:
         parsed = torch.device(device)
     except (RuntimeError, TypeError):
-        raise ValueError(f"device = {device!r} is not allowed; expected 'cpu', 'cuda', 'cuda:<index>' or 'mps'") from None
+        raise ValueError(
+            f"device = {device!r} is not allowed; expected 'cpu', 'cuda', 'cuda:<index>' or 'mps'"
+        ) from None
     if parsed.type == "cuda":
         if not torch.cuda.is_available():
-            raise ValueError(f"device = {device!r} is not allowed here: this torch ({torch.__version__}) sees no CUDA "
-                             "device; use device=cpu, or install a CUDA build of torch")
+            raise ValueError(
+                f"device = {device!r} is not allowed here: this torch ({torch.__version__}) sees no CUDA "
+                "device; use device=cpu, or install a CUDA build of torch"
+            )
         if parsed.index is not None and parsed.index >= torch.cuda.device_count():
-            raise ValueError(f"device = {device!r} is not allowed: there are {torch.cuda.device_count()} CUDA "
-                             f"devices (0..{torch.cuda.device_count() - 1})")
+            raise ValueError(
+                f"device = {device!r} is not allowed: there are {torch.cuda.device_count()} CUDA "
+                f"devices (0..{torch.cuda.device_count() - 1})"
+            )
     elif parsed.type == "mps" and not torch.backends.mps.is_available():
         raise ValueError(f"device = {device!r} is not allowed here: MPS is not available; use device=cpu")
     elif parsed.type not in ("cpu", "cuda", "mps"):
@@ -224,8 +238,13 @@ def register_configs() -> None:
     """The whole run's schema (conf/config.yaml starts from it) and each group's, by group name."""
     cs = ConfigStore.instance()
     cs.store(name="run_schema", node=RunConfig)
-    for group, schema in (("env", EnvConfig), ("algo", AlgoConfig), ("train", TrainConfig),
-                          ("logger", LoggerConfig), ("eval", EvalConfig)):
+    for group, schema in (
+        ("env", EnvConfig),
+        ("algo", AlgoConfig),
+        ("train", TrainConfig),
+        ("logger", LoggerConfig),
+        ("eval", EvalConfig),
+    ):
         cs.store(group=group, name="schema", node=schema)
 
 

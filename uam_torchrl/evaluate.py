@@ -28,11 +28,29 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
 from uam_torchrl.config import EvalConfig, RunConfig, to_run_config
 from uam_torchrl.env import EnvConfig, UAMEnv
-from uam_torchrl.rundir import (EPISODES_CSV, EVALUATIONS, METRICS, STEPS_CSV, VIDEO_GIF, is_finished, run_of,
-                                write_json_atomic, write_rows_atomic)
+from uam_torchrl.rundir import (
+    EPISODES_CSV,
+    EVALUATIONS,
+    METRICS,
+    STEPS_CSV,
+    VIDEO_GIF,
+    is_finished,
+    run_of,
+    write_json_atomic,
+    write_rows_atomic,
+)
 
-PER_AGENT = ("services", "landings", "vertiport_types", "landings_incl_start", "vertiport_types_incl_start",
-             "energy_used_kwh", "separation_losses", "collisions", "lost")
+PER_AGENT = (
+    "services",
+    "landings",
+    "vertiport_types",
+    "landings_incl_start",
+    "vertiport_types_incl_start",
+    "energy_used_kwh",
+    "separation_losses",
+    "collisions",
+    "lost",
+)
 PER_EPISODE = ("passengers_arrived", "passengers_served", "passengers_lost")
 PER_STEP = ("x_m", "y_m", "altitude_m", "energy_kwh", "action")
 # Fairness (paper Table ④) in the paper's counting, where the start pad is one landing and one type:
@@ -57,8 +75,9 @@ def evaluation_rollouts(policy, env_config: EnvConfig, eval_config: EvalConfig, 
 
 
 @torch.no_grad()
-def run_episodes(policy, env_config: EnvConfig, eval_config: EvalConfig, device: str = "cpu",
-                 record=None) -> dict[str, torch.Tensor]:
+def run_episodes(
+    policy, env_config: EnvConfig, eval_config: EvalConfig, device: str = "cpu", record=None
+) -> dict[str, torch.Tensor]:
     """Raw values: (episodes, J) per agent, (episodes,) per episode, (episodes, T + 1, J) per step.
 
     Step 0 of the per-step values is the state after reset; its action is -1 (none taken yet).
@@ -72,18 +91,26 @@ def run_episodes(policy, env_config: EnvConfig, eval_config: EvalConfig, device:
         last = rollout["next"][:, -1]
         values = {name: last["agents", "info", name] for name in PER_AGENT}
         values["reward"] = rollout["next", "agents", "reward"].sum(1)[..., 0]
-        position_m = torch.cat([rollout["agents", "info", "position_m"][:, :1],
-                                rollout["next", "agents", "info", "position_m"]], 1)
-        energy_kwh = torch.cat([rollout["agents", "info", "energy_kwh"][:, :1],
-                                rollout["next", "agents", "info", "energy_kwh"]], 1)
+        position_m = torch.cat(
+            [rollout["agents", "info", "position_m"][:, :1], rollout["next", "agents", "info", "position_m"]], 1
+        )
+        energy_kwh = torch.cat(
+            [rollout["agents", "info", "energy_kwh"][:, :1], rollout["next", "agents", "info", "energy_kwh"]], 1
+        )
         values["min_energy_kwh"] = energy_kwh.amin(1)
         values["min_soc"] = values["min_energy_kwh"] / capacity_kwh
         values.update({name: last["info", name] for name in PER_EPISODE})
-        values["share_of_demand_served"] = last["info", "passengers_served"] / last["info", "passengers_arrived"].clamp_min(1)
+        values["share_of_demand_served"] = last["info", "passengers_served"] / last[
+            "info", "passengers_arrived"
+        ].clamp_min(1)
         action = rollout["agents", "action"].float()
-        values.update(x_m=position_m[..., 0], y_m=position_m[..., 1], altitude_m=position_m[..., 2],
-                      energy_kwh=energy_kwh,
-                      action=torch.cat([torch.full_like(action[:, :1], -1.0), action], 1))
+        values.update(
+            x_m=position_m[..., 0],
+            y_m=position_m[..., 1],
+            altitude_m=position_m[..., 2],
+            energy_kwh=energy_kwh,
+            action=torch.cat([torch.full_like(action[:, :1], -1.0), action], 1),
+        )
         for name, value in values.items():
             chunks.setdefault(name, []).append(value.cpu())
     return {name: torch.cat(parts)[: eval_config.episodes] for name, parts in chunks.items()}
@@ -102,9 +129,22 @@ def jain_index(values: torch.Tensor) -> float | None:
 
 def summarize(raw: dict[str, torch.Tensor], *, algo: str, obs: str, seed: int, label: str | None = None) -> dict:
     services_total = raw["services"].sum(-1)
-    per_agent_mean = {name: raw[name].mean(0) for name in
-                      ("services", "landings", "vertiport_types", "landings_incl_start", "vertiport_types_incl_start",
-                       "reward", "min_soc", "energy_used_kwh", "separation_losses", "collisions", "lost")}
+    per_agent_mean = {
+        name: raw[name].mean(0)
+        for name in (
+            "services",
+            "landings",
+            "vertiport_types",
+            "landings_incl_start",
+            "vertiport_types_incl_start",
+            "reward",
+            "min_soc",
+            "energy_used_kwh",
+            "separation_losses",
+            "collisions",
+            "lost",
+        )
+    }
     return {
         "algo": algo,
         "label": label or algo,
@@ -133,11 +173,14 @@ def summarize(raw: dict[str, torch.Tensor], *, algo: str, obs: str, seed: int, l
         "share_of_demand_served": raw["share_of_demand_served"].mean().item(),
         "per_agent": {name: value.tolist() for name, value in per_agent_mean.items()},
         # Fairness (paper Table ④): the variance across agents of the per-agent means, and Jain's index.
-        "per_agent_variance": {name: per_agent_mean[name].var(unbiased=False).item()
-                               for name in FAIRNESS + COUNTED_AFTER_START + ("reward",)},
+        "per_agent_variance": {
+            name: per_agent_mean[name].var(unbiased=False).item()
+            for name in FAIRNESS + COUNTED_AFTER_START + ("reward",)
+        },
         "jain_index": {name: jain_index(per_agent_mean[name]) for name in FAIRNESS},
-        "per_agent_std_over_episodes": {name: raw[name].std(0, unbiased=False).tolist()
-                                        for name in FAIRNESS + COUNTED_AFTER_START},
+        "per_agent_std_over_episodes": {
+            name: raw[name].std(0, unbiased=False).tolist() for name in FAIRNESS + COUNTED_AFTER_START
+        },
         # Battery energy of every agent over the episode (paper Fig. 13), mean over episodes: [agent][step].
         "energy_kwh_over_time": raw["energy_kwh"].mean(0).T.tolist(),
     }
@@ -149,16 +192,23 @@ def write_episodes_csv(path: str | Path, raw: dict[str, torch.Tensor]) -> None:
     episode_names = [n for n in raw if raw[n].ndim == 1]
     agent_values = torch.stack([raw[n] for n in agent_names], -1).tolist()  # (E, J, A)
     episode_values = torch.stack([raw[n] for n in episode_names], -1).tolist()  # (E, P)
-    rows = ([e, j, *agent_values[e][j], *episode_values[e]]
-            for e in range(len(agent_values)) for j in range(len(agent_values[e])))
+    rows = (
+        [e, j, *agent_values[e][j], *episode_values[e]]
+        for e in range(len(agent_values))
+        for j in range(len(agent_values[e]))
+    )
     write_rows_atomic(Path(path), ["episode", "agent", *agent_names, *episode_names], rows)
 
 
 def write_steps_csv(path: str | Path, raw: dict[str, torch.Tensor]) -> None:
     """One row per (episode, step, agent): where each aircraft was, its battery energy and its action."""
     values = torch.stack([raw[n] for n in PER_STEP], -1).tolist()  # (E, T + 1, J, S)
-    rows = ([e, t, j, *(round(v, 3) for v in values[e][t][j])]
-            for e in range(len(values)) for t in range(len(values[e])) for j in range(len(values[e][t])))
+    rows = (
+        [e, t, j, *(round(v, 3) for v in values[e][t][j])]
+        for e in range(len(values))
+        for t in range(len(values[e]))
+        for j in range(len(values[e][t]))
+    )
     write_rows_atomic(Path(path), ["episode", "step", "agent", *PER_STEP], rows, compress=True)
 
 
@@ -191,11 +241,16 @@ def evaluate_to(directory: str | Path, policy, run: RunConfig, *, extra: dict | 
 def evaluation_dir(checkpoint_path: Path, state: dict, run: RunConfig) -> Path:
     """Where an evaluation of a checkpoint goes by default: <run dir>/evaluations/<what was evaluated>."""
     suffix = "" if run.eval.exploration == "deterministic" else f"_{run.eval.exploration}"
-    return run_of(checkpoint_path) / EVALUATIONS / f"iter{state['iteration']:06d}_seed{run.eval.seed}_episodes{run.eval.episodes}{suffix}"
+    return (
+        run_of(checkpoint_path)
+        / EVALUATIONS
+        / f"iter{state['iteration']:06d}_seed{run.eval.seed}_episodes{run.eval.episodes}{suffix}"
+    )
 
 
-def evaluate_checkpoint(checkpoint_path: str | Path, overrides: dict | None = None,
-                        out: str | Path | None = None) -> tuple[dict, Path]:
+def evaluate_checkpoint(
+    checkpoint_path: str | Path, overrides: dict | None = None, out: str | Path | None = None
+) -> tuple[dict, Path]:
     """Evaluate a saved policy (``overrides``: config keys, e.g. {"eval": {"exploration": "random"}})
     into ``out`` (default ``evaluation_dir``); an existing evaluation there is never overwritten."""
     from uam_torchrl.algorithms import build_algorithm
@@ -205,8 +260,9 @@ def evaluate_checkpoint(checkpoint_path: str | Path, overrides: dict | None = No
     run = to_run_config(OmegaConf.merge(OmegaConf.create(state["config"]), OmegaConf.create(overrides or {})))
     target = Path(out) if out is not None else evaluation_dir(checkpoint_path, state, run)
     if is_finished(target):  # refused before anything is built
-        raise FileExistsError(f"{target / METRICS} exists already; choose another out=<dir> "
-                              "(results are never overwritten)")
+        raise FileExistsError(
+            f"{target / METRICS} exists already; choose another out=<dir> (results are never overwritten)"
+        )
     env = UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed)
     algo = build_algorithm(run.algo, env)
     algo.load_state_dict(state["algo"])
@@ -216,16 +272,21 @@ def evaluate_checkpoint(checkpoint_path: str | Path, overrides: dict | None = No
 def main(argv: list[str]) -> None:
     overrides = OmegaConf.from_dotlist(argv)
     if "checkpoint" not in overrides:
-        raise SystemExit("usage: python -m uam_torchrl.evaluate checkpoint=<run dir or .pt file> "
-                         "[eval.episodes=N] [eval.seed=S] [eval.exploration=deterministic|random] [out=<dir>]")
+        raise SystemExit(
+            "usage: python -m uam_torchrl.evaluate checkpoint=<run dir or .pt file> "
+            "[eval.episodes=N] [eval.seed=S] [eval.exploration=deterministic|random] [out=<dir>]"
+        )
     checkpoint_path = Path(str(overrides.pop("checkpoint")))
     out = overrides.pop("out", None)
     try:
         metrics, target = evaluate_checkpoint(checkpoint_path, OmegaConf.to_container(overrides), out)
     except (FileExistsError, FileNotFoundError, CheckpointError) as error:
         raise SystemExit(str(error)) from None
-    print(json.dumps({k: metrics[k] for k in ("algo", "obs", "episodes", "services_per_episode",
-                                               "reward_per_episode")}, indent=2))
+    print(
+        json.dumps(
+            {k: metrics[k] for k in ("algo", "obs", "episodes", "services_per_episode", "reward_per_episode")}, indent=2
+        )
+    )
     print(f"wrote {target / METRICS}")
 
 

@@ -95,23 +95,37 @@ class RunLogger:
     a resumed run starts from; the CSV rows and TensorBoard events after it are dropped first, and
     the new wandb run is given the kept rows again (see _set_aside_interrupted_wandb_runs)."""
 
-    def __init__(self, run_dir: str | Path, config: LoggerConfig, experiment_name: str, hparams: dict,
-                 resumed_at: int | None = None):
+    def __init__(
+        self,
+        run_dir: str | Path,
+        config: LoggerConfig,
+        experiment_name: str,
+        hparams: dict,
+        resumed_at: int | None = None,
+    ):
         run_dir = Path(run_dir)
         self.csv = CSVLog(run_dir / TRAIN_LOG)
         if resumed_at is not None:
             self.csv.cut_after(resumed_at)
         self.backends = []
         if config.tensorboard:
-            self.backends.append(_tensorboard(experiment_name, str(run_dir / TENSORBOARD),
-                                              None if resumed_at is None else resumed_at + 1))
+            self.backends.append(
+                _tensorboard(
+                    experiment_name, str(run_dir / TENSORBOARD), None if resumed_at is None else resumed_at + 1
+                )
+            )
         if config.wandb:
             from torchrl.record.loggers import WandbLogger
 
             if resumed_at is not None:
                 _set_aside_interrupted_wandb_runs(run_dir)
-            wandb = WandbLogger(exp_name=experiment_name, save_dir=str(run_dir), project=config.project,
-                                offline=config.wandb_mode == "offline", config=hparams)
+            wandb = WandbLogger(
+                exp_name=experiment_name,
+                save_dir=str(run_dir),
+                project=config.project,
+                offline=config.wandb_mode == "offline",
+                config=hparams,
+            )
             self.backends.append(wandb)
             if resumed_at is not None:
                 for row in self.csv.read():

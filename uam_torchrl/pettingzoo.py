@@ -52,9 +52,14 @@ class UAMParallelEnv(ParallelEnv):
         low, high = (bound.numpy() for bound in self._env.observation_bounds())
         # One space object per agent, returned by every call (PettingZoo's convention).
         self.observation_spaces = {
-            agent: spaces.Dict({"observation": spaces.Box(low, high, dtype=np.float32),
-                                "action_mask": spaces.Box(0, 1, (NUM_ACTIONS,), dtype=np.int8)})
-            for agent in self.possible_agents}
+            agent: spaces.Dict(
+                {
+                    "observation": spaces.Box(low, high, dtype=np.float32),
+                    "action_mask": spaces.Box(0, 1, (NUM_ACTIONS,), dtype=np.int8),
+                }
+            )
+            for agent in self.possible_agents
+        }
         self.action_spaces = {agent: spaces.Discrete(NUM_ACTIONS) for agent in self.possible_agents}
         state_low, state_high = (bound.numpy() for bound in self._env.state_bounds())
         self.state_space = spaces.Box(state_low, state_high, dtype=np.float32)
@@ -91,8 +96,10 @@ class UAMParallelEnv(ParallelEnv):
         unknown = sorted(set(actions) - set(self.possible_agents))
         missing = [agent for agent in self.agents if agent not in actions]
         if unknown or missing:
-            raise KeyError(f"actions must name every live agent {self.agents[0]} … {self.agents[-1]} exactly once; "
-                           f"missing {missing}, unknown {unknown}")
+            raise KeyError(
+                f"actions must name every live agent {self.agents[0]} … {self.agents[-1]} exactly once; "
+                f"missing {missing}, unknown {unknown}"
+            )
         index = [self._action_index(agent, actions[agent]) for agent in self.possible_agents]
         step_in = self._last.clone(False)
         step_in.set((GROUP, "action"), torch.tensor([index], dtype=torch.long, device=self._env.device))
@@ -144,22 +151,28 @@ class UAMParallelEnv(ParallelEnv):
     def _action_index(self, agent: str, action) -> int:
         value = np.asarray(action)
         if value.shape != () or not np.issubdtype(value.dtype, np.integer) or not 0 <= int(value) < NUM_ACTIONS:
-            raise ValueError(f"action of {agent} = {action!r} is not allowed; expected an integer in "
-                             f"0..{NUM_ACTIONS - 1} (Discrete({NUM_ACTIONS}))")
+            raise ValueError(
+                f"action of {agent} = {action!r} is not allowed; expected an integer in "
+                f"0..{NUM_ACTIONS - 1} (Discrete({NUM_ACTIONS}))"
+            )
         return int(value)
 
     def _observations(self, out: TensorDict) -> dict:
         observation = out[GROUP, "observation"][0].cpu().numpy().astype(np.float32)
         mask = out[GROUP, "action_mask"][0].cpu().numpy().astype(np.int8)
-        return {agent: {"observation": observation[j], "action_mask": mask[j]}
-                for j, agent in enumerate(self.possible_agents)}
+        return {
+            agent: {"observation": observation[j], "action_mask": mask[j]}
+            for j, agent in enumerate(self.possible_agents)
+        }
 
     def _infos(self, out: TensorDict) -> dict:
         info = out[GROUP, "info"][0]
         counters = {name: info[name].cpu().numpy() for name in AGENT_COUNTERS}
         position_m = info["position_m"].cpu().numpy()
-        return {agent: {**{name: float(value[j]) for name, value in counters.items()}, "position_m": position_m[j]}
-                for j, agent in enumerate(self.possible_agents)}
+        return {
+            agent: {**{name: float(value[j]) for name, value in counters.items()}, "position_m": position_m[j]}
+            for j, agent in enumerate(self.possible_agents)
+        }
 
     def _show(self, frame: np.ndarray) -> None:
         import matplotlib.pyplot as plt

@@ -32,8 +32,14 @@ def draw_map(ax, vmap) -> None:
     half = vmap.area_half_width_m / 1000
     for v in vmap.vertiports:
         ax.scatter(v.x_m / 1000, v.y_m / 1000, marker="s", s=40, color="black", zorder=3)
-        ax.annotate(f"{v.id}", (v.x_m / 1000, v.y_m / 1000), textcoords="offset points", xytext=(4, 4), fontsize=8,
-                    weight="bold")
+        ax.annotate(
+            f"{v.id}",
+            (v.x_m / 1000, v.y_m / 1000),
+            textcoords="offset points",
+            xytext=(4, 4),
+            fontsize=8,
+            weight="bold",
+        )
     ax.set_xlim(-half, half)
     ax.set_ylim(-half, half)
     ax.set_aspect("equal")
@@ -98,21 +104,40 @@ class FrameRenderer:
         self.flying = ax.scatter([], [], marker="^", s=70, **colors)
         self.parked = ax.scatter([], [], marker="o", s=35, **colors)
         self.lost = ax.scatter([], [], marker="x", s=50, color="gray", **moving)
-        self.rings = ax.scatter([], [], marker="o", s=260, facecolors="none", edgecolors="red", linewidths=1.2,
-                                **moving)
-        self.queue_labels = [ax.annotate("", (v.x_m / 1000, v.y_m / 1000), textcoords="offset points",
-                                         xytext=(4, -11), fontsize=7, color="dimgray", **moving)
-                             for v in vmap.vertiports]
-        self.seat_labels = [ax.annotate("", (0, 0), textcoords="offset points", xytext=(5, 3), fontsize=6, **moving)
-                            for _ in range(env.num_agents)]
+        self.rings = ax.scatter(
+            [], [], marker="o", s=260, facecolors="none", edgecolors="red", linewidths=1.2, **moving
+        )
+        self.queue_labels = [
+            ax.annotate(
+                "",
+                (v.x_m / 1000, v.y_m / 1000),
+                textcoords="offset points",
+                xytext=(4, -11),
+                fontsize=7,
+                color="dimgray",
+                **moving,
+            )
+            for v in vmap.vertiports
+        ]
+        self.seat_labels = [
+            ax.annotate("", (0, 0), textcoords="offset points", xytext=(5, 3), fontsize=6, **moving)
+            for _ in range(env.num_agents)
+        ]
         self.title = self.figure.text(0.47, 0.95, "", ha="center", fontsize=8, **moving)
         colorbar_axes = self.figure.add_axes((0.88, 0.07, 0.025, 0.84))
         self.figure.colorbar(self.flying, cax=colorbar_axes).set_label("state of charge", fontsize=7)
         colorbar_axes.tick_params(labelsize=6)
         self.canvas.draw()
         self.background = self.canvas.copy_from_bbox(self.figure.bbox)
-        self.moving = [self.rings, self.parked, self.flying, self.lost, *self.queue_labels, *self.seat_labels,
-                       self.title]
+        self.moving = [
+            self.rings,
+            self.parked,
+            self.flying,
+            self.lost,
+            *self.queue_labels,
+            *self.seat_labels,
+            self.title,
+        ]
 
     def frame(self, snap: Snapshot) -> np.ndarray:
         xy_km = snap.position_m[:, :2] / 1000
@@ -126,8 +151,10 @@ class FrameRenderer:
             label.set_text(f"{j}:{snap.seats_taken[j]}/{self.env.num_seats}")
         for label, waiting in zip(self.queue_labels, snap.queue):
             label.set_text(f"{waiting} waiting")
-        self.title.set_text(f"step {snap.step}/{self.env.num_steps} ({snap.step * self.env.config.dt_s / 60:.1f} min), "
-                            f"{snap.passengers_served} served")
+        self.title.set_text(
+            f"step {snap.step}/{self.env.num_steps} ({snap.step * self.env.config.dt_s / 60:.1f} min), "
+            f"{snap.passengers_served} served"
+        )
         self.canvas.restore_region(self.background)
         for artist in self.moving:
             self.figure.draw_artist(artist)
@@ -179,12 +206,14 @@ def _write_gif(path: Path, frames: list[np.ndarray], fps: int, colors: int = GIF
     sample = np.concatenate(frames[:: max(1, len(frames) // 8)], axis=0)
     palette = Image.fromarray(sample).quantize(colors=colors, method=Image.Quantize.MEDIANCUT)
     images = [Image.fromarray(frame).quantize(palette=palette, dither=Image.Dither.NONE) for frame in frames]
-    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0,
-                   optimize=True)
+    images[0].save(
+        path, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0, optimize=True
+    )
 
 
-def render_episode(env: UAMEnv, snapshots: list[Snapshot], path: str | Path, fps: int = 4,
-                   progress: bool = False) -> Path:
+def render_episode(
+    env: UAMEnv, snapshots: list[Snapshot], path: str | Path, fps: int = 4, progress: bool = False
+) -> Path:
     renderer = FrameRenderer(env)
     if progress:
         from tqdm import tqdm
@@ -211,7 +240,9 @@ def evaluation_episode(checkpoint_path: str | Path, episode: int = 0):
     state = load_checkpoint(checkpoint_path)
     run = to_run_config(OmegaConf.create(state["config"]))
     if isinstance(episode, bool) or not isinstance(episode, int) or not 0 <= episode < run.eval.episodes:
-        raise ValueError(f"episode = {episode!r} is not allowed; the evaluation has episodes 0..{run.eval.episodes - 1}")
+        raise ValueError(
+            f"episode = {episode!r} is not allowed; the evaluation has episodes 0..{run.eval.episodes - 1}"
+        )
     policy_env = UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed)
     algo = build_algorithm(run.algo, policy_env)
     algo.load_state_dict(state["algo"])
@@ -228,7 +259,10 @@ def main(argv: list[str]) -> None:
     from omegaconf import OmegaConf
 
     overrides = OmegaConf.to_container(OmegaConf.from_dotlist(argv))
-    usage = "usage: python -m uam_torchrl.render checkpoint=<run dir or .pt file> [episode=0] [fps=4] out=<file.gif|file.mp4>"
+    usage = (
+        "usage: python -m uam_torchrl.render checkpoint=<run dir or .pt file> [episode=0] [fps=4] "
+        "out=<file.gif|file.mp4>"
+    )
     unknown = sorted(set(overrides) - {"checkpoint", "episode", "out", "fps"})
     if unknown or "checkpoint" not in overrides or "out" not in overrides:
         raise SystemExit(f"unknown argument(s) {unknown}; {usage}" if unknown else usage)

@@ -68,8 +68,10 @@ def is_run_dir(path: str | Path) -> bool:
     if not (path / HYDRA_DIR).is_dir():
         return False
     overrides = path / HYDRA_DIR / "overrides.yaml"
-    return not (overrides.is_file() and any(str(item).startswith("resume=")
-                                            for item in (yaml.safe_load(overrides.read_text()) or [])))
+    return not (
+        overrides.is_file()
+        and any(str(item).startswith("resume=") for item in (yaml.safe_load(overrides.read_text()) or []))
+    )
 
 
 def saved_config(run_dir: str | Path) -> Path | None:
@@ -130,6 +132,7 @@ def write_json_atomic(path: str | Path, data: dict) -> None:
 
 def write_rows_atomic(path: str | Path, header: list[str], rows: Iterable, *, compress: bool = False) -> None:
     """A CSV file (gzip-compressed with ``compress``) of ``header`` and ``rows``, written atomically."""
+
     def write(f):
         binary = gzip.GzipFile(fileobj=f, mode="wb", compresslevel=6, mtime=0) if compress else f
         text = io.TextIOWrapper(binary, encoding="utf-8", newline="")

@@ -90,21 +90,37 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False, checkpoi
     iterations = math.ceil(run.train.episodes / run.train.num_envs) if algo.trainable else 0
     remaining = max(0, iterations - start_iteration)
     if resume and not remaining and is_finished(run_dir):
-        raise ValueError(f"{run_dir} is a finished run ({start_iteration} of {iterations} iterations, metrics.json "
-                         "written): nothing to resume")
+        raise ValueError(
+            f"{run_dir} is a finished run ({start_iteration} of {iterations} iterations, metrics.json "
+            "written): nothing to resume"
+        )
     # Resumed: what was logged after the checkpoint is logged again by the resumed iterations.
-    logger = RunLogger(run_dir, run.logger, experiment_name=run_dir.name,
-                       hparams=OmegaConf.to_container(OmegaConf.structured(run)),
-                       resumed_at=start_iteration if resume else None)
+    logger = RunLogger(
+        run_dir,
+        run.logger,
+        experiment_name=run_dir.name,
+        hparams=OmegaConf.to_container(OmegaConf.structured(run)),
+        resumed_at=start_iteration if resume else None,
+    )
     if remaining:
         frames_per_batch = run.train.num_envs * env.num_steps
-        collector = Collector(env, algo.policy, frames_per_batch=frames_per_batch,
-                              total_frames=remaining * frames_per_batch, device=run.device,
-                              auto_register_policy_transforms=False)
+        collector = Collector(
+            env,
+            algo.policy,
+            frames_per_batch=frames_per_batch,
+            total_frames=remaining * frames_per_batch,
+            device=run.device,
+            auto_register_policy_transforms=False,
+        )
         if state is not None:  # again: building the collector runs the policy once (DQN draws ε-greedy there)
             torch.set_rng_state(state["rng"]["torch"])
-        progress = tqdm(total=iterations, initial=start_iteration, desc=f"{run.algo.name} ({run.env.obs_mode})",
-                        unit="iter", dynamic_ncols=True)
+        progress = tqdm(
+            total=iterations,
+            initial=start_iteration,
+            desc=f"{run.algo.name} ({run.env.obs_mode})",
+            unit="iter",
+            dynamic_ncols=True,
+        )
         started = time.perf_counter()
         for iteration, batch in enumerate(collector, start=start_iteration + 1):
             if not batch["next", "done"][:, -1].all():
@@ -115,23 +131,36 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False, checkpoi
             episodes_done += run.train.num_envs
             now = time.perf_counter()
             agent_frames = batch.numel() * env.num_agents
-            row.update(episodes=episodes_done, env_frames=episodes_done * env.num_steps, updates=algo.updates,
-                       agent_frames_per_s=agent_frames / (now - started),
-                       collect_s=collected - started, update_s=now - collected)
+            row.update(
+                episodes=episodes_done,
+                env_frames=episodes_done * env.num_steps,
+                updates=algo.updates,
+                agent_frames_per_s=agent_frames / (now - started),
+                collect_s=collected - started,
+                update_s=now - collected,
+            )
             logger.log(iteration, row)
             progress.update(1)
-            progress.set_postfix(reward=f"{row['episode_reward']:.1f}", services=f"{row['services']:.1f}",
-                                 fps=f"{row['agent_frames_per_s']:.0f}")
+            progress.set_postfix(
+                reward=f"{row['episode_reward']:.1f}",
+                services=f"{row['services']:.1f}",
+                fps=f"{row['agent_frames_per_s']:.0f}",
+            )
             if iteration % run.train.checkpoint_every == 0 or iteration == iterations:
-                save_checkpoint(run_dir / CHECKPOINTS, _checkpoint_state(run, algo, env, iteration, episodes_done),
-                                iteration, latest_only={"replay": algo.replay_state_dict()})
+                save_checkpoint(
+                    run_dir / CHECKPOINTS,
+                    _checkpoint_state(run, algo, env, iteration, episodes_done),
+                    iteration,
+                    latest_only={"replay": algo.replay_state_dict()},
+                )
             started = time.perf_counter()
         progress.close()
         collector.shutdown()
     logger.close()
     if not algo.trainable or not remaining:
-        save_checkpoint(run_dir / CHECKPOINTS, _checkpoint_state(run, algo, env, start_iteration, episodes_done),
-                        start_iteration)
+        save_checkpoint(
+            run_dir / CHECKPOINTS, _checkpoint_state(run, algo, env, start_iteration, episodes_done), start_iteration
+        )
     last = iterations if remaining else start_iteration
     extra = _keep_best(run, algo, run_dir, last) if run.train.keep_best and algo.trainable else None
     metrics = evaluate_to(run_dir, algo.policy, run, extra=extra)

@@ -8,8 +8,19 @@ from uam_torchrl.algorithms.base import Algorithm
 from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import UAMEnv
 
-ALGORITHMS = ("commnet_ctde", "hybrid", "dnn", "iac", "dqn", "monte_carlo", "greedy", "commnet_mappo", "hybrid_mappo",
-              "dnn_mappo", "commnet_ippo")
+ALGORITHMS = (
+    "commnet_ctde",
+    "hybrid",
+    "dnn",
+    "iac",
+    "dqn",
+    "monte_carlo",
+    "greedy",
+    "commnet_mappo",
+    "hybrid_mappo",
+    "dnn_mappo",
+    "commnet_ippo",
+)
 
 
 def algorithm_module(name: str):
@@ -23,8 +34,10 @@ def build_algorithm(config: AlgoConfig, env: UAMEnv) -> Algorithm:
     for key, value in module.DEFAULTS.items():
         # The actor and the critic make the algorithm what it is; the reward mode stays free for ablations.
         if key in ("actor", "critic") and getattr(config, key) != value:
-            raise ValueError(f"algo.{key} = {getattr(config, key)!r} contradicts algo.name = {config.name!r}, "
-                             f"which uses {key} = {value!r}")
+            raise ValueError(
+                f"algo.{key} = {getattr(config, key)!r} contradicts algo.name = {config.name!r}, "
+                f"which uses {key} = {value!r}"
+            )
     return module.build(config, env)
 
 

@@ -12,23 +12,41 @@ from torchrl.objectives import A2CLoss, ValueEstimators
 from uam_torchrl.algorithms.base import Algorithm, as_team_reward, replay_buffer, spec_sizes, with_agent_done
 from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import GROUP, UAMEnv
-from uam_torchrl.models import CentralizedCritic, CommNet, HybridActorNet, independent_critics, masked_policy
-from uam_torchrl.models import mlp_actor_net
+from uam_torchrl.models import (
+    CentralizedCritic,
+    CommNet,
+    HybridActorNet,
+    independent_critics,
+    masked_policy,
+    mlp_actor_net,
+)
 
 VALUE_KEY = (GROUP, "state_value")
 
 
 def actor_network(config: AlgoConfig, env) -> torch.nn.Module:
     sizes = spec_sizes(env)
-    common = dict(n_agents=sizes.num_agents, n_agent_inputs=sizes.obs_dim, n_agent_outputs=sizes.num_actions,
-                  hidden=config.hidden, comm_steps=config.comm_steps, device=env.device)
+    common = dict(
+        n_agents=sizes.num_agents,
+        n_agent_inputs=sizes.obs_dim,
+        n_agent_outputs=sizes.num_actions,
+        hidden=config.hidden,
+        comm_steps=config.comm_steps,
+        device=env.device,
+    )
     if config.actor == "commnet":
         return CommNet(comm_range_m=config.comm_range_m, **common)
     if config.actor == "hybrid":
         return HybridActorNet(**common)
     if config.actor == "mlp":
-        return mlp_actor_net(obs_dim=sizes.obs_dim, n_actions=sizes.num_actions, n_agents=sizes.num_agents,
-                             hidden=config.hidden, comm_steps=config.comm_steps, device=env.device)
+        return mlp_actor_net(
+            obs_dim=sizes.obs_dim,
+            n_actions=sizes.num_actions,
+            n_agents=sizes.num_agents,
+            hidden=config.hidden,
+            comm_steps=config.comm_steps,
+            device=env.device,
+        )
     raise ValueError(f"algo.actor = {config.actor!r} has no network; expected 'commnet', 'hybrid' or 'mlp'")
 
 
@@ -36,14 +54,18 @@ def critic_module(config: AlgoConfig, env) -> TensorDictModule:
     sizes = spec_sizes(env)
     if config.critic == "centralized":
         if sizes.state_dim is None:
-            raise ValueError("algo.critic = 'centralized' needs a global \"state\" in the env's observation spec "
-                             "(TorchRL's PettingZooWrapper: return_state=True)")
-        net = CentralizedCritic(state_dim=sizes.state_dim, n_agents=sizes.num_agents, hidden=config.critic_hidden,
-                                device=env.device)
+            raise ValueError(
+                "algo.critic = 'centralized' needs a global \"state\" in the env's observation spec "
+                "(TorchRL's PettingZooWrapper: return_state=True)"
+            )
+        net = CentralizedCritic(
+            state_dim=sizes.state_dim, n_agents=sizes.num_agents, hidden=config.critic_hidden, device=env.device
+        )
         return TensorDictModule(net, in_keys=["state"], out_keys=[VALUE_KEY])
     if config.critic == "independent":
-        net = independent_critics(obs_dim=sizes.obs_dim, n_agents=sizes.num_agents, hidden=config.critic_hidden,
-                                  device=env.device)
+        net = independent_critics(
+            obs_dim=sizes.obs_dim, n_agents=sizes.num_agents, hidden=config.critic_hidden, device=env.device
+        )
         return TensorDictModule(net, in_keys=[(GROUP, "observation")], out_keys=[VALUE_KEY])
     raise ValueError(f"algo.critic = {config.critic!r} has no network; expected 'centralized' or 'independent'")
 
@@ -70,9 +92,16 @@ class ActorCritic(Algorithm):
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic, fused=True)
 
     def set_loss_keys(self, loss, env: UAMEnv) -> None:
-        loss.set_keys(action=env.action_key, reward=env.reward_key, sample_log_prob=(GROUP, "action_log_prob"),
-                      value=VALUE_KEY, advantage=(GROUP, "advantage"), value_target=(GROUP, "value_target"),
-                      done=(GROUP, "done"), terminated=(GROUP, "terminated"))
+        loss.set_keys(
+            action=env.action_key,
+            reward=env.reward_key,
+            sample_log_prob=(GROUP, "action_log_prob"),
+            value=VALUE_KEY,
+            advantage=(GROUP, "advantage"),
+            value_target=(GROUP, "value_target"),
+            done=(GROUP, "done"),
+            terminated=(GROUP, "terminated"),
+        )
 
     def prepare(self, batch: TensorDictBase) -> TensorDictBase:
         batch = with_agent_done(batch, self.reward_key)
@@ -88,10 +117,12 @@ class ActorCritic(Algorithm):
         logs = {
             "loss_actor": losses["loss_objective"].detach(),
             "loss_critic": losses["loss_critic"].detach(),
-            "grad_norm_actor": torch.nn.utils.clip_grad_norm_(self._policy.parameters(), self.config.max_grad_norm,
-                                                              foreach=True),
-            "grad_norm_critic": torch.nn.utils.clip_grad_norm_(self.critic.parameters(), self.config.max_grad_norm,
-                                                               foreach=True),
+            "grad_norm_actor": torch.nn.utils.clip_grad_norm_(
+                self._policy.parameters(), self.config.max_grad_norm, foreach=True
+            ),
+            "grad_norm_critic": torch.nn.utils.clip_grad_norm_(
+                self.critic.parameters(), self.config.max_grad_norm, foreach=True
+            ),
         }
         self.actor_optimizer.step()
         self.critic_optimizer.step()
@@ -131,8 +162,15 @@ class TDActorCritic(ActorCritic):
         self.critic_in_key = self.critic.in_keys[0]
         self.actor_in_keys = self._policy.module[0].in_keys  # observation (and position for a ranged CommNet)
         self.mask_key = (GROUP, "action_mask")
-        self.sample_keys = [self.critic_in_key, ("next", self.critic_in_key), ("next", GROUP, "terminated"),
-                            ("next", *self.reward_key), *self.actor_in_keys, self.mask_key, self.action_key]
+        self.sample_keys = [
+            self.critic_in_key,
+            ("next", self.critic_in_key),
+            ("next", GROUP, "terminated"),
+            ("next", *self.reward_key),
+            *self.actor_in_keys,
+            self.mask_key,
+            self.action_key,
+        ]
         self.target_key = (GROUP, "value_target")
         self.lambda_returns = None
         self.behaviour_log_prob_key = (GROUP, "action_log_prob")
@@ -145,9 +183,14 @@ class TDActorCritic(ActorCritic):
             self.replay = replay_buffer(config, env, fixed_batch=False)  # all of a batch's mini-batches at once
 
     def reference_loss(self, env: UAMEnv, estimator: ValueEstimators = ValueEstimators.TD0, **hyperparams) -> A2CLoss:
-        loss = A2CLoss(actor_network=self._policy, critic_network=self.critic,
-                       entropy_bonus=self.config.entropy_coeff > 0, entropy_coeff=self.config.entropy_coeff,
-                       critic_coeff=self.config.critic_coeff, loss_critic_type="l2")
+        loss = A2CLoss(
+            actor_network=self._policy,
+            critic_network=self.critic,
+            entropy_bonus=self.config.entropy_coeff > 0,
+            entropy_coeff=self.config.entropy_coeff,
+            critic_coeff=self.config.critic_coeff,
+            loss_critic_type="l2",
+        )
         self.set_loss_keys(loss, env)
         loss.make_value_estimator(estimator, gamma=self.config.gamma, **hyperparams)
         return loss
@@ -162,8 +205,11 @@ class TDActorCritic(ActorCritic):
         if self.replay is not None:
             self.replay.extend(transitions.select(*self.sample_keys))  # only what a step reads
             episodes = batch.shape[0]  # one finished episode per environment
-            steps = (self.config.updates_per_batch if self.config.updates_per_episode is None
-                     else self.config.updates_per_episode * episodes)
+            steps = (
+                self.config.updates_per_batch
+                if self.config.updates_per_episode is None
+                else self.config.updates_per_episode * episodes
+            )
             # All mini-batches drawn at once: the sampler draws indices uniformly with replacement,
             # so one draw of steps × |B| cut into steps parts is the same as steps draws of |B|.
             # The columns a step reads are taken out once, as plain tensors of (steps, |B|, ...).

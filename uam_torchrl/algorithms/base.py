@@ -69,24 +69,32 @@ class SpecSizes:
 def spec_sizes(env) -> SpecSizes:
     observation = env.observation_spec[GROUP, "observation"]
     state = env.observation_spec.get("state", None)
-    return SpecSizes(num_agents=observation.shape[-2], obs_dim=observation.shape[-1],
-                     state_dim=None if state is None else state.shape[-1],
-                     num_actions=env.full_action_spec_unbatched[env.action_key].space.n)
+    return SpecSizes(
+        num_agents=observation.shape[-2],
+        obs_dim=observation.shape[-1],
+        state_dim=None if state is None else state.shape[-1],
+        num_actions=env.full_action_spec_unbatched[env.action_key].space.n,
+    )
 
 
 def replay_buffer(config: AlgoConfig, env: UAMEnv, *, fixed_batch: bool = True) -> TensorDictReplayBuffer:
     """The paper's replay memory: ``replay_size`` transitions, mini-batches of ``replay_batch_size``
     (or, ``fixed_batch=False``, of the size each ``sample(n)`` asks for)."""
-    return TensorDictReplayBuffer(storage=LazyTensorStorage(config.replay_size, device=env.device),
-                                  batch_size=config.replay_batch_size if fixed_batch else None)
+    return TensorDictReplayBuffer(
+        storage=LazyTensorStorage(config.replay_size, device=env.device),
+        batch_size=config.replay_batch_size if fixed_batch else None,
+    )
 
 
 def replay_state(replay: TensorDictReplayBuffer) -> dict:
     """The stored transitions and the write position, without the unfilled rest of the storage
     (TorchRL's own state_dict saves all ``replay_size`` slots: 177 MB for 500 transitions)."""
     filled = len(replay)
-    return {"transitions": replay.storage[:filled].clone() if filled else None,
-            "cursor": replay._writer._cursor, "write_count": replay._writer._write_count}
+    return {
+        "transitions": replay.storage[:filled].clone() if filled else None,
+        "cursor": replay._writer._cursor,
+        "write_count": replay._writer._write_count,
+    }
 
 
 def load_replay_state(replay: TensorDictReplayBuffer, state: dict) -> None:
@@ -95,8 +103,10 @@ def load_replay_state(replay: TensorDictReplayBuffer, state: dict) -> None:
     replay.empty()
     if state["transitions"] is not None:
         if len(state["transitions"]) > replay.storage.max_size:
-            raise ValueError(f"the checkpoint's replay holds {len(state['transitions'])} transitions, "
-                             f"more than algo.replay_size = {replay.storage.max_size}")
+            raise ValueError(
+                f"the checkpoint's replay holds {len(state['transitions'])} transitions, "
+                f"more than algo.replay_size = {replay.storage.max_size}"
+            )
         replay.extend(state["transitions"].to(replay.storage.device))
     replay._writer._cursor = state["cursor"]
     replay._writer._write_count = state["write_count"]

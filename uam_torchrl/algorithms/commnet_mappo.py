@@ -17,18 +17,25 @@ DEFAULTS = {"actor": "commnet", "critic": "centralized", "reward": "team"}
 class CommNetMAPPO(ActorCritic):
     def __init__(self, config: AlgoConfig, env: UAMEnv):
         super().__init__(config, env)
-        self.loss = ClipPPOLoss(actor_network=self._policy, critic_network=self.critic,
-                                clip_epsilon=config.clip_epsilon, entropy_bonus=config.entropy_coeff > 0,
-                                entropy_coeff=config.entropy_coeff, critic_coeff=config.critic_coeff,
-                                normalize_advantage=True, loss_critic_type="l2")
+        self.loss = ClipPPOLoss(
+            actor_network=self._policy,
+            critic_network=self.critic,
+            clip_epsilon=config.clip_epsilon,
+            entropy_bonus=config.entropy_coeff > 0,
+            entropy_coeff=config.entropy_coeff,
+            critic_coeff=config.critic_coeff,
+            normalize_advantage=True,
+            loss_critic_type="l2",
+        )
         self.set_loss_keys(self.loss, env)
         self.loss.make_value_estimator(ValueEstimators.GAE, gamma=config.gamma, lmbda=config.gae_lambda)
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         batch = self.prepare(batch)
         with torch.no_grad():  # GAE over each environment's episode (time is the last batch dim)
-            self.loss.value_estimator(batch, params=self.loss.critic_network_params,
-                                      target_params=self.loss.target_critic_network_params)
+            self.loss.value_estimator(
+                batch, params=self.loss.critic_network_params, target_params=self.loss.target_critic_network_params
+            )
         transitions = batch.reshape(-1)
         steps_logs = []
         for _ in range(self.config.ppo_epochs):

@@ -26,23 +26,45 @@ class IndependentDQN(Algorithm):
         super().__init__(config, env)
         action_spec = env.full_action_spec_unbatched[env.action_key]
         sizes = spec_sizes(env)
-        net = q_network(obs_dim=sizes.obs_dim, n_actions=sizes.num_actions, n_agents=sizes.num_agents,
-                        hidden=config.hidden, depth=config.comm_steps + 1, device=env.device)
+        net = q_network(
+            obs_dim=sizes.obs_dim,
+            n_actions=sizes.num_actions,
+            n_agents=sizes.num_agents,
+            hidden=config.hidden,
+            depth=config.comm_steps + 1,
+            device=env.device,
+        )
         values = TensorDictModule(net, in_keys=[(GROUP, "observation")], out_keys=[ACTION_VALUE])
         # Masked argmax: invalid actions are never the greedy choice.
         one_agent = Categorical(n=sizes.num_actions, device=env.device)
-        greedy = QValueModule(action_value_key=ACTION_VALUE, action_mask_key=MASK, spec=one_agent,
-                              out_keys=[env.action_key, ACTION_VALUE, (GROUP, "chosen_action_value")])
+        greedy = QValueModule(
+            action_value_key=ACTION_VALUE,
+            action_mask_key=MASK,
+            spec=one_agent,
+            out_keys=[env.action_key, ACTION_VALUE, (GROUP, "chosen_action_value")],
+        )
         self.qnet = TensorDictSequential(values, greedy)
         # ε falls linearly by epsilon_decay per update step (Table IV: 0.275 -> 0.01 by 5e-5).
         anneal_steps = max(1, round((config.epsilon_init - config.epsilon_end) / config.epsilon_decay))
-        self.exploration = EGreedyModule(action_spec, eps_init=config.epsilon_init, eps_end=config.epsilon_end,
-                                         annealing_num_steps=anneal_steps, action_key=env.action_key,
-                                         action_mask_key=MASK, device=env.device)
+        self.exploration = EGreedyModule(
+            action_spec,
+            eps_init=config.epsilon_init,
+            eps_end=config.epsilon_end,
+            annealing_num_steps=anneal_steps,
+            action_key=env.action_key,
+            action_mask_key=MASK,
+            device=env.device,
+        )
         self._policy = TensorDictSequential(self.qnet, self.exploration)
         self.loss = DQNLoss(self.qnet, delay_value=True, loss_function="l2", action_space=one_agent)
-        self.loss.set_keys(action_value=ACTION_VALUE, action=env.action_key, value=(GROUP, "chosen_action_value"),
-                           reward=env.reward_key, done=(GROUP, "done"), terminated=(GROUP, "terminated"))
+        self.loss.set_keys(
+            action_value=ACTION_VALUE,
+            action=env.action_key,
+            value=(GROUP, "chosen_action_value"),
+            reward=env.reward_key,
+            done=(GROUP, "done"),
+            terminated=(GROUP, "terminated"),
+        )
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=config.gamma)
         self.target_update = SoftUpdate(self.loss, tau=config.target_tau)
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=config.lr_actor)
@@ -61,12 +83,18 @@ class IndependentDQN(Algorithm):
             self.target_update.step()
             self.exploration.step()
             total += losses["loss"].item()
-        return {"loss_q": total / self.config.updates_per_batch, "grad_norm_q": norm.item(),
-                "epsilon": self.exploration.eps.item()}
+        return {
+            "loss_q": total / self.config.updates_per_batch,
+            "grad_norm_q": norm.item(),
+            "epsilon": self.exploration.eps.item(),
+        }
 
     def state_dict(self) -> dict:
-        return {"loss": self.loss.state_dict(), "optimizer": self.optimizer.state_dict(),
-                "exploration": self.exploration.state_dict()}
+        return {
+            "loss": self.loss.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "exploration": self.exploration.state_dict(),
+        }
 
     def load_state_dict(self, state: dict) -> None:
         self.loss.load_state_dict(state["loss"])

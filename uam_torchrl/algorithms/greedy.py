@@ -41,7 +41,9 @@ class GreedyDispatcher(torch.nn.Module):
         return 2 * self.hover_kwh + moves * self.cruise_kwh
 
     def forward(self, observation, state, mask, position_m):
-        seats = observation[..., self.obs_layout["seat_destination"]].unflatten(-1, (self.num_seats, self.num_vertiports))
+        seats = observation[..., self.obs_layout["seat_destination"]].unflatten(
+            -1, (self.num_seats, self.num_vertiports)
+        )
         aboard_by_destination = seats.sum(-2)  # (B, J, N)
         loaded = aboard_by_destination.sum(-1) > 0
         energy_kwh = observation[..., self.obs_layout["energy"]][..., 0] * self.capacity_kwh

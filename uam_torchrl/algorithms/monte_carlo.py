@@ -30,8 +30,9 @@ class MonteCarlo(Algorithm):
         super().__init__(config, env)
         # Seeded from torch's global RNG, which the run seeds: reproducible, and different per seed.
         self.generator = torch.Generator(device=env.device).manual_seed(int(torch.randint(2**62, (1,))))
-        self._policy = TensorDictModule(_RandomValid(self.generator), in_keys=[(GROUP, "action_mask")],
-                                        out_keys=[env.action_key])
+        self._policy = TensorDictModule(
+            _RandomValid(self.generator), in_keys=[(GROUP, "action_mask")], out_keys=[env.action_key]
+        )
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         return {}

@@ -7,7 +7,20 @@ from uam_torchrl.env.map import MapError, VertiportMap, load_map
 from uam_torchrl.env.uam_env import AGENT_COUNTERS, EPISODE_COUNTERS, GROUP, UAMEnv
 
 __all__ = [
-    "AGENT_COUNTERS", "Action", "AircraftParams", "BatteryParams", "DemandConfig", "EPISODE_COUNTERS",
-    "EnvConfig", "GROUP", "MapError", "NUM_ACTIONS", "RewardWeights", "UAMEnv", "VertiportMap",
-    "cruise_power_w", "hover_power_w", "load_map",
+    "AGENT_COUNTERS",
+    "Action",
+    "AircraftParams",
+    "BatteryParams",
+    "DemandConfig",
+    "EPISODE_COUNTERS",
+    "EnvConfig",
+    "GROUP",
+    "MapError",
+    "NUM_ACTIONS",
+    "RewardWeights",
+    "UAMEnv",
+    "VertiportMap",
+    "cruise_power_w",
+    "hover_power_w",
+    "load_map",
 ]

@@ -28,8 +28,14 @@ MOVE_ACTIONS = tuple(Action(a) for a in range(Action.EAST, Action.SOUTH_EAST + 1
 _DIAGONAL = 1 / math.sqrt(2)
 # Unit (east, north) vector of each horizontal move, in MOVE_ACTIONS order.
 MOVE_DIRECTIONS = (
-    (1.0, 0.0), (_DIAGONAL, _DIAGONAL), (0.0, 1.0), (-_DIAGONAL, _DIAGONAL),
-    (-1.0, 0.0), (-_DIAGONAL, -_DIAGONAL), (0.0, -1.0), (_DIAGONAL, -_DIAGONAL),
+    (1.0, 0.0),
+    (_DIAGONAL, _DIAGONAL),
+    (0.0, 1.0),
+    (-_DIAGONAL, _DIAGONAL),
+    (-1.0, 0.0),
+    (-_DIAGONAL, -_DIAGONAL),
+    (0.0, -1.0),
+    (_DIAGONAL, -_DIAGONAL),
 )
 
 

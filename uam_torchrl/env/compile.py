@@ -2,8 +2,8 @@
 
 A step runs two compiled phases around the passenger arrivals (a random, data-dependent number of
 draws: always eager): ``_fly`` (``_spend_energy``, ``_move``, ``_alight``) before them, ``_finish``
-(``_board``, ``_geometry``, ``_check_safety``, ``_count``, ``_reward``, ``_observation``) after; a reset ends with ``_restart``
-(geometry, reward potential, observation). The tensor phases have fixed
+(``_board``, ``_geometry``, ``_check_safety``, ``_count``, ``_reward``, ``_observation``) after; a
+reset ends with ``_restart`` (geometry, reward potential, observation). The tensor phases have fixed
 shapes, so each compiles to one graph per configuration, and Inductor's C++ code fuses their
 hundreds of small element-wise operations into a few loops. Inductor's default CPU flags keep
 IEEE arithmetic (no unsafe math, no contraction), so a compiled step gives the same bits as the

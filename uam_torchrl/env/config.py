@@ -55,8 +55,10 @@ class DemandConfig:
     def validate(self, where: str = "EnvConfig.demand") -> None:
         if self.arrivals_per_h is not None:
             if not isinstance(self.arrivals_per_h, (list, tuple)):
-                raise ValueError(f"{where}.arrivals_per_h = {self.arrivals_per_h!r} is not allowed; "
-                                 "expected a list of rates (one per vertiport) or None")
+                raise ValueError(
+                    f"{where}.arrivals_per_h = {self.arrivals_per_h!r} is not allowed; "
+                    "expected a list of rates (one per vertiport) or None"
+                )
             for k, rate in enumerate(self.arrivals_per_h):
                 check_number(f"{where}.arrivals_per_h[{k}]", rate, low=0.0, strict=False)
         check_number(f"{where}.demand_scale", self.demand_scale, low=0.0, strict=False)
@@ -99,9 +101,11 @@ class RewardWeights:
             check_int(f"{where}.vertiport_visit_limit", self.vertiport_visit_limit, low=1)
         check_number(f"{where}.shaping_gamma", self.shaping_gamma, low=0.0, strict=False, high=1.0)
         if self.shaping == "paper" and self.shaping_gamma != 1.0:
-            raise ValueError(f"{where}.shaping_gamma = {self.shaping_gamma!r} is not allowed with {where}.shaping = "
-                             "'paper' (it pays the state terms every step, there is no potential to discount); "
-                             "expected 1.0, or shaping = 'potential'")
+            raise ValueError(
+                f"{where}.shaping_gamma = {self.shaping_gamma!r} is not allowed with {where}.shaping = "
+                "'paper' (it pays the state terms every step, there is no potential to discount); "
+                "expected 1.0, or shaping = 'potential'"
+            )
         for name in ("service", "vertiport_visit", "landing", "seat_distance", "energy", "common", "lost_penalty"):
             check_number(f"{where}.{name}", getattr(self, name))
 
@@ -126,8 +130,13 @@ class ObservationConfig:
 
 # The simulator's first rules (SPEC's readings before the Monte Carlo calibration), kept one switch
 # away: `env=spec_v1` in Hydra (conf/env/spec_v1.yaml holds the same values), EnvConfig(**SPEC_V1_RULES).
-SPEC_V1_RULES = {"landing_radius_m": 1_600.0, "depletion": "lost", "airborne_hold": True, "land_at_departure": True,
-                 "reward": {"shaping": "paper"}}
+SPEC_V1_RULES = {
+    "landing_radius_m": 1_600.0,
+    "depletion": "lost",
+    "airborne_hold": True,
+    "land_at_departure": True,
+    "reward": {"shaping": "paper"},
+}
 
 
 @dataclass
@@ -163,8 +172,13 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         # Hydra/OmegaConf may hand nested sections over as dicts.
-        for name, cls in (("aircraft", AircraftParams), ("battery", BatteryParams),
-                          ("demand", DemandConfig), ("reward", RewardWeights), ("observation", ObservationConfig)):
+        for name, cls in (
+            ("aircraft", AircraftParams),
+            ("battery", BatteryParams),
+            ("demand", DemandConfig),
+            ("reward", RewardWeights),
+            ("observation", ObservationConfig),
+        ):
             value = getattr(self, name)
             if isinstance(value, dict):
                 setattr(self, name, cls(**value))
@@ -198,7 +212,9 @@ class EnvConfig:
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"EnvConfig.{name} = {getattr(self, name)!r} is not allowed; expected true or false")
         if self.compile is not None and not isinstance(self.compile, bool):
-            raise ValueError(f"EnvConfig.compile = {self.compile!r} is not allowed; expected true, false or null (auto)")
+            raise ValueError(
+                f"EnvConfig.compile = {self.compile!r} is not allowed; expected true, false or null (auto)"
+            )
         check_number("EnvConfig.observation_range_m", self.observation_range_m, low=0.0)
         check_number("EnvConfig.collision_distance_m", self.collision_distance_m, low=0.0, strict=False)
         check_number("EnvConfig.separation_distance_m", self.separation_distance_m, low=0.0, strict=False)

@@ -33,9 +33,16 @@ class AircraftParams:
         if isinstance(self.seats, bool) or not isinstance(self.seats, int) or self.seats < 1:
             raise ValueError(f"{where}.seats = {self.seats!r} is not allowed; expected an integer >= 1")
         for name in (
-            "cruise_speed_m_s", "weight_n", "rotor_radius_m", "rotor_disc_area_m2", "rotor_solidity",
-            "blade_angular_velocity_rad_s", "tip_speed_m_s", "air_density_kg_m3",
-            "hover_induced_velocity_m_s", "cruise_altitude_m",
+            "cruise_speed_m_s",
+            "weight_n",
+            "rotor_radius_m",
+            "rotor_disc_area_m2",
+            "rotor_solidity",
+            "blade_angular_velocity_rad_s",
+            "tip_speed_m_s",
+            "air_density_kg_m3",
+            "hover_induced_velocity_m_s",
+            "cruise_altitude_m",
         ):
             value = getattr(self, name)
             if not _finite(value) or value <= 0:
@@ -71,15 +78,22 @@ def blade_profile_power_w(p: AircraftParams | None = None) -> float:
     """P_o = (C_d / 8) ρ s A Ω³ R³."""
     p = p or AircraftParams()
     return (
-        p.profile_drag_coefficient / 8 * p.air_density_kg_m3 * p.rotor_solidity * p.rotor_disc_area_m2
-        * p.blade_angular_velocity_rad_s**3 * p.rotor_radius_m**3
+        p.profile_drag_coefficient
+        / 8
+        * p.air_density_kg_m3
+        * p.rotor_solidity
+        * p.rotor_disc_area_m2
+        * p.blade_angular_velocity_rad_s**3
+        * p.rotor_radius_m**3
     )
 
 
 def induced_power_w(p: AircraftParams | None = None) -> float:
     """P_i = (1 + k) W^1.5 / sqrt(2 ρ A)."""
     p = p or AircraftParams()
-    return (1 + p.induced_power_correction) * p.weight_n**1.5 / math.sqrt(2 * p.air_density_kg_m3 * p.rotor_disc_area_m2)
+    return (
+        (1 + p.induced_power_correction) * p.weight_n**1.5 / math.sqrt(2 * p.air_density_kg_m3 * p.rotor_disc_area_m2)
+    )
 
 
 def hover_power_w(p: AircraftParams | None = None) -> float:

@@ -19,8 +19,17 @@ from tensordict import TensorDictBase
 from uam_torchrl.env.uam_env import AGENT_COUNTERS, EPISODE_COUNTERS, GROUP, UAMEnv
 
 # Counters that only grow within an episode (Section 9).
-MONOTONE_AGENT = ("services", "landings", "vertiport_types", "landings_incl_start", "vertiport_types_incl_start",
-                  "energy_used_kwh", "separation_losses", "collisions", "lost")
+MONOTONE_AGENT = (
+    "services",
+    "landings",
+    "vertiport_types",
+    "landings_incl_start",
+    "vertiport_types_incl_start",
+    "energy_used_kwh",
+    "separation_losses",
+    "collisions",
+    "lost",
+)
 MONOTONE_EPISODE = ("passengers_arrived", "passengers_lost", "passengers_served")
 _SLACK_M = 0.5  # float32 slack at a distance boundary, metres
 
@@ -39,8 +48,9 @@ class InvariantChecker:
         self.obs_low, self.obs_high = env.observation_bounds()
         self.state_low, self.state_high = env.state_bounds()
         j = env.num_agents
-        self._others = torch.tensor([[k for k in range(j) if k != a] for a in range(j)], dtype=torch.long,
-                                    device=env.device).reshape(j, max(j - 1, 0))
+        self._others = torch.tensor(
+            [[k for k in range(j) if k != a] for a in range(j)], dtype=torch.long, device=env.device
+        ).reshape(j, max(j - 1, 0))
         self._pads = torch.nn.functional.pad(env.vertiport_xy, (0, 1))
 
     def observation(self, td: TensorDictBase) -> list[str]:
@@ -67,18 +77,29 @@ class InvariantChecker:
         seats_used = obs[..., env.obs_layout["seat_destination"]].sum(-1)
         need(seats_used <= self.seats + 1e-4, "seats used <= seats")
         episode = td["info"]
-        need(episode["passengers_arrived"] == episode["passengers_waiting"] + episode["passengers_aboard"]
-             + episode["passengers_served"] + episode["passengers_lost"], "passenger conservation")
+        need(
+            episode["passengers_arrived"]
+            == episode["passengers_waiting"]
+            + episode["passengers_aboard"]
+            + episode["passengers_served"]
+            + episode["passengers_lost"],
+            "passenger conservation",
+        )
         need(episode["passengers_waiting"] <= self.queue_limit, "waiting <= queue capacity x vertiports")
         need(episode["passengers_served"] == info["services"].sum(-1), "served = sum of agents' services")
         need(episode["passengers_aboard"] == seats_used.sum(-1).round(), "aboard = seats used")
         need(info["landings_incl_start"] == info["landings"] + 1, "landings_incl_start = landings + 1")
         n = env.num_vertiports
-        need((info["vertiport_types"] >= 0) & (info["vertiport_types"] <= torch.clamp(info["landings"], max=n)),
-             "0 <= vertiport_types <= min(landings, N)")
-        need((info["vertiport_types_incl_start"] >= 1) & (info["vertiport_types_incl_start"] <= n)
-             & (info["vertiport_types_incl_start"] <= info["vertiport_types"] + 1),
-             "1 <= vertiport_types_incl_start <= min(vertiport_types + 1, N)")
+        need(
+            (info["vertiport_types"] >= 0) & (info["vertiport_types"] <= torch.clamp(info["landings"], max=n)),
+            "0 <= vertiport_types <= min(landings, N)",
+        )
+        need(
+            (info["vertiport_types_incl_start"] >= 1)
+            & (info["vertiport_types_incl_start"] <= n)
+            & (info["vertiport_types_incl_start"] <= info["vertiport_types"] + 1),
+            "1 <= vertiport_types_incl_start <= min(vertiport_types + 1, N)",
+        )
         if not self.lost_allowed:
             need(info["lost"] == 0, "no aircraft lost with depletion = none")
         time_left = obs[..., env.obs_layout["time_left"]][..., 0]
@@ -98,16 +119,21 @@ class InvariantChecker:
         true_aircraft = torch.cdist(position, position).gather(2, self._others.expand(b, -1, -1))
         true_vertiport = torch.linalg.vector_norm(position[..., None, :] - self._pads, dim=-1)
         nearest = env.config.observation
-        for name, true, k in (("aircraft_distance", true_aircraft, nearest.nearest_aircraft),
-                              ("vertiport_distance", true_vertiport, nearest.nearest_vertiports)):
+        for name, true, k in (
+            ("aircraft_distance", true_aircraft, nearest.nearest_aircraft),
+            ("vertiport_distance", true_vertiport, nearest.nearest_vertiports),
+        ):
             seen = obs[..., env.obs_layout[name]]
             if k is None:
                 if not self.pomdp:
                     ok = torch.allclose(seen, true / scale, atol=1e-4)
                 else:
                     beyond, within = true > d_th + _SLACK_M, true < d_th - _SLACK_M
-                    ok = bool((seen[beyond] == -1.0).all() and (seen[within] >= 0).all()
-                              and torch.allclose(seen[within], true[within] / scale, atol=1e-4))
+                    ok = bool(
+                        (seen[beyond] == -1.0).all()
+                        and (seen[within] >= 0).all()
+                        and torch.allclose(seen[within], true[within] / scale, atol=1e-4)
+                    )
                 if not ok:
                     failed.append(f"{name}: the true distance, -1 exactly beyond D_th in POMDP")
                 continue
@@ -137,8 +163,10 @@ class InvariantChecker:
         reward = after[GROUP, "reward"]
         need(reward.shape == (*after.batch_size, env.num_agents, 1), "reward shape (B, J, 1)")
         need(torch.isfinite(reward), "reward finite")
-        need(after["info", "passengers_served"] - before["info", "passengers_served"]
-             <= env.num_agents * self.seats, "at most one full cabin per aircraft delivered a step")
+        need(
+            after["info", "passengers_served"] - before["info", "passengers_served"] <= env.num_agents * self.seats,
+            "at most one full cabin per aircraft delivered a step",
+        )
         return failed
 
     def partial_reset(self, given: TensorDictBase, reset: torch.Tensor, out: TensorDictBase) -> list[str]:

@@ -37,46 +37,72 @@ class VectorLayout:
         return rows
 
 
-def observation_layout(num_agents: int, num_vertiports: int, num_seats: int, *,
-                       nearest_aircraft: int | None = None, nearest_vertiports: int | None = None) -> VectorLayout:
+def observation_layout(
+    num_agents: int,
+    num_vertiports: int,
+    num_seats: int,
+    *,
+    nearest_aircraft: int | None = None,
+    nearest_vertiports: int | None = None,
+) -> VectorLayout:
     """One agent's observation; ``nearest_*`` = k keeps only the k nearest (EnvConfig.observation)."""
     if nearest_aircraft is None:
-        aircraft = Field("aircraft_distance", num_agents - 1,
-                         "3-D distance/Γ to each other aircraft (agent order, self skipped); −1 beyond D_th in POMDP")
+        aircraft = Field(
+            "aircraft_distance",
+            num_agents - 1,
+            "3-D distance/Γ to each other aircraft (agent order, self skipped); −1 beyond D_th in POMDP",
+        )
     else:
-        aircraft = Field("aircraft_distance", nearest_aircraft,
-                         f"3-D distance/Γ to the {nearest_aircraft} nearest other aircraft (within D_th in POMDP), "
-                         "nearest first; −1 where there are fewer")
+        aircraft = Field(
+            "aircraft_distance",
+            nearest_aircraft,
+            f"3-D distance/Γ to the {nearest_aircraft} nearest other aircraft (within D_th in POMDP), "
+            "nearest first; −1 where there are fewer",
+        )
     if nearest_vertiports is None:
-        vertiports = Field("vertiport_distance", num_vertiports,
-                           "3-D distance/Γ to each vertiport pad; −1 beyond D_th in POMDP")
+        vertiports = Field(
+            "vertiport_distance", num_vertiports, "3-D distance/Γ to each vertiport pad; −1 beyond D_th in POMDP"
+        )
     else:
-        vertiports = Field("vertiport_distance", nearest_vertiports,
-                           f"3-D distance/Γ to the {nearest_vertiports} nearest pads (within D_th in POMDP), "
-                           "nearest first; −1 where there are fewer")
-    return VectorLayout([
-        Field("position", 3, "own x/Γ, y/Γ, z/cruise altitude"),
-        aircraft,
-        vertiports,
-        Field("seat_destination", num_seats * num_vertiports,
-              "per seat, one-hot destination vertiport of its passenger; all zero when the seat is empty"),
-        Field("energy", 1, "battery energy / capacity"),
-        Field("airborne", 1, "1 in the air, 0 on a pad"),
-        Field("time_left", 1, "remaining fraction of the episode"),
-        Field("pad_queue", 1, "passengers waiting at the pad it stands on / queue capacity (0 airborne)"),
-    ])
+        vertiports = Field(
+            "vertiport_distance",
+            nearest_vertiports,
+            f"3-D distance/Γ to the {nearest_vertiports} nearest pads (within D_th in POMDP), "
+            "nearest first; −1 where there are fewer",
+        )
+    return VectorLayout(
+        [
+            Field("position", 3, "own x/Γ, y/Γ, z/cruise altitude"),
+            aircraft,
+            vertiports,
+            Field(
+                "seat_destination",
+                num_seats * num_vertiports,
+                "per seat, one-hot destination vertiport of its passenger; all zero when the seat is empty",
+            ),
+            Field("energy", 1, "battery energy / capacity"),
+            Field("airborne", 1, "1 in the air, 0 on a pad"),
+            Field("time_left", 1, "remaining fraction of the episode"),
+            Field("pad_queue", 1, "passengers waiting at the pad it stands on / queue capacity (0 airborne)"),
+        ]
+    )
 
 
 def state_layout(num_agents: int, num_vertiports: int, num_seats: int) -> VectorLayout:
-    return VectorLayout([
-        Field("services", num_agents, "passengers delivered so far by each aircraft / seats"),
-        Field("visited", num_agents * num_vertiports, "1 if aircraft j has landed at vertiport n this episode"),
-        Field("seat_distance", num_agents * num_seats,
-              "3-D distance/Γ from each aircraft to each seated passenger's destination; −1 for an empty seat"),
-        Field("position", num_agents * 3, "each aircraft's x/Γ, y/Γ, z/cruise altitude"),
-        Field("energy", num_agents, "each aircraft's battery energy / capacity"),
-        Field("airborne", num_agents, "1 if the aircraft is in the air"),
-        Field("lost", num_agents, "1 if the aircraft ran out of energy in the air"),
-        Field("queue_length", num_vertiports, "passengers waiting at each vertiport / queue capacity"),
-        Field("time_left", 1, "remaining fraction of the episode"),
-    ])
+    return VectorLayout(
+        [
+            Field("services", num_agents, "passengers delivered so far by each aircraft / seats"),
+            Field("visited", num_agents * num_vertiports, "1 if aircraft j has landed at vertiport n this episode"),
+            Field(
+                "seat_distance",
+                num_agents * num_seats,
+                "3-D distance/Γ from each aircraft to each seated passenger's destination; −1 for an empty seat",
+            ),
+            Field("position", num_agents * 3, "each aircraft's x/Γ, y/Γ, z/cruise altitude"),
+            Field("energy", num_agents, "each aircraft's battery energy / capacity"),
+            Field("airborne", num_agents, "1 if the aircraft is in the air"),
+            Field("lost", num_agents, "1 if the aircraft ran out of energy in the air"),
+            Field("queue_length", num_vertiports, "passengers waiting at each vertiport / queue capacity"),
+            Field("time_left", 1, "remaining fraction of the episode"),
+        ]
+    )

@@ -69,9 +69,7 @@ def haversine_m(lat1_deg: float, lon1_deg: float, lat2_deg: float, lon2_deg: flo
     return 2 * EARTH_RADIUS_M * math.asin(math.sqrt(h))
 
 
-def project_equirectangular(
-    lat_deg: float, lon_deg: float, lat0_deg: float, lon0_deg: float
-) -> tuple[float, float]:
+def project_equirectangular(lat_deg: float, lon_deg: float, lat0_deg: float, lon0_deg: float) -> tuple[float, float]:
     """Local east/north metres about (lat0, lon0); within 0.5 % of great-circle over ~60 km."""
     x = EARTH_RADIUS_M * math.radians(lon_deg - lon0_deg) * math.cos(math.radians(lat0_deg))
     y = EARTH_RADIUS_M * math.radians(lat_deg - lat0_deg)
@@ -84,10 +82,12 @@ def resolve_map_path(map_file: str | Path) -> Path:
     if not text.endswith((".yaml", ".yml")) and "/" not in text:
         packaged = resources.files("uam_torchrl.env") / "maps" / f"{text}.yaml"
         if not packaged.is_file():
-            available = sorted(p.name[:-5] for p in (resources.files("uam_torchrl.env") / "maps").iterdir()
-                               if p.name.endswith(".yaml"))
-            raise MapError(f"env.map_file = {text!r} is not a packaged map ({', '.join(available)}) nor a path "
-                           "to a .yaml file")
+            available = sorted(
+                p.name[:-5] for p in (resources.files("uam_torchrl.env") / "maps").iterdir() if p.name.endswith(".yaml")
+            )
+            raise MapError(
+                f"env.map_file = {text!r} is not a packaged map ({', '.join(available)}) nor a path to a .yaml file"
+            )
         return Path(str(packaged))
     return Path(text)
 

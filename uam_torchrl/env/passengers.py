@@ -60,8 +60,9 @@ class PassengerQueues:
         # int8 destinations and a step-major ring keep these buffers small and their reads contiguous.
         self.destination = torch.full(shape, EMPTY_SEAT, dtype=torch.int8, device=device)
         # Accepted arrivals per step, ring-indexed by step mod patience, and their rolling sum.
-        self.recent_arrivals = torch.zeros(patience_steps, num_envs, self.num_vertiports, dtype=torch.long,
-                                           device=device)
+        self.recent_arrivals = torch.zeros(
+            patience_steps, num_envs, self.num_vertiports, dtype=torch.long, device=device
+        )
         self.recent_total = torch.zeros(num_envs, self.num_vertiports, dtype=torch.long, device=device)
         self.head = torch.zeros(num_envs, self.num_vertiports, dtype=torch.long, device=device)
         self.count = torch.zeros(num_envs, self.num_vertiports, dtype=torch.long, device=device)
@@ -90,8 +91,15 @@ class PassengerQueues:
         turned_away = self.enqueue(step, new, destination, env_mask, cell=cell)
         return new.sum(-1), turned_away
 
-    def enqueue(self, step: torch.Tensor, new: torch.Tensor, destination: torch.Tensor,
-                env_mask: torch.Tensor | None = None, *, cell: torch.Tensor | None = None) -> torch.Tensor:
+    def enqueue(
+        self,
+        step: torch.Tensor,
+        new: torch.Tensor,
+        destination: torch.Tensor,
+        env_mask: torch.Tensor | None = None,
+        *,
+        cell: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """Append ``new`` (B, N) passengers per queue, with ``destination`` listed env-major, vertiport,
         then arrival order (``new.sum()`` entries); those beyond the capacity are turned away.
         ``cell``: each passenger's flat queue index, when the caller has it already.

@@ -25,17 +25,29 @@ from uam_torchrl.env.passengers import EMPTY_SEAT, PassengerQueues, gravity_prob
 
 GROUP = "agents"
 # Action indices as plain ints: torch.compile does not compare tensors with IntEnum members.
-_HOLD, _EAST, _SOUTH_EAST, _TAKE_OFF, _LAND = (int(a) for a in (Action.HOLD, Action.EAST, Action.SOUTH_EAST,
-                                                                   Action.TAKE_OFF, Action.LAND))
+_HOLD, _EAST, _SOUTH_EAST, _TAKE_OFF, _LAND = (
+    int(a) for a in (Action.HOLD, Action.EAST, Action.SOUTH_EAST, Action.TAKE_OFF, Action.LAND)
+)
 AGENT_COUNTERS = (
-    "services", "landings", "vertiport_types", "energy_kwh", "energy_used_kwh",
-    "separation_losses", "collisions", "lost",
+    "services",
+    "landings",
+    "vertiport_types",
+    "energy_kwh",
+    "energy_used_kwh",
+    "separation_losses",
+    "collisions",
+    "lost",
     # As the paper counts (its DQN row: agents that never move land 1.000 times on 1.000 types):
     # the pad an aircraft starts the episode on is one landing and one visited vertiport type.
-    "landings_incl_start", "vertiport_types_incl_start",
+    "landings_incl_start",
+    "vertiport_types_incl_start",
 )
 EPISODE_COUNTERS = (
-    "passengers_arrived", "passengers_waiting", "passengers_aboard", "passengers_lost", "passengers_served",
+    "passengers_arrived",
+    "passengers_waiting",
+    "passengers_aboard",
+    "passengers_lost",
+    "passengers_served",
 )
 
 
@@ -47,8 +59,13 @@ def route_steps(vertiport_map: VertiportMap, step_m: float, landing_radius_m: fl
     for i, start in enumerate(xy):
         for j, goal in enumerate(xy):
             if i != j:
-                route = shortest_route(start, goal, step_m=step_m, landing_radius_m=landing_radius_m,
-                                       half_width_m=vertiport_map.area_half_width_m)
+                route = shortest_route(
+                    start,
+                    goal,
+                    step_m=step_m,
+                    landing_radius_m=landing_radius_m,
+                    half_width_m=vertiport_map.area_half_width_m,
+                )
                 steps[i][j] = None if route is None else len(route)
     return tuple(map(tuple, steps))
 
@@ -86,9 +103,13 @@ class UAMEnv(EnvBase):
         self.num_vertiports = self.vertiport_map.num_vertiports
         self.num_seats = config.aircraft.seats
         self.num_steps = config.num_steps
-        self.obs_layout = observation_layout(self.num_agents, self.num_vertiports, self.num_seats,
-                                             nearest_aircraft=config.observation.nearest_aircraft,
-                                             nearest_vertiports=config.observation.nearest_vertiports)
+        self.obs_layout = observation_layout(
+            self.num_agents,
+            self.num_vertiports,
+            self.num_seats,
+            nearest_aircraft=config.observation.nearest_aircraft,
+            nearest_vertiports=config.observation.nearest_vertiports,
+        )
         self.state_layout = state_layout(self.num_agents, self.num_vertiports, self.num_seats)
         self._setup_constants()
         self._make_specs()
@@ -118,8 +139,10 @@ class UAMEnv(EnvBase):
                 "so use a larger radius"
             )
         # Take off, fly to the nearest other vertiport, land: what leaving a pad needs.
-        reserve = [2 * self.hover_step_kwh + min(routes[i][j] for j in range(n) if j != i) * self.cruise_step_kwh
-                   for i in range(n)]
+        reserve = [
+            2 * self.hover_step_kwh + min(routes[i][j] for j in range(n) if j != i) * self.cruise_step_kwh
+            for i in range(n)
+        ]
         self.takeoff_reserve_kwh = torch.tensor(reserve, dtype=torch.float32, device=dev)
 
         rates = cfg.demand.arrivals_per_h
@@ -147,14 +170,16 @@ class UAMEnv(EnvBase):
         self.move_table = move_table_m(self.step_m, device=dev)
         # Agent j's "other aircraft" in agent order, self skipped.
         j = self.num_agents
-        self._others = torch.tensor([[k for k in range(j) if k != a] for a in range(j)], dtype=torch.long,
-                                    device=dev).reshape(j, max(j - 1, 0))
+        self._others = torch.tensor(
+            [[k for k in range(j) if k != a] for a in range(j)], dtype=torch.long, device=dev
+        ).reshape(j, max(j - 1, 0))
         self._not_self = ~torch.eye(j, dtype=torch.bool, device=dev)
         self._far_m = 1e3 * self.half_width_m  # farther than any two aircraft can be
         self._vertiport_ids = torch.arange(n, device=dev)
         self._lost_when_empty = cfg.depletion == "lost"
         self._position_scale = torch.tensor(
-            [self.half_width_m, self.half_width_m, cfg.aircraft.cruise_altitude_m], device=dev)
+            [self.half_width_m, self.half_width_m, cfg.aircraft.cruise_altitude_m], device=dev
+        )
 
     def _make_specs(self) -> None:
         b, j, a = self.num_envs, self.num_agents, NUM_ACTIONS
@@ -167,27 +192,38 @@ class UAMEnv(EnvBase):
                     observation=Unbounded(shape=(b, j, self.obs_layout.size), device=dev),
                     action_mask=Binary(n=a, shape=(b, j, a), dtype=torch.bool, device=dev),
                     info=Composite(agent_info, shape=(b, j), device=dev),
-                    shape=(b, j), device=dev,
+                    shape=(b, j),
+                    device=dev,
                 ),
                 "state": Unbounded(shape=(b, self.state_layout.size), device=dev),
-                "info": Composite({name: Unbounded(shape=(b,), device=dev) for name in EPISODE_COUNTERS},
-                                  shape=(b,), device=dev),
+                "info": Composite(
+                    {name: Unbounded(shape=(b,), device=dev) for name in EPISODE_COUNTERS}, shape=(b,), device=dev
+                ),
             },
-            shape=(b,), device=dev,
+            shape=(b,),
+            device=dev,
         )
         self.action_spec = Composite(
-            {GROUP: Composite(action=Categorical(n=a, shape=(b, j), dtype=torch.long, device=dev),
-                              shape=(b, j), device=dev)},
-            shape=(b,), device=dev,
+            {
+                GROUP: Composite(
+                    action=Categorical(n=a, shape=(b, j), dtype=torch.long, device=dev), shape=(b, j), device=dev
+                )
+            },
+            shape=(b,),
+            device=dev,
         )
         self.reward_spec = Composite(
             {GROUP: Composite(reward=Unbounded(shape=(b, j, 1), device=dev), shape=(b, j), device=dev)},
-            shape=(b,), device=dev,
+            shape=(b,),
+            device=dev,
         )
         self.done_spec = Composite(
-            {key: Categorical(n=2, shape=(b, 1), dtype=torch.bool, device=dev)
-             for key in ("done", "terminated", "truncated")},
-            shape=(b,), device=dev,
+            {
+                key: Categorical(n=2, shape=(b, 1), dtype=torch.bool, device=dev)
+                for key in ("done", "terminated", "truncated")
+            },
+            shape=(b,),
+            device=dev,
         )
 
     def field_bounds(self) -> dict[str, tuple[float, float]]:
@@ -209,8 +245,16 @@ class UAMEnv(EnvBase):
         return {
             "aircraft_distance": seen if nearest.nearest_aircraft is None else padded,
             "vertiport_distance": seen if nearest.nearest_vertiports is None else padded,
-            "seat_destination": unit, "energy": share, "airborne": unit, "time_left": share, "pad_queue": share, "services": (0.0, float(self.num_steps)),
-            "visited": unit, "seat_distance": (-1.0, farthest), "lost": unit, "queue_length": share,
+            "seat_destination": unit,
+            "energy": share,
+            "airborne": unit,
+            "time_left": share,
+            "pad_queue": share,
+            "services": (0.0, float(self.num_steps)),
+            "visited": unit,
+            "seat_distance": (-1.0, farthest),
+            "lost": unit,
+            "queue_length": share,
         }
 
     def _layout_bounds(self, layout) -> tuple[torch.Tensor, torch.Tensor]:
@@ -276,9 +320,11 @@ class UAMEnv(EnvBase):
             mask = reset.reshape(self.num_envs).to(self.device)
             if not bool(mask.all()) and (GROUP, "observation") not in tensordict.keys(True):
                 # TorchRL fills the sub-environments not reset from the tensordict passed in.
-                raise ValueError('a partial reset ("_reset" not all True) needs the current tensordict: '
-                                 'td.set("_reset", mask); td = env.reset(td), where td is the last step\'s output '
-                                 "(or let env.step_and_maybe_reset(td) reset finished sub-environments)")
+                raise ValueError(
+                    'a partial reset ("_reset" not all True) needs the current tensordict: '
+                    'td.set("_reset", mask); td = env.reset(td), where td is the last step\'s output '
+                    "(or let env.step_and_maybe_reset(td) reset finished sub-environments)"
+                )
         self._reset_state(mask)
         return self._pack(self._phase("_restart", mask))
 
@@ -333,7 +379,8 @@ class UAMEnv(EnvBase):
         if bool(finished.any()):
             raise RuntimeError(
                 f"step() on finished sub-environments {finished.nonzero().flatten().tolist()[:8]}: reset them "
-                "first (env.reset(), or env.step_and_maybe_reset(td), which TorchRL's collectors and rollouts use)")
+                "first (env.reset(), or env.step_and_maybe_reset(td), which TorchRL's collectors and rollouts use)"
+            )
         outcome = self._phase("_fly", action, given_mask)
         # Passengers: arrive (a data-dependent number of draws: never compiled), give up, board.
         arrived, turned_away = self.queues.arrive(self.t, self._generator)
@@ -350,8 +397,9 @@ class UAMEnv(EnvBase):
             except step_compile.compile_errors() as err:  # raised before the phase ran: nothing changed
                 self.compiled = False
                 reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-                warnings.warn(f"env.compile: torch.compile failed ({reason}); the simulator runs its eager step",
-                              stacklevel=3)
+                warnings.warn(
+                    f"env.compile: torch.compile failed ({reason}); the simulator runs its eager step", stacklevel=3
+                )
         return method(self, *args)
 
     def _fly(self, action: torch.Tensor, given_mask: torch.Tensor | None) -> dict[str, torch.Tensor]:
@@ -369,8 +417,13 @@ class UAMEnv(EnvBase):
         landed = self._move(action, acts, nearest_pad)
         delivered, first_visit = self._alight(landed)
         self.t = self.t + 1
-        return {"delivered": delivered, "landed": landed, "first_visit": first_visit, "runs_out": runs_out,
-                "stranded": stranded}
+        return {
+            "delivered": delivered,
+            "landed": landed,
+            "first_visit": first_visit,
+            "runs_out": runs_out,
+            "stranded": stranded,
+        }
 
     def _spend_energy(self, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Each aircraft pays its action's energy (or what is left) and charges when it holds on a pad;
@@ -394,8 +447,9 @@ class UAMEnv(EnvBase):
         stranded = ((self.seats >= 0) & runs_out[..., None]).sum((-1, -2))
         self.seats = self.seats - (self.seats - EMPTY_SEAT) * runs_out[..., None]
         charging = acts & (action == _HOLD) & ~airborne
-        self.energy_kwh = self.energy_kwh + charge_step_kwh(self.energy_kwh, self.config.battery,
-                                                            self.config.dt_s) * charging
+        self.energy_kwh = (
+            self.energy_kwh + charge_step_kwh(self.energy_kwh, self.config.battery, self.config.dt_s) * charging
+        )
         return acts, runs_out, stranded
 
     def _move(self, action: torch.Tensor, acts: torch.Tensor, nearest_pad: torch.Tensor) -> torch.Tensor:
@@ -457,12 +511,12 @@ class UAMEnv(EnvBase):
         c["lost"] = self.lost.float()
         e = self.episode
         e["passengers_arrived"] = e["passengers_arrived"] + outcome["arrived"]
-        e["passengers_lost"] = (e["passengers_lost"] + outcome["turned_away"] + outcome["gave_up"]
-                                + outcome["stranded"])
+        e["passengers_lost"] = e["passengers_lost"] + outcome["turned_away"] + outcome["gave_up"] + outcome["stranded"]
         e["passengers_served"] = e["passengers_served"] + delivered.sum(-1)
 
-    def _reward(self, outcome: dict[str, torch.Tensor], geometry: dict[str, torch.Tensor],
-                collision: torch.Tensor) -> torch.Tensor:
+    def _reward(
+        self, outcome: dict[str, torch.Tensor], geometry: dict[str, torch.Tensor], collision: torch.Tensor
+    ) -> torch.Tensor:
         """(B, J, 1), SPEC §5: R_indiv^j, zeroed by a near collision, plus the common R_comm."""
         w = self.config.reward
         delivered, landed = outcome["delivered"], outcome["landed"]
@@ -472,8 +526,7 @@ class UAMEnv(EnvBase):
         first_visit = outcome["first_visit"]
         if w.vertiport_visit_limit is not None:  # self.visited already holds this step's landing
             first_visit = first_visit & (self.visited.sum(-1) <= w.vertiport_visit_limit)
-        individual = (w.service * delivered + w.vertiport_visit * first_visit + w.landing * landed
-                      + state_terms)
+        individual = w.service * delivered + w.vertiport_visit * first_visit + w.landing * landed + state_terms
         individual = individual * (~collision & ~self.lost) - w.lost_penalty * outcome["runs_out"]
         common = w.common * delivered.sum(-1, keepdim=True) / self.num_agents
         return (individual + common)[..., None]
@@ -483,22 +536,30 @@ class UAMEnv(EnvBase):
         key = (GROUP, "action")
         action = tensordict.get(key, None)
         if action is None:
-            raise KeyError(f"step() needs {key} in the tensordict: (num_envs, J) = ({self.num_envs}, "
-                           f"{self.num_agents}) integer action indices in [0, {NUM_ACTIONS}), or one-hots")
+            raise KeyError(
+                f"step() needs {key} in the tensordict: (num_envs, J) = ({self.num_envs}, "
+                f"{self.num_agents}) integer action indices in [0, {NUM_ACTIONS}), or one-hots"
+            )
         b, j = self.num_envs, self.num_agents
         if action.shape == (b, j, NUM_ACTIONS):  # one-hots (TorchRL's OneHot spec), bool, integer or float
             if action.is_floating_point() and bool(action.isnan().any()):
                 raise ValueError(f"{key} holds NaN; a one-hot action must hold exactly one 1 per agent")
             if not bool(((action == 1).sum(-1) == 1).all() & ((action == 0) | (action == 1)).all()):
-                raise ValueError(f"{key} has shape {tuple(action.shape)} but is not a one-hot: every agent's "
-                                 f"{NUM_ACTIONS} entries must hold exactly one 1 and zeros")
+                raise ValueError(
+                    f"{key} has shape {tuple(action.shape)} but is not a one-hot: every agent's "
+                    f"{NUM_ACTIONS} entries must hold exactly one 1 and zeros"
+                )
             return action.to(self.device).float().argmax(-1)
         if action.shape != (b, j):
-            raise ValueError(f"{key} has shape {tuple(action.shape)}; expected ({b}, {j}) action indices in "
-                             f"[0, {NUM_ACTIONS}) or ({b}, {j}, {NUM_ACTIONS}) one-hots")
+            raise ValueError(
+                f"{key} has shape {tuple(action.shape)}; expected ({b}, {j}) action indices in "
+                f"[0, {NUM_ACTIONS}) or ({b}, {j}, {NUM_ACTIONS}) one-hots"
+            )
         if action.dtype == torch.bool or action.is_floating_point() or action.is_complex():
-            raise TypeError(f"{key} has dtype {action.dtype}; action indices must be integers (torch.long) in "
-                            f"[0, {NUM_ACTIONS}), or give ({b}, {j}, {NUM_ACTIONS}) one-hots")
+            raise TypeError(
+                f"{key} has dtype {action.dtype}; action indices must be integers (torch.long) in "
+                f"[0, {NUM_ACTIONS}), or give ({b}, {j}, {NUM_ACTIONS}) one-hots"
+            )
         action = action.to(device=self.device, dtype=torch.long)
         if bool(((action < 0) | (action >= NUM_ACTIONS)).any()):
             bad = action[(action < 0) | (action >= NUM_ACTIONS)][0].item()
@@ -513,16 +574,19 @@ class UAMEnv(EnvBase):
             return None
         expected = (self.num_envs, self.num_agents, NUM_ACTIONS)
         if tuple(mask.shape) != expected or mask.dtype != torch.bool:
-            raise ValueError(f"{key} has shape {tuple(mask.shape)} and dtype {mask.dtype}; expected {expected} "
-                             "torch.bool (True: allowed), as the env's last output holds, or leave it out")
+            raise ValueError(
+                f"{key} has shape {tuple(mask.shape)} and dtype {mask.dtype}; expected {expected} "
+                "torch.bool (True: allowed), as the env's last output holds, or leave it out"
+            )
         return mask.to(self.device)
 
     def _state_terms(self, geometry: dict[str, torch.Tensor]) -> torch.Tensor:
         """(B, J) the reward terms that depend on the state: energy share − seated distance / (Γ/2)."""
         w = self.config.reward
         seated_m = geometry["seat_m"].clamp_min(0.0).sum(-1)
-        return (w.energy * self.energy_kwh / self.config.battery.capacity_kwh
-                - w.seat_distance * seated_m / (self.half_width_m / 2))
+        return w.energy * self.energy_kwh / self.config.battery.capacity_kwh - w.seat_distance * seated_m / (
+            self.half_width_m / 2
+        )
 
     # ------------------------------------------------------------------ observation
     def _geometry(self) -> dict[str, torch.Tensor]:
@@ -554,8 +618,13 @@ class UAMEnv(EnvBase):
         def stays_inside(axis: int, unit: float) -> torch.Tensor:
             if (axis, unit) not in axis_ok:
                 coordinate = self.position_m[..., axis] + unit * self.step_m
-                axis_ok[axis, unit] = (always if unit == 0 else coordinate <= self.half_width_m if unit > 0
-                                       else coordinate >= -self.half_width_m)
+                axis_ok[axis, unit] = (
+                    always
+                    if unit == 0
+                    else coordinate <= self.half_width_m
+                    if unit > 0
+                    else coordinate >= -self.half_width_m
+                )
             return axis_ok[axis, unit]
 
         moves = [stays_inside(0, dx) & stays_inside(1, dy) & flying for dx, dy in MOVE_DIRECTIONS]
@@ -607,17 +676,34 @@ class UAMEnv(EnvBase):
         energy_share = self.energy_kwh / cfg.battery.capacity_kwh
         position = self.position_m / self._position_scale
         seat_onehot = torch.zeros(b, j, self.num_seats, n, device=self.device).scatter_(
-            -1, self.seats.clamp_min(0)[..., None], (self.seats >= 0)[..., None].float())
-        observation = torch.cat([position, aircraft_seen, vertiport_seen, seat_onehot.flatten(2),
-                                 energy_share[..., None], flying[..., None].float(), time_left[:, None].expand(b, j, 1),
-                                 pad_queue[..., None]], -1)
+            -1, self.seats.clamp_min(0)[..., None], (self.seats >= 0)[..., None].float()
+        )
+        observation = torch.cat(
+            [
+                position,
+                aircraft_seen,
+                vertiport_seen,
+                seat_onehot.flatten(2),
+                energy_share[..., None],
+                flying[..., None].float(),
+                time_left[:, None].expand(b, j, 1),
+                pad_queue[..., None],
+            ],
+            -1,
+        )
         seat_distance = geometry["seat_m"]
         seat_distance = (seat_distance / scale + 1.0) * (seat_distance >= 0) - 1.0  # d / Γ, −1 when empty
         state = torch.cat(
             [
-                self.counters["services"] / self.num_seats, self.visited.flatten(1).float(),
-                seat_distance.flatten(1), position.flatten(1), energy_share, flying.float(), self.lost.float(),
-                queue_share, time_left,
+                self.counters["services"] / self.num_seats,
+                self.visited.flatten(1).float(),
+                seat_distance.flatten(1),
+                position.flatten(1),
+                energy_share,
+                flying.float(),
+                self.lost.float(),
+                queue_share,
+                time_left,
             ],
             -1,
         )
@@ -631,14 +717,23 @@ class UAMEnv(EnvBase):
         agent_info["position_m"] = self.position_m
         self.episode["passengers_waiting"] = self.queues.count.sum(-1).float()
         self.episode["passengers_aboard"] = (self.seats >= 0).sum((-1, -2)).float()
-        return {"observation": observation, "action_mask": mask, "state": state,
-                "done": (self.t >= self.num_steps)[:, None], "agent_info": agent_info, "info": dict(self.episode)}
+        return {
+            "observation": observation,
+            "action_mask": mask,
+            "state": state,
+            "done": (self.t >= self.num_steps)[:, None],
+            "agent_info": agent_info,
+            "info": dict(self.episode),
+        }
 
     def _pack(self, out: dict) -> TensorDictBase:
         """The step's (or reset's) TensorDict from the plain tensors of ``_observation`` (and a reward)."""
         b, j = self.num_envs, self.num_agents
-        agents = {"observation": out["observation"], "action_mask": out["action_mask"],
-                  "info": TensorDict(out["agent_info"], batch_size=(b, j), device=self.device)}
+        agents = {
+            "observation": out["observation"],
+            "action_mask": out["action_mask"],
+            "info": TensorDict(out["agent_info"], batch_size=(b, j), device=self.device),
+        }
         if "reward" in out:
             agents["reward"] = out["reward"]
         done = out["done"]

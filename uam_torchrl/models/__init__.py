@@ -5,6 +5,14 @@ from uam_torchrl.models.commnet import CommNet, CommNetCore, HybridActorNet, mea
 from uam_torchrl.models.critics import CentralizedCritic, PerAgentMLP, independent_critics, q_network
 
 __all__ = [
-    "CentralizedCritic", "CommNet", "CommNetCore", "HybridActorNet", "independent_critics", "masked_policy",
-    "mean_of_others", "mlp_actor_net", "PerAgentMLP", "q_network",
+    "CentralizedCritic",
+    "CommNet",
+    "CommNetCore",
+    "HybridActorNet",
+    "independent_critics",
+    "masked_policy",
+    "mean_of_others",
+    "mlp_actor_net",
+    "PerAgentMLP",
+    "q_network",
 ]

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from torch import nn
 from tensordict.nn import TensorDictModule
+from torch import nn
 from torchrl.modules import MaskedCategorical, MultiAgentMLP, ProbabilisticActor
 
 GROUP = "agents"
@@ -13,12 +13,28 @@ LOGITS_KEY = (GROUP, "logits")
 POSITION_KEY = (GROUP, "info", "position_m")
 
 
-def mlp_actor_net(*, obs_dim: int, n_actions: int, n_agents: int, hidden: int = 64, comm_steps: int = 2,
-                  activation_class: type[nn.Module] = nn.ReLU, device=None) -> MultiAgentMLP:
+def mlp_actor_net(
+    *,
+    obs_dim: int,
+    n_actions: int,
+    n_agents: int,
+    hidden: int = 64,
+    comm_steps: int = 2,
+    activation_class: type[nn.Module] = nn.ReLU,
+    device=None,
+) -> MultiAgentMLP:
     """The DNN baseline: CommNet's depth (encoder, ``comm_steps`` layers, decoder) without talking."""
-    return MultiAgentMLP(n_agent_inputs=obs_dim, n_agent_outputs=n_actions, n_agents=n_agents, centralized=False,
-                         share_params=True, depth=comm_steps + 1, num_cells=hidden,
-                         activation_class=activation_class, device=device)
+    return MultiAgentMLP(
+        n_agent_inputs=obs_dim,
+        n_agent_outputs=n_actions,
+        n_agents=n_agents,
+        centralized=False,
+        share_params=True,
+        depth=comm_steps + 1,
+        num_cells=hidden,
+        activation_class=activation_class,
+        device=device,
+    )
 
 
 def masked_policy(net: nn.Module, action_key, *, uses_position: bool = False) -> ProbabilisticActor:

@@ -74,12 +74,27 @@ class CommNetCore(nn.Module):
 class _HybridCore(nn.Module):
     """The first ``n_comm`` agents run a CommNet among themselves, the others a plain MLP."""
 
-    def __init__(self, in_features: int, out_features: int, *, n_comm: int, hidden: int, comm_steps: int,
-                 activation_class: type[nn.Module], device=None):
+    def __init__(
+        self,
+        in_features: int,
+        out_features: int,
+        *,
+        n_comm: int,
+        hidden: int,
+        comm_steps: int,
+        activation_class: type[nn.Module],
+        device=None,
+    ):
         super().__init__()
         self.n_comm = n_comm
-        self.commnet = CommNetCore(in_features, out_features, hidden=hidden, comm_steps=comm_steps,
-                                   activation_class=activation_class, device=device)
+        self.commnet = CommNetCore(
+            in_features,
+            out_features,
+            hidden=hidden,
+            comm_steps=comm_steps,
+            activation_class=activation_class,
+            device=device,
+        )
         layers: list[nn.Module] = [nn.Linear(in_features, hidden, device=device), activation_class()]
         for _ in range(comm_steps):  # same depth as the CommNet half
             layers += [nn.Linear(hidden, hidden, device=device), activation_class()]
@@ -101,8 +116,10 @@ class _SharedAgentNet(MultiAgentNetBase):
 
     def _pre_forward_check(self, inputs: torch.Tensor) -> torch.Tensor:
         if inputs.shape[-2] != self.n_agents:
-            raise ValueError(f"{type(self).__name__} expected inputs with shape[-2] = {self.n_agents} agents, "
-                             f"got shape {tuple(inputs.shape)}")
+            raise ValueError(
+                f"{type(self).__name__} expected inputs with shape[-2] = {self.n_agents} agents, "
+                f"got shape {tuple(inputs.shape)}"
+            )
         return inputs
 
 
@@ -117,13 +134,29 @@ class CommNet(_SharedAgentNet):
             with each agent's position in metres (3 features). Default: everyone, as the paper.
     """
 
-    def __init__(self, *, n_agents: int, n_agent_inputs: int, n_agent_outputs: int, hidden: int = 64,
-                 comm_steps: int = 2, activation_class: type[nn.Module] = nn.ReLU,
-                 comm_range_m: float | None = None, device=None):
+    def __init__(
+        self,
+        *,
+        n_agents: int,
+        n_agent_inputs: int,
+        n_agent_outputs: int,
+        hidden: int = 64,
+        comm_steps: int = 2,
+        activation_class: type[nn.Module] = nn.ReLU,
+        comm_range_m: float | None = None,
+        device=None,
+    ):
         self.comm_range_m = comm_range_m
-        super().__init__(n_agents=n_agents, n_agent_inputs=n_agent_inputs, n_agent_outputs=n_agent_outputs,
-                         device=device, hidden=hidden, comm_steps=comm_steps, activation_class=activation_class,
-                         comm_range_m=comm_range_m)
+        super().__init__(
+            n_agents=n_agents,
+            n_agent_inputs=n_agent_inputs,
+            n_agent_outputs=n_agent_outputs,
+            device=device,
+            hidden=hidden,
+            comm_steps=comm_steps,
+            activation_class=activation_class,
+            comm_range_m=comm_range_m,
+        )
 
     def _build_single_net(self, *, device, **kwargs):
         return CommNetCore(self.n_agent_inputs, self.n_agent_outputs, device=device, **self._net_kwargs)
@@ -134,13 +167,29 @@ class HybridActorNet(_SharedAgentNet):
     themselves; the others run an MLP of the same depth. All agents stay in one group, so one
     centralized critic spans them."""
 
-    def __init__(self, *, n_agents: int, n_agent_inputs: int, n_agent_outputs: int, hidden: int = 64,
-                 comm_steps: int = 2, activation_class: type[nn.Module] = nn.ReLU, device=None):
+    def __init__(
+        self,
+        *,
+        n_agents: int,
+        n_agent_inputs: int,
+        n_agent_outputs: int,
+        hidden: int = 64,
+        comm_steps: int = 2,
+        activation_class: type[nn.Module] = nn.ReLU,
+        device=None,
+    ):
         if n_agents < 2:
             raise ValueError(f"HybridActorNet needs n_agents >= 2 to split into two halves, got {n_agents}")
-        super().__init__(n_agents=n_agents, n_agent_inputs=n_agent_inputs, n_agent_outputs=n_agent_outputs,
-                         device=device, n_comm=n_agents // 2, hidden=hidden, comm_steps=comm_steps,
-                         activation_class=activation_class)
+        super().__init__(
+            n_agents=n_agents,
+            n_agent_inputs=n_agent_inputs,
+            n_agent_outputs=n_agent_outputs,
+            device=device,
+            n_comm=n_agents // 2,
+            hidden=hidden,
+            comm_steps=comm_steps,
+            activation_class=activation_class,
+        )
 
     def _build_single_net(self, *, device, **kwargs):
         return _HybridCore(self.n_agent_inputs, self.n_agent_outputs, device=device, **self._net_kwargs)

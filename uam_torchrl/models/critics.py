@@ -14,12 +14,26 @@ class CentralizedCritic(nn.Module):
     One value for the team, so every agent's TD error shares it (paper Sec. IV-C, Table IV: 256 hidden).
     """
 
-    def __init__(self, *, state_dim: int, n_agents: int, hidden: int = 256, depth: int = 2,
-                 activation_class: type[nn.Module] = nn.ReLU, device=None):
+    def __init__(
+        self,
+        *,
+        state_dim: int,
+        n_agents: int,
+        hidden: int = 256,
+        depth: int = 2,
+        activation_class: type[nn.Module] = nn.ReLU,
+        device=None,
+    ):
         super().__init__()
         self.n_agents = n_agents
-        self.net = MLP(in_features=state_dim, out_features=1, depth=depth, num_cells=hidden,
-                       activation_class=activation_class, device=device)
+        self.net = MLP(
+            in_features=state_dim,
+            out_features=1,
+            depth=depth,
+            num_cells=hidden,
+            activation_class=activation_class,
+            device=device,
+        )
 
     def forward(self, state: torch.Tensor) -> torch.Tensor:
         value = self.net(state)  # (..., 1)
@@ -36,8 +50,17 @@ class PerAgentMLP(nn.Module):
     Each agent's layer starts as ``nn.Linear`` would (uniform in ±1/sqrt(in)).
     """
 
-    def __init__(self, *, in_features: int, out_features: int, n_agents: int, hidden: int = 256, depth: int = 2,
-                 activation_class: type[nn.Module] = nn.ReLU, device=None):
+    def __init__(
+        self,
+        *,
+        in_features: int,
+        out_features: int,
+        n_agents: int,
+        hidden: int = 256,
+        depth: int = 2,
+        activation_class: type[nn.Module] = nn.ReLU,
+        device=None,
+    ):
         super().__init__()
         if depth < 0:
             raise ValueError(f"depth = {depth} is not allowed; expected an integer >= 0 (hidden layers)")
@@ -46,15 +69,18 @@ class PerAgentMLP(nn.Module):
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
         for fan_in, fan_out in zip(widths[:-1], widths[1:]):
-            bound = fan_in ** -0.5
-            self.weights.append(nn.Parameter(torch.empty(n_agents, fan_in, fan_out, device=device).uniform_(-bound, bound)))
+            bound = fan_in**-0.5
+            self.weights.append(
+                nn.Parameter(torch.empty(n_agents, fan_in, fan_out, device=device).uniform_(-bound, bound))
+            )
             self.biases.append(nn.Parameter(torch.empty(n_agents, 1, fan_out, device=device).uniform_(-bound, bound)))
         self.activation = activation_class()
 
     def forward(self, inputs: torch.Tensor) -> torch.Tensor:
         if inputs.shape[-2] != self.n_agents:
-            raise ValueError(f"PerAgentMLP expected inputs with shape[-2] = {self.n_agents} agents, "
-                             f"got shape {tuple(inputs.shape)}")
+            raise ValueError(
+                f"PerAgentMLP expected inputs with shape[-2] = {self.n_agents} agents, got shape {tuple(inputs.shape)}"
+            )
         batch_shape = inputs.shape[:-2]
         h = inputs.reshape(-1, self.n_agents, inputs.shape[-1]).transpose(0, 1)  # (J, N, F)
         last = len(self.weights) - 1
@@ -65,16 +91,47 @@ class PerAgentMLP(nn.Module):
         return h.transpose(0, 1).reshape(*batch_shape, self.n_agents, h.shape[-1])
 
 
-def independent_critics(*, obs_dim: int, n_agents: int, hidden: int = 256, depth: int = 2,
-                        activation_class: type[nn.Module] = nn.ReLU, device=None) -> PerAgentMLP:
+def independent_critics(
+    *,
+    obs_dim: int,
+    n_agents: int,
+    hidden: int = 256,
+    depth: int = 2,
+    activation_class: type[nn.Module] = nn.ReLU,
+    device=None,
+) -> PerAgentMLP:
     """IAC: one critic per agent on its own observation, parameters not shared."""
-    return PerAgentMLP(in_features=obs_dim, out_features=1, n_agents=n_agents, hidden=hidden, depth=depth,
-                       activation_class=activation_class, device=device)
+    return PerAgentMLP(
+        in_features=obs_dim,
+        out_features=1,
+        n_agents=n_agents,
+        hidden=hidden,
+        depth=depth,
+        activation_class=activation_class,
+        device=device,
+    )
 
 
-def q_network(*, obs_dim: int, n_actions: int, n_agents: int, hidden: int = 64, depth: int = 3,
-              share_params: bool = False, activation_class: type[nn.Module] = nn.ReLU, device=None) -> MultiAgentMLP:
+def q_network(
+    *,
+    obs_dim: int,
+    n_actions: int,
+    n_agents: int,
+    hidden: int = 64,
+    depth: int = 3,
+    share_params: bool = False,
+    activation_class: type[nn.Module] = nn.ReLU,
+    device=None,
+) -> MultiAgentMLP:
     """Independent Q-learners: Q_j(o_j, ·) for every action, one network per agent by default."""
-    return MultiAgentMLP(n_agent_inputs=obs_dim, n_agent_outputs=n_actions, n_agents=n_agents, centralized=False,
-                         share_params=share_params, depth=depth, num_cells=hidden, activation_class=activation_class,
-                         device=device)
+    return MultiAgentMLP(
+        n_agent_inputs=obs_dim,
+        n_agent_outputs=n_actions,
+        n_agents=n_agents,
+        centralized=False,
+        share_params=share_params,
+        depth=depth,
+        num_cells=hidden,
+        activation_class=activation_class,
+        device=device,
+    )

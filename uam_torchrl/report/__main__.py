@@ -9,12 +9,17 @@ from uam_torchrl.report import ReportError, build_report
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m uam_torchrl.report",
-                                     description="Tables, figures and an offline dashboard from a sweep's run "
-                                                 "directories (reads files only: no training, no network).")
+    parser = argparse.ArgumentParser(
+        prog="python -m uam_torchrl.report",
+        description="Tables, figures and an offline dashboard from a sweep's run "
+        "directories (reads files only: no training, no network).",
+    )
     parser.add_argument("sources", nargs="+", help="multirun directories (searched recursively for runs)")
-    parser.add_argument("--out", default=None, help="where to write results.md, figures/ and index.html "
-                                                    "(default: <first source>/report)")
+    parser.add_argument(
+        "--out",
+        default=None,
+        help="where to write results.md, figures/ and index.html (default: <first source>/report)",
+    )
     args = parser.parse_args(argv)
     try:
         report = build_report(args.sources, args.out)
@@ -23,8 +28,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     for bad in report.failed:
         print(f"failed run: {bad.name}: {bad.reason}", file=sys.stderr)
-    print(f"{len(report.runs)} runs ({len(report.failed)} failed) -> {report.results_md}, {report.index_html}, "
-          f"{len(report.figures)} figures in {report.out_dir / 'figures'}")
+    print(
+        f"{len(report.runs)} runs ({len(report.failed)} failed) -> {report.results_md}, {report.index_html}, "
+        f"{len(report.figures)} figures in {report.out_dir / 'figures'}"
+    )
     return 1 if report.failed else 0
 
 

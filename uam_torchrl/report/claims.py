@@ -71,20 +71,23 @@ class Evidence:
         return [f"{label} ({obs.upper()})" for label, obs in needed if (label, obs) not in self.settings]
 
 
-def compare(evidence: Evidence, better: str, worse: str, obs: str, metric: str, *,
-            lower_is_better: bool = False) -> tuple[str, str]:
+def compare(
+    evidence: Evidence, better: str, worse: str, obs: str, metric: str, *, lower_is_better: bool = False
+) -> tuple[str, str]:
     """One "better beats worse" comparison: its verdict and a line of evidence."""
     a, b = evidence.values(better, obs, metric), evidence.values(worse, obs, metric)
     if a is None or b is None:
         return NOT_CHECKED, f"no {obs.upper()} runs of {better if a is None else worse}"
     p = probability_of_improvement(-a, -b) if lower_is_better else probability_of_improvement(a, b)
     relation = "<" if lower_is_better else ">"
-    return verdict_of(p), (f"{better} {iqm_interval(a).format()} {relation} {worse} {iqm_interval(b).format()}: "
-                           f"P = {p.format()}")
+    return verdict_of(p), (
+        f"{better} {iqm_interval(a).format()} {relation} {worse} {iqm_interval(b).format()}: P = {p.format()}"
+    )
 
 
-def pairwise_claim(text: str, evidence: Evidence, pairs: list[tuple[str, str]], obs: str, metric: str, *,
-                   lower_is_better: bool = False) -> Claim:
+def pairwise_claim(
+    text: str, evidence: Evidence, pairs: list[tuple[str, str]], obs: str, metric: str, *, lower_is_better: bool = False
+) -> Claim:
     parts = [compare(evidence, a, b, obs, metric, lower_is_better=lower_is_better) for a, b in pairs]
     return Claim(text, combine([v for v, _ in parts]), join_parts(parts))
 
@@ -96,28 +99,40 @@ def join_parts(parts: list[tuple[str, str]]) -> str:
 
 
 def fold_claim(evidence: Evidence, label: str = "commnet_ctde") -> Claim:
-    text = f"{label} serves about 5× Monte Carlo (POMDP services; holds when the 95 % CI of the IQM ratio is ≥ {FIVE_FOLD:g}×)"
+    text = (
+        f"{label} serves about 5× Monte Carlo (POMDP services; holds when the 95 % CI of the IQM ratio is "
+        f"≥ {FIVE_FOLD:g}×)"
+    )
     a, b = evidence.values(label, "pomdp", SERVICES), evidence.values("monte_carlo", "pomdp", SERVICES)
     if a is None or b is None:
-        return Claim(text, NOT_CHECKED, "needs POMDP runs of " + ", ".join(evidence.missing(
-            [(label, "pomdp"), ("monte_carlo", "pomdp")])))
+        return Claim(
+            text,
+            NOT_CHECKED,
+            "needs POMDP runs of " + ", ".join(evidence.missing([(label, "pomdp"), ("monte_carlo", "pomdp")])),
+        )
     ratio = iqm_ratio(a, b)
     if math.isnan(ratio.low):
         verdict = NOT_CHECKED
     else:
         verdict = HOLDS if ratio.low >= FIVE_FOLD else FAILS if ratio.high < FIVE_FOLD else INCONCLUSIVE
-    return Claim(text, verdict, f"{label} {iqm_interval(a).format()} vs Monte Carlo {iqm_interval(b).format()} "
-                                f"services per episode: ratio of IQMs {ratio.format(1)}×")
+    return Claim(
+        text,
+        verdict,
+        f"{label} {iqm_interval(a).format()} vs Monte Carlo {iqm_interval(b).format()} "
+        f"services per episode: ratio of IQMs {ratio.format(1)}×",
+    )
 
 
 def per_seed_fold_claim(evidence: Evidence, label: str = "commnet_ctde") -> Claim:
     """Issue #8's bar for the command users run: ≥ 5× Monte Carlo in every seed, and no more aircraft lost."""
-    text = (f"{label} serves ≥ {PER_SEED_FOLD:g}× Monte Carlo in each seed and loses no more aircraft "
-            "(POMDP, same seed)")
+    text = f"{label} serves ≥ {PER_SEED_FOLD:g}× Monte Carlo in each seed and loses no more aircraft (POMDP, same seed)"
     learned, random = evidence.settings.get((label, "pomdp")), evidence.settings.get(("monte_carlo", "pomdp"))
     if learned is None or random is None:
-        return Claim(text, NOT_CHECKED, "needs POMDP runs of " + ", ".join(evidence.missing(
-            [(label, "pomdp"), ("monte_carlo", "pomdp")])))
+        return Claim(
+            text,
+            NOT_CHECKED,
+            "needs POMDP runs of " + ", ".join(evidence.missing([(label, "pomdp"), ("monte_carlo", "pomdp")])),
+        )
     by_seed = {run.seed: run.metrics for run in random.runs}
     rows, ok = [], True
     for run in sorted(learned.runs, key=lambda r: r.seed):
@@ -152,20 +167,29 @@ def compare_across_obs(evidence: Evidence, label: str, *, pomdp_better: bool = T
         return NOT_CHECKED, f"needs {label} runs in both observabilities"
     p = probability_of_improvement(pomdp, fomdp) if pomdp_better else probability_of_improvement(fomdp, pomdp)
     relation = ">" if pomdp_better else "<"
-    return verdict_of(p), (f"{label} POMDP {iqm_interval(pomdp).format()} {relation} FOMDP "
-                           f"{iqm_interval(fomdp).format()}: P = {p.format()}")
+    return verdict_of(p), (
+        f"{label} POMDP {iqm_interval(pomdp).format()} {relation} FOMDP "
+        f"{iqm_interval(fomdp).format()}: P = {p.format()}"
+    )
 
 
 def fairness_claim(evidence: Evidence) -> Claim:
-    text = ("The proposed method has the lowest per-agent variance of services, landings and types among "
-            "proposed, Hybrid, IAC (POMDP)")
-    parts = [compare(evidence, "commnet_ctde", other, "pomdp", f"variance.{key}", lower_is_better=True)
-             for other in ("hybrid", "iac") for key in FAIRNESS_KEYS.values()]
+    text = (
+        "The proposed method has the lowest per-agent variance of services, landings and types among "
+        "proposed, Hybrid, IAC (POMDP)"
+    )
+    parts = [
+        compare(evidence, "commnet_ctde", other, "pomdp", f"variance.{key}", lower_is_better=True)
+        for other in ("hybrid", "iac")
+        for key in FAIRNESS_KEYS.values()
+    ]
     verdict = combine([v for v, _ in parts])
     served = evidence.values("commnet_ctde", "pomdp", SERVICES)
     evidence_text = join_parts(parts)
     if verdict == HOLDS and served is not None and not (served > 0).any():
-        return Claim(text, FAILS, "lowest only because the proposed method serves no one (variance 0); " + evidence_text)
+        return Claim(
+            text, FAILS, "lowest only because the proposed method serves no one (variance 0); " + evidence_text
+        )
     return Claim(text, verdict, evidence_text)
 
 
@@ -173,8 +197,9 @@ def greedy_share(evidence: Evidence, learned_labels: list[str]) -> Claim:
     """How far the best learned policy (highest IQM services, POMDP) is from the greedy dispatcher."""
     text = f"The best learned policy serves ≥ {GREEDY_SHARE_GOAL:.0%} of the greedy dispatcher's passengers (POMDP)"
     greedy = evidence.values("greedy", "pomdp", SERVICES)
-    candidates = {label: values for label in learned_labels
-                  if (values := evidence.values(label, "pomdp", SERVICES)) is not None}
+    candidates = {
+        label: values for label in learned_labels if (values := evidence.values(label, "pomdp", SERVICES)) is not None
+    }
     if greedy is None or not candidates:
         return Claim(text, NOT_CHECKED, "needs POMDP runs of greedy and of a learned policy")
     best = max(candidates, key=lambda label: iqm_interval(candidates[label]).estimate)
@@ -182,18 +207,31 @@ def greedy_share(evidence: Evidence, learned_labels: list[str]) -> Claim:
     if math.isnan(share.low):
         verdict = NOT_CHECKED
     else:
-        verdict = (HOLDS if share.low >= GREEDY_SHARE_GOAL else FAILS if share.high < GREEDY_SHARE_GOAL
-                   else INCONCLUSIVE)
-    return Claim(text, verdict, f"best: {best} {iqm_interval(candidates[best]).format()} vs greedy "
-                                f"{iqm_interval(greedy).format()}: share of IQMs {share.format(2)}")
+        verdict = HOLDS if share.low >= GREEDY_SHARE_GOAL else FAILS if share.high < GREEDY_SHARE_GOAL else INCONCLUSIVE
+    return Claim(
+        text,
+        verdict,
+        f"best: {best} {iqm_interval(candidates[best]).format()} vs greedy "
+        f"{iqm_interval(greedy).format()}: share of IQMs {share.format(2)}",
+    )
 
 
 def check_claims(settings: dict[tuple[str, str], Setting], final_rewards) -> list[Claim]:
     evidence = Evidence(settings, final_rewards)
     claims = [
-        pairwise_claim("Ordering by services (POMDP): proposed > IAC > Hybrid > Monte Carlo > DNN, DQN", evidence,
-                       [("commnet_ctde", "iac"), ("iac", "hybrid"), ("hybrid", "monte_carlo"),
-                        ("monte_carlo", "dnn"), ("monte_carlo", "dqn")], "pomdp", SERVICES),
+        pairwise_claim(
+            "Ordering by services (POMDP): proposed > IAC > Hybrid > Monte Carlo > DNN, DQN",
+            evidence,
+            [
+                ("commnet_ctde", "iac"),
+                ("iac", "hybrid"),
+                ("hybrid", "monte_carlo"),
+                ("monte_carlo", "dnn"),
+                ("monte_carlo", "dqn"),
+            ],
+            "pomdp",
+            SERVICES,
+        ),
         fold_claim(evidence),
         per_seed_fold_claim(evidence),
         *observability_claims(evidence),
@@ -201,11 +239,25 @@ def check_claims(settings: dict[tuple[str, str], Setting], final_rewards) -> lis
     ]
     # The architectural claims, under each learner, so that one learner's collapse cannot decide them.
     for learner, (commnet, hybrid, dnn, independent) in LEARNERS.items():
-        claims.append(pairwise_claim(f"Communication helps, {learner}: CommNet > Hybrid > DNN (POMDP services)",
-                                     evidence, [(commnet, hybrid), (hybrid, dnn)], "pomdp", SERVICES))
-        claims.append(pairwise_claim(f"The centralized critic helps, {learner}: CommNet + centralized critic > "
-                                     "CommNet + independent critics (POMDP services)",
-                                     evidence, [(commnet, independent)], "pomdp", SERVICES))
+        claims.append(
+            pairwise_claim(
+                f"Communication helps, {learner}: CommNet > Hybrid > DNN (POMDP services)",
+                evidence,
+                [(commnet, hybrid), (hybrid, dnn)],
+                "pomdp",
+                SERVICES,
+            )
+        )
+        claims.append(
+            pairwise_claim(
+                f"The centralized critic helps, {learner}: CommNet + centralized critic > "
+                "CommNet + independent critics (POMDP services)",
+                evidence,
+                [(commnet, independent)],
+                "pomdp",
+                SERVICES,
+            )
+        )
     learned = [label for label, _ in settings if label not in ("greedy", "monte_carlo")]
     claims.append(greedy_share(evidence, sorted(set(learned))))
     return claims

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from uam_torchrl.report import paper
+from uam_torchrl.report.claims import Claim
 from uam_torchrl.report.figures import Figure, vertiport_map
 from uam_torchrl.report.runs import FailedRun, ReportError, Run
-from uam_torchrl.report.claims import Claim
 from uam_torchrl.report.tables import Table
 from uam_torchrl.rundir import CONFIG, VIDEO_GIF
 
@@ -46,10 +46,14 @@ const colors = ['#1f77b4','#ff7f0e','#2ca02c','#d62728','#9467bd','#8c564b','#e3
 function draw(t){
   ctx.clearRect(0, 0, size, size);
   ctx.fillStyle = '#000'; ctx.font = 'bold 12px sans-serif';
-  data.vertiports.forEach(v => { ctx.fillRect(px(v.x_m)-4, py(v.y_m)-4, 8, 8); ctx.fillText(v.id + ' ' + v.name, px(v.x_m)+6, py(v.y_m)-6); });
+  data.vertiports.forEach(v => {
+    ctx.fillRect(px(v.x_m)-4, py(v.y_m)-4, 8, 8); ctx.fillText(v.id + ' ' + v.name, px(v.x_m)+6, py(v.y_m)-6);
+  });
   for (let j = 0; j < data.agents; j++) {
     ctx.strokeStyle = colors[j % 10]; ctx.globalAlpha = 0.5; ctx.beginPath();
-    for (let s = 0; s <= t; s++) { const p = data.xy[s][j]; s ? ctx.lineTo(px(p[0]), py(p[1])) : ctx.moveTo(px(p[0]), py(p[1])); }
+    for (let s = 0; s <= t; s++) {
+      const p = data.xy[s][j]; s ? ctx.lineTo(px(p[0]), py(p[1])) : ctx.moveTo(px(p[0]), py(p[1]));
+    }
     ctx.stroke(); ctx.globalAlpha = 1;
     const p = data.xy[t][j], flying = data.altitude[t][j] > 0;
     ctx.fillStyle = colors[j % 10]; ctx.beginPath(); ctx.arc(px(p[0]), py(p[1]), flying ? 6 : 4, 0, 2 * Math.PI);
@@ -90,8 +94,11 @@ def table_html(table: Table) -> str:
 
 def claims_html(claims: list[Claim]) -> str:
     css = {"holds": "holds", "does not hold": "fails"}
-    rows = "".join(f"<tr><td>{_esc(c.claim)}</td><td class='{css.get(c.verdict, 'unchecked')}'>{_esc(c.verdict)}"
-                   f"</td><td>{_esc(c.evidence)}</td></tr>" for c in claims)
+    rows = "".join(
+        f"<tr><td>{_esc(c.claim)}</td><td class='{css.get(c.verdict, 'unchecked')}'>{_esc(c.verdict)}"
+        f"</td><td>{_esc(c.evidence)}</td></tr>"
+        for c in claims
+    )
     return f"<table><tr><th>Claim</th><th>Verdict</th><th>Evidence</th></tr>{rows}</table>"
 
 
@@ -101,16 +108,20 @@ def _data_uri(png: Path) -> str:
 
 def figure_html(figure: Figure, out_dir: Path) -> str:
     pdf = figure.pdf.relative_to(out_dir).as_posix()
-    return (f"<figure id='{_esc(figure.key)}'><img alt='{_esc(figure.title)}' src='{_data_uri(figure.png)}'>"
-            f"<figcaption><strong>{_esc(figure.title)}.</strong> {_esc(figure.caption)} "
-            f"(<a href='{_esc(pdf)}'>PDF</a>)</figcaption></figure>")
+    return (
+        f"<figure id='{_esc(figure.key)}'><img alt='{_esc(figure.title)}' src='{_data_uri(figure.png)}'>"
+        f"<figcaption><strong>{_esc(figure.title)}.</strong> {_esc(figure.caption)} "
+        f"(<a href='{_esc(pdf)}'>PDF</a>)</figcaption></figure>"
+    )
 
 
 def page(title: str, body: str, script: str = "") -> str:
     # No external resource of any kind: the page must work from disk with no network.
-    return (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{_esc(title)}</title>"
-            f"<meta name='viewport' content='width=device-width, initial-scale=1'><style>{CSS}</style></head>"
-            f"<body>{body}{f'<script>{script}</script>' if script else ''}</body></html>")
+    return (
+        f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{_esc(title)}</title>"
+        f"<meta name='viewport' content='width=device-width, initial-scale=1'><style>{CSS}</style></head>"
+        f"<body>{body}{f'<script>{script}</script>' if script else ''}</body></html>"
+    )
 
 
 def run_slug(run: Run | FailedRun) -> str:
@@ -125,13 +136,17 @@ def _svg_curve(x: np.ndarray, y: np.ndarray, width: int = 640, height: int = 200
         return "<p class='note'>fewer than two logged iterations</p>"
     x0, x1, y0, y1 = x.min(), x.max(), y.min(), y.max()
     y1 = y1 if y1 > y0 else y0 + 1
-    points = " ".join(f"{40 + (a - x0) / (x1 - x0) * (width - 50):.1f},{10 + (y1 - b) / (y1 - y0) * (height - 40):.1f}"
-                      for a, b in zip(x, y))
-    return (f"<svg width='{width}' height='{height}' role='img' aria-label='training reward'>"
-            f"<polyline fill='none' stroke='#1f77b4' stroke-width='1.5' points='{points}'/>"
-            f"<text x='0' y='15' font-size='10'>{y1:.1f}</text><text x='0' y='{height - 28}' font-size='10'>{y0:.1f}"
-            f"</text><text x='40' y='{height - 8}' font-size='10'>{x0:.0f}</text><text x='{width - 5}' "
-            f"y='{height - 8}' font-size='10' text-anchor='end'>{x1:.0f} episodes</text></svg>")
+    points = " ".join(
+        f"{40 + (a - x0) / (x1 - x0) * (width - 50):.1f},{10 + (y1 - b) / (y1 - y0) * (height - 40):.1f}"
+        for a, b in zip(x, y)
+    )
+    return (
+        f"<svg width='{width}' height='{height}' role='img' aria-label='training reward'>"
+        f"<polyline fill='none' stroke='#1f77b4' stroke-width='1.5' points='{points}'/>"
+        f"<text x='0' y='15' font-size='10'>{y1:.1f}</text><text x='0' y='{height - 28}' font-size='10'>{y0:.1f}"
+        f"</text><text x='40' y='{height - 8}' font-size='10'>{x0:.0f}</text><text x='{width - 5}' "
+        f"y='{height - 8}' font-size='10' text-anchor='end'>{x1:.0f} episodes</text></svg>"
+    )
 
 
 def _episode_data(run: Run) -> dict:
@@ -151,57 +166,87 @@ def _episode_data(run: Run) -> dict:
 
 def run_page(run: Run) -> str:
     m = run.metrics
-    scalars = "".join(f"<tr><td>{_esc(k)}</td><td>{_esc(f'{v:.4g}' if isinstance(v, float) else v)}</td></tr>"
-                      for k, v in m.items() if not isinstance(v, (dict, list)))
+    scalars = "".join(
+        f"<tr><td>{_esc(k)}</td><td>{_esc(f'{v:.4g}' if isinstance(v, float) else v)}</td></tr>"
+        for k, v in m.items()
+        if not isinstance(v, (dict, list))
+    )
     per_agent = m.get("per_agent", {})
     agents = len(next(iter(per_agent.values()), []))
     head = "".join(f"<th>{_esc(name)}</th>" for name in per_agent)
-    agent_rows = "".join(f"<tr><td>{j + 1}</td>" + "".join(f"<td>{per_agent[name][j]:.3f}</td>" for name in per_agent)
-                         + "</tr>" for j in range(agents))
+    agent_rows = "".join(
+        f"<tr><td>{j + 1}</td>" + "".join(f"<td>{per_agent[name][j]:.3f}</td>" for name in per_agent) + "</tr>"
+        for j in range(agents)
+    )
     log = run.train_log
-    curve = (_svg_curve(log["episodes"], log["episode_reward"]) if "episode_reward" in log
-             else "<p class='note'>This algorithm does not train: no learning curve.</p>")
+    curve = (
+        _svg_curve(log["episodes"], log["episode_reward"])
+        if "episode_reward" in log
+        else "<p class='note'>This algorithm does not train: no learning curve.</p>"
+    )
     try:
         data = json.dumps(_episode_data(run)).replace("</", "<\\/")
-        viewer = ("<h2>Evaluation episode 0, step by step</h2><p><button id='play'>play</button> "
-                  "<input id='step' type='range' min='0' value='0' style='width:60%'> <span id='step-label'></span></p>"
-                  "<canvas id='map' width='640' height='640'></canvas><p class='note'>Filled dot: airborne; ring: on a "
-                  f"pad.</p><script id='episode-data' type='application/json'>{data}</script>")
+        viewer = (
+            "<h2>Evaluation episode 0, step by step</h2><p><button id='play'>play</button> "
+            "<input id='step' type='range' min='0' value='0' style='width:60%'> <span id='step-label'></span></p>"
+            "<canvas id='map' width='640' height='640'></canvas><p class='note'>Filled dot: airborne; ring: on a "
+            f"pad.</p><script id='episode-data' type='application/json'>{data}</script>"
+        )
         script = VIEWER_JS
     except ReportError as error:
         viewer, script = f"<p class='note'>No episode viewer: {_esc(error)}</p>", ""
     gif = run.path / VIDEO_GIF
-    video = (f"<h2>Evaluation episode 0 as a video</h2><img alt='evaluation episode 0' "
-             f"src='data:image/gif;base64,{base64.b64encode(gif.read_bytes()).decode()}'><p class='note'>Pads with "
-             "their queues; aircraft coloured by state of charge (triangle: airborne, dot: on a pad, grey cross: "
-             "lost) with seats taken; red ring: separation lost in that step.</p>" if gif.is_file() else
-             "<p class='note'>No video of an evaluation episode: the run has no eval_episode0.gif "
-             "(eval.video=false, or a run from before videos).</p>")
+    video = (
+        f"<h2>Evaluation episode 0 as a video</h2><img alt='evaluation episode 0' "
+        f"src='data:image/gif;base64,{base64.b64encode(gif.read_bytes()).decode()}'><p class='note'>Pads with "
+        "their queues; aircraft coloured by state of charge (triangle: airborne, dot: on a pad, grey cross: "
+        "lost) with seats taken; red ring: separation lost in that step.</p>"
+        if gif.is_file()
+        else "<p class='note'>No video of an evaluation episode: the run has no eval_episode0.gif "
+        "(eval.video=false, or a run from before videos).</p>"
+    )
     config = (run.path / CONFIG).read_text() if (run.path / CONFIG).is_file() else f"(no {CONFIG})"
-    body = (f"<nav><a href='../index.html'>← all runs</a></nav><h1>{_esc(paper.display_name(run.label))} · "
-            f"{_esc(run.obs.upper())} · seed {run.seed}</h1><p class='note'>run directory: {_esc(run.name)}</p>"
-            f"<h2>Training reward</h2>{curve}{video}{viewer}"
-            f"<h2>Per agent (mean over evaluation episodes)</h2><table><tr><th>agent</th>{head}</tr>{agent_rows}</table>"
-            f"<h2>Metrics</h2><table>{scalars}</table><h2>Configuration</h2><pre>{_esc(config)}</pre>")
+    body = (
+        f"<nav><a href='../index.html'>← all runs</a></nav><h1>{_esc(paper.display_name(run.label))} · "
+        f"{_esc(run.obs.upper())} · seed {run.seed}</h1><p class='note'>run directory: {_esc(run.name)}</p>"
+        f"<h2>Training reward</h2>{curve}{video}{viewer}"
+        f"<h2>Per agent (mean over evaluation episodes)</h2><table><tr><th>agent</th>{head}</tr>{agent_rows}</table>"
+        f"<h2>Metrics</h2><table>{scalars}</table><h2>Configuration</h2><pre>{_esc(config)}</pre>"
+    )
     return page(f"{run.label} {run.obs} seed {run.seed}", body, script)
 
 
-def write_dashboard(out_dir: Path, *, source: str, runs: list[Run], failed: list[FailedRun], notes: list[str],
-                    claims: list[Claim], tables: list[Table], figures: list[Figure]) -> Path:
+def write_dashboard(
+    out_dir: Path,
+    *,
+    source: str,
+    runs: list[Run],
+    failed: list[FailedRun],
+    notes: list[str],
+    claims: list[Claim],
+    tables: list[Table],
+    figures: list[Figure],
+) -> Path:
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     run_rows = []
     for run in sorted(runs, key=lambda r: (r.label, r.obs, r.seed)):
         (runs_dir / run_slug(run)).write_text(run_page(run))
-        run_rows.append(f"<tr><td><a href='runs/{_esc(run_slug(run))}'>{_esc(run.name)}</a></td>"
-                        f"<td>{_esc(paper.display_name(run.label))}</td><td>{_esc(run.obs.upper())}</td>"
-                        f"<td>{run.seed}</td><td>{run.metrics['services_per_episode']:.2f}</td>"
-                        f"<td>{run.metrics['reward_per_episode']:.1f}</td><td>finished</td></tr>")
+        run_rows.append(
+            f"<tr><td><a href='runs/{_esc(run_slug(run))}'>{_esc(run.name)}</a></td>"
+            f"<td>{_esc(paper.display_name(run.label))}</td><td>{_esc(run.obs.upper())}</td>"
+            f"<td>{run.seed}</td><td>{run.metrics['services_per_episode']:.2f}</td>"
+            f"<td>{run.metrics['reward_per_episode']:.1f}</td><td>finished</td></tr>"
+        )
     for bad in failed:
-        run_rows.append(f"<tr class='failed'><td>{_esc(bad.name)}</td><td colspan='5'>{_esc(bad.reason)}</td>"
-                        "<td>failed</td></tr>")
-    failed_html = ("<p class='fails'>Failed or unfinished runs: " + ", ".join(_esc(f.name) for f in failed) + "</p>"
-                   if failed else "")
+        run_rows.append(
+            f"<tr class='failed'><td>{_esc(bad.name)}</td><td colspan='5'>{_esc(bad.reason)}</td><td>failed</td></tr>"
+        )
+    failed_html = (
+        "<p class='fails'>Failed or unfinished runs: " + ", ".join(_esc(f.name) for f in failed) + "</p>"
+        if failed
+        else ""
+    )
     notes_html = "".join(f"<p class='note'>{_esc(n)}</p>" for n in notes)
     body = (
         "<h1>uam_torchrl — reproduction of Park et al. (IEEE T-IV 2023)</h1>"
@@ -210,10 +255,13 @@ def write_dashboard(out_dir: Path, *, source: str, runs: list[Run], failed: list
         "<nav><a href='#claims'>claims</a><a href='#tables'>tables</a><a href='#figures'>figures</a>"
         "<a href='#runs'>runs</a></nav>"
         f"<h2 id='claims'>Headline claims</h2>{claims_html(claims)}"
-        "<h2 id='tables'>Tables</h2>" + "".join(table_html(t) for t in tables)
-        + "<h2 id='figures'>Figures</h2>" + "".join(figure_html(f, out_dir) for f in figures)
+        "<h2 id='tables'>Tables</h2>"
+        + "".join(table_html(t) for t in tables)
+        + "<h2 id='figures'>Figures</h2>"
+        + "".join(figure_html(f, out_dir) for f in figures)
         + "<h2 id='runs'>Runs</h2><table><tr><th>run</th><th>setting</th><th>obs</th><th>seed</th>"
-          "<th>services / episode</th><th>reward / agent</th><th>status</th></tr>" + "".join(run_rows) + "</table>")
+        "<th>services / episode</th><th>reward / agent</th><th>status</th></tr>" + "".join(run_rows) + "</table>"
+    )
     index = out_dir / "index.html"
     index.write_text(page("uam_torchrl results", body))
     return index

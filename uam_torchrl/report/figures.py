@@ -22,10 +22,22 @@ from uam_torchrl.rundir import CONFIG, EPISODES_CSV  # noqa: E402
 
 SMOOTHING_ITERATIONS = 5
 # Per-agent quantities of Figs. 10–12 as the paper counts them: the start pad is one landing and one type.
-QUANTITIES = (("services", "services"), ("landings_incl_start", "landings (incl. start pad)"),
-              ("vertiport_types_incl_start", "vertiport types (incl. start pad)"))
-plt.rcParams.update({"figure.dpi": 100, "savefig.dpi": 120, "font.size": 9, "axes.grid": True, "grid.alpha": 0.3,
-                     "pdf.fonttype": 42, "figure.constrained_layout.use": True})
+QUANTITIES = (
+    ("services", "services"),
+    ("landings_incl_start", "landings (incl. start pad)"),
+    ("vertiport_types_incl_start", "vertiport types (incl. start pad)"),
+)
+plt.rcParams.update(
+    {
+        "figure.dpi": 100,
+        "savefig.dpi": 120,
+        "font.size": 9,
+        "axes.grid": True,
+        "grid.alpha": 0.3,
+        "pdf.fonttype": 42,
+        "figure.constrained_layout.use": True,
+    }
+)
 
 
 @dataclass
@@ -40,7 +52,9 @@ class Figure:
 def _save(fig, out_dir: Path, key: str, title: str, caption: str) -> Figure:
     out_dir.mkdir(parents=True, exist_ok=True)
     png, pdf = out_dir / f"{key}.png", out_dir / f"{key}.pdf"
-    fig.savefig(png, )
+    fig.savefig(
+        png,
+    )
     fig.savefig(pdf, metadata={"CreationDate": None})  # the same runs give the same bytes
     plt.close(fig)
     return Figure(key, title, caption, png, pdf)
@@ -92,9 +106,14 @@ def learning_curves(settings, out_dir: Path, key: str, group: tuple[str, ...], n
             ax.text(0.5, 0.5, f"no {obs.upper()} runs", ha="center", transform=ax.transAxes)
     axes[0].set_ylabel("episode reward per agent")
     title = f"Fig. {number}: training reward, POMDP vs FOMDP"
-    return _save(fig, out_dir, key, title,
-                 f"Mean over seeds with 95 % CI bands, smoothed over {SMOOTHING_ITERATIONS} iterations; dashed: "
-                 "algorithms that do not train, at their evaluation reward.")
+    return _save(
+        fig,
+        out_dir,
+        key,
+        title,
+        f"Mean over seeds with 95 % CI bands, smoothed over {SMOOTHING_ITERATIONS} iterations; dashed: "
+        "algorithms that do not train, at their evaluation reward.",
+    )
 
 
 def agent_curves(settings, out_dir: Path, label: str) -> Figure:
@@ -103,20 +122,35 @@ def agent_curves(settings, out_dir: Path, label: str) -> Figure:
     fig, ax = plt.subplots(figsize=(7, 3.6))
     runs = [run for run in setting.runs if any(k.startswith("agent") for k in run.train_log)]
     if runs:
-        agents = sorted({k for k in runs[0].train_log if k.startswith("agent") and k.endswith("_reward")},
-                        key=lambda k: int(k[5:-7]))
+        agents = sorted(
+            {k for k in runs[0].train_log if k.startswith("agent") and k.endswith("_reward")},
+            key=lambda k: int(k[5:-7]),
+        )
         for j, name in enumerate(agents):
             mean, _, _ = mean_ci_curve([moving_average(run.train_log[name], SMOOTHING_ITERATIONS) for run in runs])
-            ax.plot(runs[0].train_log["episodes"][: len(mean)], mean, color=plt.get_cmap("tab10")(j % 10),
-                    label=f"agent {j + 1}", lw=1)
+            ax.plot(
+                runs[0].train_log["episodes"][: len(mean)],
+                mean,
+                color=plt.get_cmap("tab10")(j % 10),
+                label=f"agent {j + 1}",
+                lw=1,
+            )
         ax.legend(fontsize=7, ncol=5)
     else:
         ax.text(0.5, 0.5, f"{setting.label} does not train", ha="center", transform=ax.transAxes)
-    ax.set(xlabel="training episodes", ylabel="episode reward",
-           title=f"Fig. 6: every agent's learning curve, {paper.display_name(setting.label)} ({setting.obs.upper()})")
-    return _save(fig, out_dir, "fig06_agent_learning_curves", "Fig. 6: every agent's learning curve",
-                 f"{paper.display_name(setting.label)}, mean over {len(runs)} seeds, smoothed over "
-                 f"{SMOOTHING_ITERATIONS} iterations.")
+    ax.set(
+        xlabel="training episodes",
+        ylabel="episode reward",
+        title=f"Fig. 6: every agent's learning curve, {paper.display_name(setting.label)} ({setting.obs.upper()})",
+    )
+    return _save(
+        fig,
+        out_dir,
+        "fig06_agent_learning_curves",
+        "Fig. 6: every agent's learning curve",
+        f"{paper.display_name(setting.label)}, mean over {len(runs)} seeds, smoothed over "
+        f"{SMOOTHING_ITERATIONS} iterations.",
+    )
 
 
 def vertiport_map(run: Run):
@@ -148,10 +182,18 @@ def trajectories(settings, out_dir: Path, label: str, number: str, key: str) -> 
         ax.set_title(f"agent {j + 1}", fontsize=8)
         ax.tick_params(labelsize=6)
     legend = ", ".join(f"{v.id} = {v.name}" for v in vmap.vertiports)
-    fig.suptitle(f"Fig. {number}: trajectories, {paper.display_name(run.label)} ({run.obs.upper()}, seed {run.seed}, "
-                 f"evaluation episode 0)\n{legend}", fontsize=8)
-    return _save(fig, out_dir, key, f"Fig. {number}: trajectories of all agents, {paper.display_name(run.label)}",
-                 f"Axes in km about the map centre; o start, x end. Run {run.name}. {legend}.")
+    fig.suptitle(
+        f"Fig. {number}: trajectories, {paper.display_name(run.label)} ({run.obs.upper()}, seed {run.seed}, "
+        f"evaluation episode 0)\n{legend}",
+        fontsize=8,
+    )
+    return _save(
+        fig,
+        out_dir,
+        key,
+        f"Fig. {number}: trajectories of all agents, {paper.display_name(run.label)}",
+        f"Axes in km about the map centre; o start, x end. Run {run.name}. {legend}.",
+    )
 
 
 def _pomdp_labels(settings, preferred, what: str, limit: int | None = None) -> list[str]:
@@ -170,8 +212,13 @@ def _per_agent_bars(ax, settings, labels: list[str], name: str) -> None:
     for k, label in enumerate(labels):
         per_agent = np.mean([run.metrics["per_agent"][name] for run in settings[(label, "pomdp")].runs], 0)
         x = np.arange(len(per_agent)) + 1
-        ax.bar(x + (k - (len(labels) - 1) / 2) * width, per_agent, width, label=paper.display_name(label),
-               color=_color(label, all_labels))
+        ax.bar(
+            x + (k - (len(labels) - 1) / 2) * width,
+            per_agent,
+            width,
+            label=paper.display_name(label),
+            color=_color(label, all_labels),
+        )
 
 
 def vertiport_types(settings, out_dir: Path, labels: list[str]) -> Figure:
@@ -181,9 +228,14 @@ def vertiport_types(settings, out_dir: Path, labels: list[str]) -> Figure:
     _per_agent_bars(ax, settings, present, "vertiport_types_incl_start")
     ax.set(xlabel="agent", ylabel="vertiport types (incl. start pad)", title="Fig. 9: vertiport types landed per agent")
     ax.legend(fontsize=7)
-    return _save(fig, out_dir, "fig09_vertiport_types", "Fig. 9: vertiport types landed per agent",
-                 "Distinct vertiports each agent stood on, its start pad included as the paper counts, mean over "
-                 "evaluation episodes and seeds (POMDP).")
+    return _save(
+        fig,
+        out_dir,
+        "fig09_vertiport_types",
+        "Fig. 9: vertiport types landed per agent",
+        "Distinct vertiports each agent stood on, its start pad included as the paper counts, mean over "
+        "evaluation episodes and seeds (POMDP).",
+    )
 
 
 def inference_bars(settings, out_dir: Path, key: str, group: tuple[str, ...], number: str) -> Figure:
@@ -196,8 +248,14 @@ def inference_bars(settings, out_dir: Path, key: str, group: tuple[str, ...], nu
     axes[0].legend(fontsize=7)
     title = f"Fig. {number}: per-agent inference performance"
     fig.suptitle(title + " (POMDP)", fontsize=9)
-    return _save(fig, out_dir, key, title, "Each agent's mean over evaluation episodes, then over seeds (POMDP). "
-                 "Landings and types count the start pad, as the paper does.")
+    return _save(
+        fig,
+        out_dir,
+        key,
+        title,
+        "Each agent's mean over evaluation episodes, then over seeds (POMDP). "
+        "Landings and types count the start pad, as the paper does.",
+    )
 
 
 def box_plots(settings, out_dir: Path) -> Figure:
@@ -209,18 +267,26 @@ def box_plots(settings, out_dir: Path) -> Figure:
         for r, (name, text) in enumerate(QUANTITIES):
             for run in runs:
                 if name not in run.episodes:
-                    raise ReportError(f"{run.path / EPISODES_CSV} has no {name} column: it was written by an earlier "
-                                      "uam_torchrl.evaluate; evaluate the run again")
+                    raise ReportError(
+                        f"{run.path / EPISODES_CSV} has no {name} column: it was written by an earlier "
+                        "uam_torchrl.evaluate; evaluate the run again"
+                    )
             values = np.concatenate([run.episodes[name] for run in runs], 0)  # (episodes × seeds, J)
             ax = axes[r, c]
-            ax.boxplot([values[:, j] for j in range(values.shape[1])], tick_labels=[str(j + 1) for j in
-                                                                                  range(values.shape[1])])
+            ax.boxplot(
+                [values[:, j] for j in range(values.shape[1])], tick_labels=[str(j + 1) for j in range(values.shape[1])]
+            )
             ax.set(title=f"{paper.display_name(label)}: {text}" if r == 0 else text, xlabel="agent" if r == 2 else "")
             ax.title.set_fontsize(8)
     fig.suptitle("Fig. 12: per-agent service quality over evaluation episodes (POMDP)", fontsize=9)
-    return _save(fig, out_dir, "fig12_box_plots", "Fig. 12: per-agent box plots",
-                 "Per-episode services, landings and vertiport types of each agent (the start pad counted as one "
-                 "landing and one type, as the paper does); all evaluation episodes of all seeds pooled (POMDP).")
+    return _save(
+        fig,
+        out_dir,
+        "fig12_box_plots",
+        "Fig. 12: per-agent box plots",
+        "Per-episode services, landings and vertiport types of each agent (the start pad counted as one "
+        "landing and one type, as the paper does); all evaluation episodes of all seeds pooled (POMDP).",
+    )
 
 
 def energy(settings, out_dir: Path, label: str) -> Figure:
@@ -235,13 +301,22 @@ def energy(settings, out_dir: Path, label: str) -> Figure:
     for j in range(steps["energy_kwh"].shape[1]):
         ax.plot(minutes, steps["energy_kwh"][:, j], color=plt.get_cmap("tab10")(j % 10), lw=1, label=f"agent {j + 1}")
     ax.axhline(capacity_kwh, color="grey", ls=":", lw=1)
-    ax.set(xlabel="time in episode (min)", ylabel="battery energy (kWh)", ylim=(0, capacity_kwh * 1.05),
-           title=f"Fig. 13: battery energy, {paper.display_name(run.label)} ({run.obs.upper()}, seed {run.seed}, "
-                 "evaluation episode 0)")
+    ax.set(
+        xlabel="time in episode (min)",
+        ylabel="battery energy (kWh)",
+        ylim=(0, capacity_kwh * 1.05),
+        title=f"Fig. 13: battery energy, {paper.display_name(run.label)} ({run.obs.upper()}, seed {run.seed}, "
+        "evaluation episode 0)",
+    )
     ax.title.set_fontsize(8)
     ax.legend(fontsize=7, ncol=5)
-    return _save(fig, out_dir, "fig13_energy", "Fig. 13: battery energy of every agent over an episode",
-                 f"Run {run.name}; dotted: battery capacity ({capacity_kwh:g} kWh).")
+    return _save(
+        fig,
+        out_dir,
+        "fig13_energy",
+        "Fig. 13: battery energy of every agent over an episode",
+        f"Run {run.name}; dotted: battery capacity ({capacity_kwh:g} kWh).",
+    )
 
 
 def placeholder(out_dir: Path, key: str, title: str, reason: str) -> Figure:
@@ -258,33 +333,71 @@ def all_figures(settings, out_dir: Path) -> tuple[list[Figure], list[str]]:
     proposed = paper.PROPOSED if (paper.PROPOSED, "pomdp") in settings else labels[0]
     contrast = "dnn" if ("dnn", "pomdp") in settings else next((lab for lab in labels if lab != proposed), proposed)
     plans = [
-        ("fig04_learning_curves_commnet_group", "Fig. 4: training reward, POMDP vs FOMDP",
-         lambda: learning_curves(settings, out_dir, "fig04_learning_curves_commnet_group", paper.COMMNET_GROUP, "4")),
-        ("fig05_learning_curves_ctde_group", "Fig. 5: training reward, POMDP vs FOMDP",
-         lambda: learning_curves(settings, out_dir, "fig05_learning_curves_ctde_group", paper.CTDE_GROUP, "5")),
-        ("fig06_agent_learning_curves", "Fig. 6: every agent's learning curve",
-         lambda: agent_curves(settings, out_dir, proposed)),
-        (f"fig07_trajectories_{proposed}", "Fig. 7: trajectories",
-         lambda: trajectories(settings, out_dir, proposed, "7", f"fig07_trajectories_{proposed}")),
-        (f"fig08_trajectories_{contrast}", "Fig. 8: trajectories",
-         lambda: trajectories(settings, out_dir, contrast, "8", f"fig08_trajectories_{contrast}")),
-        ("fig09_vertiport_types", "Fig. 9: vertiport types landed per agent",
-         lambda: vertiport_types(settings, out_dir, [proposed, contrast])),
-        ("fig10_inference_commnet_group", "Fig. 10: per-agent inference performance",
-         lambda: inference_bars(settings, out_dir, "fig10_inference_commnet_group", paper.COMMNET_GROUP, "10")),
-        ("fig11_inference_ctde_group", "Fig. 11: per-agent inference performance",
-         lambda: inference_bars(settings, out_dir, "fig11_inference_ctde_group", paper.CTDE_GROUP, "11")),
+        (
+            "fig04_learning_curves_commnet_group",
+            "Fig. 4: training reward, POMDP vs FOMDP",
+            lambda: learning_curves(settings, out_dir, "fig04_learning_curves_commnet_group", paper.COMMNET_GROUP, "4"),
+        ),
+        (
+            "fig05_learning_curves_ctde_group",
+            "Fig. 5: training reward, POMDP vs FOMDP",
+            lambda: learning_curves(settings, out_dir, "fig05_learning_curves_ctde_group", paper.CTDE_GROUP, "5"),
+        ),
+        (
+            "fig06_agent_learning_curves",
+            "Fig. 6: every agent's learning curve",
+            lambda: agent_curves(settings, out_dir, proposed),
+        ),
+        (
+            f"fig07_trajectories_{proposed}",
+            "Fig. 7: trajectories",
+            lambda: trajectories(settings, out_dir, proposed, "7", f"fig07_trajectories_{proposed}"),
+        ),
+        (
+            f"fig08_trajectories_{contrast}",
+            "Fig. 8: trajectories",
+            lambda: trajectories(settings, out_dir, contrast, "8", f"fig08_trajectories_{contrast}"),
+        ),
+        (
+            "fig09_vertiport_types",
+            "Fig. 9: vertiport types landed per agent",
+            lambda: vertiport_types(settings, out_dir, [proposed, contrast]),
+        ),
+        (
+            "fig10_inference_commnet_group",
+            "Fig. 10: per-agent inference performance",
+            lambda: inference_bars(settings, out_dir, "fig10_inference_commnet_group", paper.COMMNET_GROUP, "10"),
+        ),
+        (
+            "fig11_inference_ctde_group",
+            "Fig. 11: per-agent inference performance",
+            lambda: inference_bars(settings, out_dir, "fig11_inference_ctde_group", paper.CTDE_GROUP, "11"),
+        ),
         ("fig12_box_plots", "Fig. 12: per-agent box plots", lambda: box_plots(settings, out_dir)),
-        ("fig13_energy", "Fig. 13: battery energy of every agent over an episode", lambda: energy(settings, out_dir, proposed)),
+        (
+            "fig13_energy",
+            "Fig. 13: battery energy of every agent over an episode",
+            lambda: energy(settings, out_dir, proposed),
+        ),
     ]
     # Beyond the paper: the trajectories of each setting outside it that trains (e.g. the PPO
     # variant), so a sweep whose paper methods stand still still shows what learning looks like.
-    for extra in (lab for lab in labels if lab not in paper.PAPER_ORDER and (lab, "pomdp") in settings
-                  and settings[(lab, "pomdp")].runs[0].trains):
+    for extra in (
+        lab
+        for lab in labels
+        if lab not in paper.PAPER_ORDER and (lab, "pomdp") in settings and settings[(lab, "pomdp")].runs[0].trains
+    ):
         slug = re.sub(r"[^A-Za-z0-9]+", "_", extra).strip("_")
-        plans.insert(5, (f"fig07x_trajectories_{slug}", "Fig. 7 (beyond the paper): trajectories",
-                         lambda extra=extra, slug=slug: trajectories(settings, out_dir, extra, "7 (beyond the paper)",
-                                                                     f"fig07x_trajectories_{slug}")))
+        plans.insert(
+            5,
+            (
+                f"fig07x_trajectories_{slug}",
+                "Fig. 7 (beyond the paper): trajectories",
+                lambda extra=extra, slug=slug: trajectories(
+                    settings, out_dir, extra, "7 (beyond the paper)", f"fig07x_trajectories_{slug}"
+                ),
+            ),
+        )
     figures, notes = [], []
     for key, title, draw in plans:
         try:

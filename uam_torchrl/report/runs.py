@@ -17,18 +17,33 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from uam_torchrl.rundir import (EPISODES_CSV, ERROR, METRICS, NOT_RUNS, STEPS_CSV, TRAIN_LOG, is_run_dir,
-                                saved_config)
+from uam_torchrl.rundir import EPISODES_CSV, ERROR, METRICS, NOT_RUNS, STEPS_CSV, TRAIN_LOG, is_run_dir, saved_config
+
 NOT_TRAINED_ACTORS = ("random", "greedy")
 # Config keys that may differ between runs of one table row: the seed, and what does not change results.
 _NOT_SETTING = ("seed", "threads", "device", "resume", "hydra", "logger", "eval.num_envs", "train.checkpoint_every")
-REQUIRED_METRICS = ("algo", "obs", "seed", "episodes", "services_per_episode", "reward_per_episode",
-                    "landings_per_agent", "vertiport_types_per_agent", "per_agent", "per_agent_variance")
+REQUIRED_METRICS = (
+    "algo",
+    "obs",
+    "seed",
+    "episodes",
+    "services_per_episode",
+    "reward_per_episode",
+    "landings_per_agent",
+    "vertiport_types_per_agent",
+    "per_agent",
+    "per_agent_variance",
+)
 # What the tables and figures beside the paper's numbers read: the paper's counting, the start pad
 # included. metrics.json files written before it was added lack these.
-PAPER_COUNTING_METRICS = ("landings_per_agent_incl_start", "vertiport_types_per_agent_incl_start",
-                          "per_agent.landings_incl_start", "per_agent.vertiport_types_incl_start",
-                          "per_agent_variance.landings_incl_start", "per_agent_variance.vertiport_types_incl_start")
+PAPER_COUNTING_METRICS = (
+    "landings_per_agent_incl_start",
+    "vertiport_types_per_agent_incl_start",
+    "per_agent.landings_incl_start",
+    "per_agent.vertiport_types_incl_start",
+    "per_agent_variance.landings_incl_start",
+    "per_agent_variance.vertiport_types_incl_start",
+)
 
 
 class ReportError(ValueError):
@@ -155,8 +170,10 @@ def _read_metrics(path: Path) -> dict:
     try:
         metrics = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise ReportError(f"{path} is not valid JSON ({error}); rerun the evaluation "
-                          "(python -m uam_torchrl.evaluate checkpoint=<run dir>) or remove the run") from None
+        raise ReportError(
+            f"{path} is not valid JSON ({error}); rerun the evaluation "
+            "(python -m uam_torchrl.evaluate checkpoint=<run dir>) or remove the run"
+        ) from None
     if not isinstance(metrics, dict):
         raise ReportError(f"{path} holds {type(metrics).__name__}, expected a JSON object of metrics")
     missing = [key for key in REQUIRED_METRICS if key not in metrics]
@@ -164,10 +181,12 @@ def _read_metrics(path: Path) -> dict:
         raise ReportError(f"{path} lacks {', '.join(missing)}; it was not written by uam_torchrl.evaluate")
     missing = [key for key in PAPER_COUNTING_METRICS if not _has(metrics, key)]
     if missing:
-        raise ReportError(f"{path} lacks {', '.join(missing)} (the paper's counting, start pad included): it was "
-                          "written by an earlier uam_torchrl.evaluate. Evaluate the run again (move this file aside, "
-                          f"then python -m uam_torchrl.evaluate checkpoint={path.parent} out={path.parent}) "
-                          "or remove the run")
+        raise ReportError(
+            f"{path} lacks {', '.join(missing)} (the paper's counting, start pad included): it was "
+            "written by an earlier uam_torchrl.evaluate. Evaluate the run again (move this file aside, "
+            f"then python -m uam_torchrl.evaluate checkpoint={path.parent} out={path.parent}) "
+            "or remove the run"
+        )
     return metrics
 
 
@@ -199,8 +218,9 @@ def discover(root: str | Path, name_from: Path | None = None) -> tuple[list[Run]
         raise ReportError(f"{root} is not a directory; give a multirun directory (or a run directory)")
     runs, failed = [], []
     candidates = [root] if is_run_dir(root) else []
-    candidates += sorted(p for p in root.rglob("*") if p.is_dir() and not (NOT_RUNS & set(p.relative_to(root).parts))
-                         and is_run_dir(p))
+    candidates += sorted(
+        p for p in root.rglob("*") if p.is_dir() and not (NOT_RUNS & set(p.relative_to(root).parts)) and is_run_dir(p)
+    )
     base = name_from or root
     for run_dir in candidates:
         # resolved: several sources are named from their common (absolute) parent
@@ -212,8 +232,10 @@ def discover(root: str | Path, name_from: Path | None = None) -> tuple[list[Run]
             failed.append(FailedRun(run_dir, name, _failure_reason(run_dir)))
     if not runs:
         what = f"; {len(failed)} run directories have no metrics.json" if failed else ""
-        raise ReportError(f"no finished runs under {root} (no metrics.json found){what}. "
-                          "Give the directory a sweep wrote, e.g. multirun/paper/<date>")
+        raise ReportError(
+            f"no finished runs under {root} (no metrics.json found){what}. "
+            "Give the directory a sweep wrote, e.g. multirun/paper/<date>"
+        )
     return runs, failed
 
 
@@ -233,8 +255,9 @@ class Setting:
         return np.array([float(run.metrics[key]) if run.metrics.get(key) is not None else np.nan for run in self.runs])
 
     def nested(self, group: str, key: str) -> np.ndarray:
-        return np.array([float(v) if (v := run.metrics.get(group, {}).get(key)) is not None else np.nan
-                         for run in self.runs])
+        return np.array(
+            [float(v) if (v := run.metrics.get(group, {}).get(key)) is not None else np.nan for run in self.runs]
+        )
 
 
 def _flatten(mapping: dict, prefix: str = "") -> dict:
@@ -270,15 +293,21 @@ def group_settings(runs: list[Run]) -> tuple[dict[tuple[str, str], Setting], lis
         if setting.runs:
             difference = setting_difference(setting.runs[0], run)
             if difference:
-                raise ReportError(f"{setting.runs[0].name} and {run.name} are both {run.label!r} ({run.obs}) but differ "
-                                  f"in {difference}: report them separately, or give one a label= of its own")
+                raise ReportError(
+                    f"{setting.runs[0].name} and {run.name} are both {run.label!r} ({run.obs}) but differ "
+                    f"in {difference}: report them separately, or give one a label= of its own"
+                )
         twin = next((other for other in setting.runs if other.seed == run.seed), None)
         if twin is not None:
-            notes.append(f"{run.name} repeats seed {run.seed} of {run.label} ({run.obs}) already read from "
-                         f"{twin.name}; it is left out")
+            notes.append(
+                f"{run.name} repeats seed {run.seed} of {run.label} ({run.obs}) already read from "
+                f"{twin.name}; it is left out"
+            )
             continue
         if setting.runs and setting.runs[0].algo != run.algo:
-            raise ReportError(f"runs labelled {run.label!r} ({run.obs}) come from different algorithms: "
-                              f"{setting.runs[0].name} is {setting.runs[0].algo}, {run.name} is {run.algo}")
+            raise ReportError(
+                f"runs labelled {run.label!r} ({run.obs}) come from different algorithms: "
+                f"{setting.runs[0].name} is {setting.runs[0].algo}, {run.name} is {run.algo}"
+            )
         setting.runs.append(run)
     return out, notes

@@ -8,9 +8,38 @@ from dataclasses import dataclass
 import numpy as np
 
 # Two-sided 95 % critical values of Student's t by degrees of freedom (1..30); 1.96 beyond.
-_T_975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
-          2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
-          2.045, 2.042)
+_T_975 = (
+    12.706,
+    4.303,
+    3.182,
+    2.776,
+    2.571,
+    2.447,
+    2.365,
+    2.306,
+    2.262,
+    2.228,
+    2.201,
+    2.179,
+    2.160,
+    2.145,
+    2.131,
+    2.120,
+    2.110,
+    2.101,
+    2.093,
+    2.086,
+    2.080,
+    2.074,
+    2.069,
+    2.064,
+    2.060,
+    2.056,
+    2.052,
+    2.048,
+    2.045,
+    2.042,
+)
 
 
 def t_critical_95(dof: int) -> float:
@@ -119,8 +148,12 @@ def iqm_interval(values) -> Interval:
     values = _finite(values)
     if values.size == 0:
         return Interval(math.nan, math.nan, math.nan, 0)
-    summary = bootstrap_estimate(torch.as_tensor(values, dtype=torch.float64), statistic="iqm",
-                                 num_resamples=BOOTSTRAP_RESAMPLES, generator=_generator())
+    summary = bootstrap_estimate(
+        torch.as_tensor(values, dtype=torch.float64),
+        statistic="iqm",
+        num_resamples=BOOTSTRAP_RESAMPLES,
+        generator=_generator(),
+    )
     return Interval(float(summary["estimate"]), float(summary["ci_low"]), float(summary["ci_high"]), int(values.size))
 
 
@@ -153,7 +186,7 @@ def iqm_ratio(numerator, denominator) -> Interval:
 
     def iqm(sorted_values: np.ndarray) -> np.ndarray:  # as TorchRL's: drop int(n/4) from each end
         cut = int(0.25 * sorted_values.shape[-1])
-        return sorted_values[..., cut: sorted_values.shape[-1] - cut].mean(-1)
+        return sorted_values[..., cut : sorted_values.shape[-1] - cut].mean(-1)
 
     with np.errstate(divide="ignore", invalid="ignore"):
         ratios = iqm(xs) / iqm(ys)

@@ -16,10 +16,15 @@ from uam_torchrl.report.stats import Estimate, iqm_interval
 FINAL_FRACTION = 0.1  # "reward convergence" = the mean episode reward over the last 10 % of training
 # metrics.json per_agent_variance names of the quantities of the paper's Table ④, in the paper's
 # counting (the start pad is one landing and one type: its DQN agents, never moving, show 1.000 and 1.000).
-PAPER_FAIRNESS = {"services": "services", "landings": "landings_incl_start",
-                  "vertiport_types": "vertiport_types_incl_start"}
-START_PAD_NOTE = ("Landings and vertiport types count the pad each aircraft starts on as one landing and one type, "
-                  "as the paper does (its DQN agents, which never move, show 1.000 and 1.000).")
+PAPER_FAIRNESS = {
+    "services": "services",
+    "landings": "landings_incl_start",
+    "vertiport_types": "vertiport_types_incl_start",
+}
+START_PAD_NOTE = (
+    "Landings and vertiport types count the pad each aircraft starts on as one landing and one type, "
+    "as the paper does (its DQN agents, which never move, show 1.000 and 1.000)."
+)
 
 
 @dataclass
@@ -31,8 +36,12 @@ class Table:
     note: str = ""
 
     def markdown(self) -> str:
-        lines = [f"### {self.title}", "", "| " + " | ".join(self.header) + " |",
-                 "|" + "|".join("---" for _ in self.header) + "|"]
+        lines = [
+            f"### {self.title}",
+            "",
+            "| " + " | ".join(self.header) + " |",
+            "|" + "|".join("---" for _ in self.header) + "|",
+        ]
         lines += ["| " + " | ".join(row) + " |" for row in self.rows]
         if self.note:
             lines += ["", self.note]
@@ -90,11 +99,15 @@ def reward_table(settings, key: str, number: str, group: tuple[str, ...], purpos
             cells += [final_reward(setting).format() if setting else "–", _paper(paper.REWARD.get(label, {}).get(obs))]
         cells.append(f"{_seeds(settings, label, 'pomdp')} / {_seeds(settings, label, 'fomdp')}")
         rows.append(cells)
-    return Table(key, f"Table {number}: reward convergence in POMDP and FOMDP ({purpose})",
-                 ["Algorithm", "POMDP (ours)", "POMDP (paper)", "FOMDP (ours)", "FOMDP (paper)", "seeds"], rows,
-                 "Ours: each agent's episode reward averaged over the last 10 % of training iterations (algorithms "
-                 "that do not train: over the evaluation episodes), mean ± 95 % CI over seeds. The paper does not "
-                 "say how it normalises reward, so compare orderings, not magnitudes.")
+    return Table(
+        key,
+        f"Table {number}: reward convergence in POMDP and FOMDP ({purpose})",
+        ["Algorithm", "POMDP (ours)", "POMDP (paper)", "FOMDP (ours)", "FOMDP (paper)", "seeds"],
+        rows,
+        "Ours: each agent's episode reward averaged over the last 10 % of training iterations (algorithms "
+        "that do not train: over the evaluation episodes), mean ± 95 % CI over seeds. The paper does not "
+        "say how it normalises reward, so compare orderings, not magnitudes.",
+    )
 
 
 def service_table(settings) -> Table:
@@ -103,18 +116,37 @@ def service_table(settings) -> Table:
         if (label, "pomdp") not in settings:
             continue
         ref = paper.SERVICE.get(label, {})
-        rows.append([paper.display_name(label),
-                     _estimate(settings, label, "pomdp", "services_per_episode").format(), _paper(ref.get("services"), 2),
-                     _estimate(settings, label, "pomdp", "landings_per_agent_incl_start").format(3),
-                     _paper(ref.get("landings")),
-                     _estimate(settings, label, "pomdp", "vertiport_types_per_agent_incl_start").format(3),
-                     _paper(ref.get("vertiport_types")), _seeds(settings, label, "pomdp")])
-    return Table("table3", "Table ③: transportation service quality in inference (POMDP)",
-                 ["Algorithm", "services / episode (ours)", "(paper)", "landings / agent, incl. start pad (ours)",
-                  "(paper)", "vertiport types / agent, incl. start pad (ours)", "(paper)", "seeds"], rows,
-                 "Each seed's value is the mean over its evaluation episodes (fixed evaluation seeds); mean ± 95 % "
-                 "CI over seeds. Services: passengers delivered by all agents in one episode. " + START_PAD_NOTE
-                 + " metrics.json keeps the counts after the start too (landings_per_agent, vertiport_types_per_agent).")
+        rows.append(
+            [
+                paper.display_name(label),
+                _estimate(settings, label, "pomdp", "services_per_episode").format(),
+                _paper(ref.get("services"), 2),
+                _estimate(settings, label, "pomdp", "landings_per_agent_incl_start").format(3),
+                _paper(ref.get("landings")),
+                _estimate(settings, label, "pomdp", "vertiport_types_per_agent_incl_start").format(3),
+                _paper(ref.get("vertiport_types")),
+                _seeds(settings, label, "pomdp"),
+            ]
+        )
+    return Table(
+        "table3",
+        "Table ③: transportation service quality in inference (POMDP)",
+        [
+            "Algorithm",
+            "services / episode (ours)",
+            "(paper)",
+            "landings / agent, incl. start pad (ours)",
+            "(paper)",
+            "vertiport types / agent, incl. start pad (ours)",
+            "(paper)",
+            "seeds",
+        ],
+        rows,
+        "Each seed's value is the mean over its evaluation episodes (fixed evaluation seeds); mean ± 95 % "
+        "CI over seeds. Services: passengers delivered by all agents in one episode. "
+        + START_PAD_NOTE
+        + " metrics.json keeps the counts after the start too (landings_per_agent, vertiport_types_per_agent).",
+    )
 
 
 def variance_table(settings) -> Table:
@@ -130,13 +162,27 @@ def variance_table(settings) -> Table:
         cells.append(Estimate.of(setting.nested("jain_index", "services")).format(3))
         cells.append(str(len(setting.runs)))
         rows.append(cells)
-    return Table("table4", "Table ④: variance of service quality across agents (POMDP)",
-                 ["Algorithm", "services (ours)", "(paper)", "landings, incl. start pad (ours)", "(paper)",
-                  "types, incl. start pad (ours)", "(paper)", "Jain's index, services", "seeds"], rows,
-                 "Variance across the 10 agents of each agent's mean over the evaluation episodes (lower = fairer); "
-                 "Jain's index (Σx)²/(n·Σx²) of the same per-agent services (1 = all equal; – when no one serves). "
-                 + START_PAD_NOTE + " That adds one to every agent's landings (their variance is unchanged) but not "
-                 "always to its types (landing back on the start pad adds none), so the variance of types changes.")
+    return Table(
+        "table4",
+        "Table ④: variance of service quality across agents (POMDP)",
+        [
+            "Algorithm",
+            "services (ours)",
+            "(paper)",
+            "landings, incl. start pad (ours)",
+            "(paper)",
+            "types, incl. start pad (ours)",
+            "(paper)",
+            "Jain's index, services",
+            "seeds",
+        ],
+        rows,
+        "Variance across the 10 agents of each agent's mean over the evaluation episodes (lower = fairer); "
+        "Jain's index (Σx)²/(n·Σx²) of the same per-agent services (1 = all equal; – when no one serves). "
+        + START_PAD_NOTE
+        + " That adds one to every agent's landings (their variance is unchanged) but not "
+        "always to its types (landing back on the start pad adds none), so the variance of types changes.",
+    )
 
 
 def safety_table(settings) -> Table:
@@ -145,16 +191,43 @@ def safety_table(settings) -> Table:
         for obs in ("pomdp", "fomdp"):
             if (label, obs) not in settings:
                 continue
-            rows.append([paper.display_name(label), obs.upper()] + [
-                _estimate(settings, label, obs, key).format(digits) for key, digits in (
-                    ("share_of_demand_served", 3), ("passengers_served_per_episode", 2), ("reward_per_episode", 1),
-                    ("min_soc", 3), ("energy_used_kwh_per_agent", 1), ("aircraft_lost_per_episode", 2),
-                    ("collisions_per_episode", 2), ("separation_losses_per_episode", 2))] + [_seeds(settings, label, obs)])
-    return Table("table5", "Table ⑤ (beyond the paper): demand, energy and safety in inference",
-                 ["Algorithm", "obs", "share of demand served", "passengers served", "reward / agent",
-                  "min SoC", "energy used / agent (kWh)", "aircraft lost", "collisions", "separation losses", "seeds"],
-                 rows, "Per episode, mean ± 95 % CI over seeds. Min SoC: the lowest agent's minimum state of "
-                       "charge in the episode. Reward here is the evaluation episode's (each agent's sum).")
+            rows.append(
+                [paper.display_name(label), obs.upper()]
+                + [
+                    _estimate(settings, label, obs, key).format(digits)
+                    for key, digits in (
+                        ("share_of_demand_served", 3),
+                        ("passengers_served_per_episode", 2),
+                        ("reward_per_episode", 1),
+                        ("min_soc", 3),
+                        ("energy_used_kwh_per_agent", 1),
+                        ("aircraft_lost_per_episode", 2),
+                        ("collisions_per_episode", 2),
+                        ("separation_losses_per_episode", 2),
+                    )
+                ]
+                + [_seeds(settings, label, obs)]
+            )
+    return Table(
+        "table5",
+        "Table ⑤ (beyond the paper): demand, energy and safety in inference",
+        [
+            "Algorithm",
+            "obs",
+            "share of demand served",
+            "passengers served",
+            "reward / agent",
+            "min SoC",
+            "energy used / agent (kWh)",
+            "aircraft lost",
+            "collisions",
+            "separation losses",
+            "seeds",
+        ],
+        rows,
+        "Per episode, mean ± 95 % CI over seeds. Min SoC: the lowest agent's minimum state of "
+        "charge in the episode. Reward here is the evaluation episode's (each agent's sum).",
+    )
 
 
 def iqm_table(settings) -> Table:
@@ -166,27 +239,54 @@ def iqm_table(settings) -> Table:
                 continue
             services = setting.values("services_per_episode")
             per_seed = ", ".join(f"{run.seed}: {value:.2f}" for run, value in zip(setting.runs, services))
-            rows.append([paper.display_name(label), obs.upper(), iqm_interval(services).format(),
-                         iqm_interval(final_rewards(setting)).format(), per_seed, str(len(setting.runs))])
-    return Table("table6", "Table ⑥ (the claims' statistics): interquartile means over seeds",
-                 ["Algorithm", "obs", "services / episode, IQM [95 % CI]", "final training reward, IQM [95 % CI]",
-                  "services by seed", "seeds"], rows,
-                 "The interquartile mean drops the lowest and highest quarter of the seeds (one of five; none of "
-                 "three) and averages the rest; the CI is a percentile bootstrap over seeds (TorchRL's "
-                 "bootstrap_estimate, 2 000 resamples, fixed generator).")
+            rows.append(
+                [
+                    paper.display_name(label),
+                    obs.upper(),
+                    iqm_interval(services).format(),
+                    iqm_interval(final_rewards(setting)).format(),
+                    per_seed,
+                    str(len(setting.runs)),
+                ]
+            )
+    return Table(
+        "table6",
+        "Table ⑥ (the claims' statistics): interquartile means over seeds",
+        [
+            "Algorithm",
+            "obs",
+            "services / episode, IQM [95 % CI]",
+            "final training reward, IQM [95 % CI]",
+            "services by seed",
+            "seeds",
+        ],
+        rows,
+        "The interquartile mean drops the lowest and highest quarter of the seeds (one of five; none of "
+        "three) and averages the rest; the CI is a percentile bootstrap over seeds (TorchRL's "
+        "bootstrap_estimate, 2 000 resamples, fixed generator).",
+    )
 
 
 def claims_table(claims: list[Claim]) -> Table:
-    return Table("claims", "The paper's claims, each measured so that it can fail", ["Claim", "Verdict", "Evidence"],
-                 [[c.claim, f"**{c.verdict}**", c.evidence] for c in claims],
-                 "Values are interquartile means over seeds [bootstrap 95 % CI]. P is the probability of "
-                 "improvement: the chance that a seed of the first algorithm beats a seed of the second (ties "
-                 "count half), with a 95 % CI from resampling each algorithm's seeds on its own. A comparison "
-                 "holds when the whole CI of P lies above 1/2, does not hold when it lies at or below 1/2, and is "
-                 "inconclusive when it straddles 1/2 (the seeds cannot settle it).")
+    return Table(
+        "claims",
+        "The paper's claims, each measured so that it can fail",
+        ["Claim", "Verdict", "Evidence"],
+        [[c.claim, f"**{c.verdict}**", c.evidence] for c in claims],
+        "Values are interquartile means over seeds [bootstrap 95 % CI]. P is the probability of "
+        "improvement: the chance that a seed of the first algorithm beats a seed of the second (ties "
+        "count half), with a 95 % CI from resampling each algorithm's seeds on its own. A comparison "
+        "holds when the whole CI of P lies above 1/2, does not hold when it lies at or below 1/2, and is "
+        "inconclusive when it straddles 1/2 (the seeds cannot settle it).",
+    )
 
 
 def all_tables(settings) -> list[Table]:
-    return [reward_table(settings, "table1", "①", paper.COMMNET_GROUP, "the effect of CommNet"),
-            reward_table(settings, "table2", "②", paper.CTDE_GROUP, "the effect of CTDE"),
-            service_table(settings), variance_table(settings), safety_table(settings), iqm_table(settings)]
+    return [
+        reward_table(settings, "table1", "①", paper.COMMNET_GROUP, "the effect of CommNet"),
+        reward_table(settings, "table2", "②", paper.CTDE_GROUP, "the effect of CTDE"),
+        service_table(settings),
+        variance_table(settings),
+        safety_table(settings),
+        iqm_table(settings),
+    ]

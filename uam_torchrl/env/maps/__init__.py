@@ -35,8 +35,10 @@ def _place_sites(rng: random.Random, count: int, half_width_m: float, min_spacin
     and some scattered uniformly, each at least ``min_spacing_m`` from the others and EDGE_MARGIN_M
     inside the area."""
     inner = half_width_m - EDGE_MARGIN_M
-    centres = [(rng.uniform(-0.6, 0.6) * inner, rng.uniform(-0.6, 0.6) * inner)
-               for _ in range(max(1, round(math.sqrt(count) / 2)))]
+    centres = [
+        (rng.uniform(-0.6, 0.6) * inner, rng.uniform(-0.6, 0.6) * inner)
+        for _ in range(max(1, round(math.sqrt(count) / 2)))
+    ]
     sites: list[tuple[float, float, int | None]] = []
     for _ in range(200 * count):
         if len(sites) == count:
@@ -46,16 +48,23 @@ def _place_sites(rng: random.Random, count: int, half_width_m: float, min_spacin
             x, y = rng.gauss(centres[k][0], half_width_m / 5), rng.gauss(centres[k][1], half_width_m / 5)
         else:
             k, x, y = None, rng.uniform(-inner, inner), rng.uniform(-inner, inner)
-        if abs(x) <= inner and abs(y) <= inner and all(math.hypot(x - a, y - b) >= min_spacing_m
-                                                       for a, b, _ in sites):
+        if abs(x) <= inner and abs(y) <= inner and all(math.hypot(x - a, y - b) >= min_spacing_m for a, b, _ in sites):
             sites.append((x, y, k))
-    raise MapError(f"--vertiports {count} do not fit {min_spacing_m:.0f} m apart in an area of half-width "
-                   f"{half_width_m:.0f} m; give a larger --half-width-m or a smaller --min-spacing-m")
+    raise MapError(
+        f"--vertiports {count} do not fit {min_spacing_m:.0f} m apart in an area of half-width "
+        f"{half_width_m:.0f} m; give a larger --half-width-m or a smaller --min-spacing-m"
+    )
 
 
-def generate_city(num_vertiports: int, seed: int, *, half_width_m: float | None = None,
-                  mean_arrivals_per_h: float = 10.0, min_spacing_m: float = 2_000.0,
-                  centre_deg: tuple[float, float] = DALLAS_CENTRE_DEG) -> dict:
+def generate_city(
+    num_vertiports: int,
+    seed: int,
+    *,
+    half_width_m: float | None = None,
+    mean_arrivals_per_h: float = 10.0,
+    min_spacing_m: float = 2_000.0,
+    centre_deg: tuple[float, float] = DALLAS_CENTRE_DEG,
+) -> dict:
     """A synthetic city as a map mapping (the fields of a map YAML). Arrival rates follow a
     log-normal spread (σ = 0.8) scaled to ``mean_arrivals_per_h``, tripled for a cluster's nearest
     site (its downtown). Every ordered pair of sites is checked reachable on the move lattice."""
@@ -75,8 +84,9 @@ def generate_city(num_vertiports: int, seed: int, *, half_width_m: float | None 
         raise MapError(f"--mean-arrivals-per-h = {mean_arrivals_per_h!r} is not allowed; expected >= 0")
     lat0, lon0 = centre_deg
     if not (-80 <= lat0 <= 80 and -180 <= lon0 <= 180):
-        raise MapError(f"--centre = {centre_deg!r} is not allowed; expected a latitude in [-80, 80] and a "
-                       "longitude in [-180, 180]")
+        raise MapError(
+            f"--centre = {centre_deg!r} is not allowed; expected a latitude in [-80, 80] and a longitude in [-180, 180]"
+        )
     rng = random.Random(seed)
     for _ in range(20):
         sites, centres = _place_sites(rng, num_vertiports, half_width_m, min_spacing_m)
@@ -87,32 +97,39 @@ def generate_city(num_vertiports: int, seed: int, *, half_width_m: float | None 
                 downtowns.add(min(members, key=lambda i: math.hypot(sites[i][0] - cx, sites[i][1] - cy)))
         weights = [rng.lognormvariate(0.0, 0.8) * (3.0 if i in downtowns else 1.0) for i in range(len(sites))]
         scale = mean_arrivals_per_h * len(sites) / sum(weights)
-        vertiports = [{
-            "id": f"V{i:03d}", "name": f"synthetic site {i}",
-            "latitude": round(lat0 + math.degrees(y / EARTH_RADIUS_M), 6),
-            "longitude": round(lon0 + math.degrees(x / (EARTH_RADIUS_M * math.cos(math.radians(lat0)))), 6),
-            "arrivals_per_h": round(w * scale, 2),
-        } for i, ((x, y, _), w) in enumerate(zip(sites, weights))]
-        raw = {"name": f"city_n{num_vertiports}_seed{seed}", "area_half_width_m": half_width_m,
-               "vertiports": vertiports}
+        vertiports = [
+            {
+                "id": f"V{i:03d}",
+                "name": f"synthetic site {i}",
+                "latitude": round(lat0 + math.degrees(y / EARTH_RADIUS_M), 6),
+                "longitude": round(lon0 + math.degrees(x / (EARTH_RADIUS_M * math.cos(math.radians(lat0)))), 6),
+                "arrivals_per_h": round(w * scale, 2),
+            }
+            for i, ((x, y, _), w) in enumerate(zip(sites, weights))
+        ]
+        raw = {
+            "name": f"city_n{num_vertiports}_seed{seed}",
+            "area_half_width_m": half_width_m,
+            "vertiports": vertiports,
+        }
         routes = route_steps(parse_map(raw, source=raw["name"]), step_m, defaults.landing_radius_m)
         if all(r is not None for row in routes for r in row):
             return raw
-    raise MapError(f"no layout of {num_vertiports} sites in 20 tries had every route; give a larger "
-                   "--half-width-m")
+    raise MapError(f"no layout of {num_vertiports} sites in 20 tries had every route; give a larger --half-width-m")
 
 
 def write_map(raw: dict, out: str | Path, *, command: str) -> Path:
     """Write a map YAML (never over an existing file), headed by the command that made it."""
     out = Path(out)
     if out.exists():
-        raise FileExistsError(f"--out = {str(out)!r} exists already; choose another file (maps are never "
-                              "overwritten)")
+        raise FileExistsError(f"--out = {str(out)!r} exists already; choose another file (maps are never overwritten)")
     if out.suffix not in (".yaml", ".yml"):
         raise MapError(f"--out = {str(out)!r} is not allowed; expected a .yaml file")
-    header = (f"# A synthetic city, not a real one: {command}\n"
-              "# Sites around a few centres, log-normal arrival rates (each cluster's nearest site tripled),\n"
-              "# every ordered pair reachable on the move lattice at the default step and landing radius.\n")
+    header = (
+        f"# A synthetic city, not a real one: {command}\n"
+        "# Sites around a few centres, log-normal arrival rates (each cluster's nearest site tripled),\n"
+        "# every ordered pair reachable on the move lattice at the default step and landing radius.\n"
+    )
     out.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out, header + yaml.safe_dump(raw, sort_keys=False, width=140, default_flow_style=None))
     return out

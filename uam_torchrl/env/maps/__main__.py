@@ -32,17 +32,24 @@ def main(argv: list[str] | None = None) -> int:
     if Path(args.out).exists():  # before the work, not after
         parser.error(f"--out = {args.out!r} exists already; choose another file (maps are never overwritten)")
     try:
-        raw = generate_city(args.vertiports, args.seed, half_width_m=args.half_width_m,
-                            mean_arrivals_per_h=args.mean_arrivals_per_h, min_spacing_m=args.min_spacing_m,
-                            centre_deg=tuple(args.centre))
+        raw = generate_city(
+            args.vertiports,
+            args.seed,
+            half_width_m=args.half_width_m,
+            mean_arrivals_per_h=args.mean_arrivals_per_h,
+            min_spacing_m=args.min_spacing_m,
+            centre_deg=tuple(args.centre),
+        )
         command = "python -m uam_torchrl.env.maps " + shlex.join(sys.argv[1:] if argv is None else argv)
         out = write_map(raw, args.out, command=command)
     except (MapError, FileExistsError) as error:
         print(f"python -m uam_torchrl.env.maps: error: {error}", file=sys.stderr)
         return 2
     rates = [v["arrivals_per_h"] for v in raw["vertiports"]]
-    print(f"{out}: {len(rates)} vertiports, Γ = {raw['area_half_width_m'] / 1000:.1f} km, "
-          f"{sum(rates):.0f} arrivals per hour (env.map_file={out})")
+    print(
+        f"{out}: {len(rates)} vertiports, Γ = {raw['area_half_width_m'] / 1000:.1f} km, "
+        f"{sum(rates):.0f} arrivals per hour (env.map_file={out})"
+    )
     return 0
 
 
