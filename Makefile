@@ -65,7 +65,7 @@ paper: $(STAMP)
 	  $(BIN)/python run.py -m +experiment=$$sweep $(PAPER_SWEEP) hydra.sweep.dir=$(PAPER_DIR)/$$sweep || status=1; \
 	  echo "$$sweep: $$(( $$(date +%s) - start )) s" >> $(PAPER_DIR)/wall_time.txt; \
 	done; \
-	$(BIN)/python -m uam_torchrl.report $(PAPER_DIR) --out docs/paper || status=1; \
+	$(BIN)/python -m uam_torchrl.report $(PAPER_DIR) --out docs/paper --compact || status=1; \
 	exit $$status
 
 clean:

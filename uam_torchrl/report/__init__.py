@@ -1,7 +1,7 @@
 """The report of a sweep: results.md (Tables ①–④ beside the paper's, claims checked), figures
 (PNG + PDF) and an offline dashboard (index.html), from the run directories' files alone.
 
-    python -m uam_torchrl.report <multirun dir> [<more dirs> ...] [--out <dir>]
+    python -m uam_torchrl.report <multirun dir> [<more dirs> ...] [--out <dir>] [--compact]
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from uam_torchrl.report.claims import Claim, check_claims
-from uam_torchrl.report.dashboard import write_dashboard
+from uam_torchrl.report.dashboard import RUN_PAGES, write_dashboard
 from uam_torchrl.report.figures import Figure, all_figures
 from uam_torchrl.report.runs import FailedRun, ReportError, Run, discover, group_settings
 from uam_torchrl.report.tables import Table, all_tables, claims_table, final_rewards
@@ -34,9 +34,10 @@ class Report:
 
 
 def results_markdown(
-    sources: list[Path], runs, failed, notes, claims, tables, figures, out_dir: Path, out_given: bool
+    sources: list[Path], runs, failed, notes, claims, tables, figures, out_dir: Path, out_given: bool, compact: bool
 ) -> str:
     command = " ".join(str(s) for s in sources) + (f" --out {out_dir}" if out_given else "")
+    command += " --compact" if compact else ""
     lines = [
         "# Results: reproduction of Park et al. (IEEE T-IV 2023), Section V",
         "",
@@ -52,14 +53,18 @@ def results_markdown(
     lines += [t.markdown() for t in tables]
     lines += ["## Figures", ""]
     for figure in figures:
-        png, pdf = figure.png.relative_to(out_dir).as_posix(), figure.pdf.relative_to(out_dir).as_posix()
-        lines += [f"### {figure.title}", "", f"![{figure.title}]({png})", "", f"{figure.caption} ([PDF]({pdf}))", ""]
+        png = figure.png.relative_to(out_dir).as_posix()
+        pdf = f" ([PDF]({figure.pdf.relative_to(out_dir).as_posix()}))" if figure.pdf is not None else ""
+        lines += [f"### {figure.title}", "", f"![{figure.title}]({png})", "", f"{figure.caption}{pdf}", ""]
     return "\n".join(lines)
 
 
-def build_report(sources: list[str | Path] | str | Path, out_dir: str | Path | None = None) -> Report:
+def build_report(
+    sources: list[str | Path] | str | Path, out_dir: str | Path | None = None, *, compact: bool = False
+) -> Report:
     """Read every run under ``sources`` and write the report into ``out_dir`` (default:
-    ``<first source>/report``)."""
+    ``<first source>/report``). ``compact``: results.md, index.html and PNG figures only (no page
+    per run, no PDFs), what a committed report holds (docs/paper)."""
     sources = [Path(s) for s in ([sources] if isinstance(sources, (str, Path)) else sources)]
     if not sources:
         raise ReportError("no directory given; usage: python -m uam_torchrl.report <multirun dir> [--out <dir>]")
@@ -75,14 +80,18 @@ def build_report(sources: list[str | Path] | str | Path, out_dir: str | Path | N
     out_given = out_dir is not None
     out_dir = Path(out_dir) if out_given else sources[0] / "report"
     out_dir.mkdir(parents=True, exist_ok=True)
-    for stale in (*(out_dir / "figures").glob("fig*.p[nd][gf]"), *(out_dir / "runs").glob("*.html")):
+    for stale in (*(out_dir / "figures").glob("fig*.p[nd][gf]"), *(out_dir / RUN_PAGES).glob("*.html")):
         stale.unlink()  # the report's own files from an earlier report of other runs
+    if (out_dir / RUN_PAGES).is_dir() and not any((out_dir / RUN_PAGES).iterdir()):
+        (out_dir / RUN_PAGES).rmdir()
     tables = all_tables(settings)
     claims = check_claims(settings, final_rewards)
-    figures, figure_notes = all_figures(settings, out_dir / "figures")
+    figures, figure_notes = all_figures(settings, out_dir / "figures", pdf=not compact)
     notes = notes + figure_notes
     results_md = out_dir / RESULTS_MD
-    results_md.write_text(results_markdown(sources, runs, failed, notes, claims, tables, figures, out_dir, out_given))
+    results_md.write_text(
+        results_markdown(sources, runs, failed, notes, claims, tables, figures, out_dir, out_given, compact)
+    )
     index = write_dashboard(
         out_dir,
         source=", ".join(map(str, sources)),
@@ -92,5 +101,6 @@ def build_report(sources: list[str | Path] | str | Path, out_dir: str | Path | N
         claims=claims,
         tables=tables,
         figures=figures,
+        run_pages=not compact,
     )
     return Report(out_dir, runs, failed, notes, claims, tables, figures, results_md, index)

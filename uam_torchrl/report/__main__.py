@@ -1,4 +1,4 @@
-"""python -m uam_torchrl.report <multirun dir> [<more dirs> ...] [--out <dir>]"""
+"""python -m uam_torchrl.report <multirun dir> [<more dirs> ...] [--out <dir>] [--compact]"""
 
 from __future__ import annotations
 
@@ -20,9 +20,14 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="where to write results.md, figures/ and index.html (default: <first source>/report)",
     )
+    parser.add_argument(
+        "--compact",
+        action="store_true",
+        help="results.md, index.html and PNG figures only: no page per run and no PDFs (what docs/paper holds)",
+    )
     args = parser.parse_args(argv)
     try:
-        report = build_report(args.sources, args.out)
+        report = build_report(args.sources, args.out, compact=args.compact)
     except ReportError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

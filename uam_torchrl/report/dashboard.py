@@ -21,6 +21,7 @@ from uam_torchrl.report.runs import FailedRun, ReportError, Run
 from uam_torchrl.report.tables import Table
 from uam_torchrl.rundir import CONFIG, VIDEO_GIF
 
+RUN_PAGES = "runs"  # folder of the per-run pages, beside index.html
 CSS = """
 body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;margin:0 auto;max-width:1200px;padding:1rem 2rem;
 color:#222;background:#fff}
@@ -107,11 +108,10 @@ def _data_uri(png: Path) -> str:
 
 
 def figure_html(figure: Figure, out_dir: Path) -> str:
-    pdf = figure.pdf.relative_to(out_dir).as_posix()
+    pdf = f" (<a href='{_esc(figure.pdf.relative_to(out_dir).as_posix())}'>PDF</a>)" if figure.pdf is not None else ""
     return (
         f"<figure id='{_esc(figure.key)}'><img alt='{_esc(figure.title)}' src='{_data_uri(figure.png)}'>"
-        f"<figcaption><strong>{_esc(figure.title)}.</strong> {_esc(figure.caption)} "
-        f"(<a href='{_esc(pdf)}'>PDF</a>)</figcaption></figure>"
+        f"<figcaption><strong>{_esc(figure.title)}.</strong> {_esc(figure.caption)}{pdf}</figcaption></figure>"
     )
 
 
@@ -226,14 +226,20 @@ def write_dashboard(
     claims: list[Claim],
     tables: list[Table],
     figures: list[Figure],
+    run_pages: bool = True,
 ) -> Path:
-    runs_dir = out_dir / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
+    """index.html in ``out_dir``, and with ``run_pages`` a page per run in ``out_dir``/runs/."""
+    runs_dir = out_dir / RUN_PAGES
+    if run_pages:
+        runs_dir.mkdir(parents=True, exist_ok=True)
     run_rows = []
     for run in sorted(runs, key=lambda r: (r.label, r.obs, r.seed)):
-        (runs_dir / run_slug(run)).write_text(run_page(run))
+        name = _esc(run.name)
+        if run_pages:
+            (runs_dir / run_slug(run)).write_text(run_page(run))
+            name = f"<a href='{RUN_PAGES}/{_esc(run_slug(run))}'>{name}</a>"
         run_rows.append(
-            f"<tr><td><a href='runs/{_esc(run_slug(run))}'>{_esc(run.name)}</a></td>"
+            f"<tr><td>{name}</td>"
             f"<td>{_esc(paper.display_name(run.label))}</td><td>{_esc(run.obs.upper())}</td>"
             f"<td>{run.seed}</td><td>{run.metrics['services_per_episode']:.2f}</td>"
             f"<td>{run.metrics['reward_per_episode']:.1f}</td><td>finished</td></tr>"

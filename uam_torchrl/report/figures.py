@@ -1,8 +1,10 @@
-"""The paper's figures (4–13) redrawn from run directories, each as PNG and PDF (matplotlib)."""
+"""The paper's figures (4–13) redrawn from run directories, each as PNG and (unless the report is
+compact) PDF (matplotlib)."""
 
 from __future__ import annotations
 
 import re
+from contextvars import ContextVar
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,16 +48,19 @@ class Figure:
     title: str
     caption: str
     png: Path
-    pdf: Path
+    pdf: Path | None  # None in a compact report
+
+
+# Whether _save also writes a PDF of each figure; all_figures sets it for the figures it draws.
+_WRITE_PDF: ContextVar[bool] = ContextVar("write_pdf", default=True)
 
 
 def _save(fig, out_dir: Path, key: str, title: str, caption: str) -> Figure:
     out_dir.mkdir(parents=True, exist_ok=True)
-    png, pdf = out_dir / f"{key}.png", out_dir / f"{key}.pdf"
-    fig.savefig(
-        png,
-    )
-    fig.savefig(pdf, metadata={"CreationDate": None})  # the same runs give the same bytes
+    png, pdf = out_dir / f"{key}.png", (out_dir / f"{key}.pdf" if _WRITE_PDF.get() else None)
+    fig.savefig(png)
+    if pdf is not None:
+        fig.savefig(pdf, metadata={"CreationDate": None})  # the same runs give the same bytes
     plt.close(fig)
     return Figure(key, title, caption, png, pdf)
 
@@ -327,8 +332,17 @@ def placeholder(out_dir: Path, key: str, title: str, reason: str) -> Figure:
     return _save(fig, out_dir, key, title, f"Not drawn: {reason}")
 
 
-def all_figures(settings, out_dir: Path) -> tuple[list[Figure], list[str]]:
-    """Every figure, and a note for each that these runs cannot give (a placeholder stands in)."""
+def all_figures(settings, out_dir: Path, *, pdf: bool = True) -> tuple[list[Figure], list[str]]:
+    """Every figure (as PNG, and PDF with ``pdf``), and a note for each that these runs cannot give
+    (a placeholder stands in)."""
+    token = _WRITE_PDF.set(pdf)
+    try:
+        return _draw_all(settings, out_dir)
+    finally:
+        _WRITE_PDF.reset(token)
+
+
+def _draw_all(settings, out_dir: Path) -> tuple[list[Figure], list[str]]:
     labels = ordered_labels(settings)
     proposed = paper.PROPOSED if (paper.PROPOSED, "pomdp") in settings else labels[0]
     contrast = "dnn" if ("dnn", "pomdp") in settings else next((lab for lab in labels if lab != proposed), proposed)
