@@ -148,10 +148,11 @@ def test_a_fleet_that_never_moves_scores_the_paper_dqn_row():
 
 
 def test_the_training_log_has_both_countings():
-    from uam_torchrl.train import episode_stats
+    from uam_torchrl.metrics import episode_values, training_row
 
     env = UAMEnv(EnvConfig(**SHORT), num_envs=2, seed=0)
-    stats = episode_stats(env.rollout(env.num_steps, policy=_hold_policy, break_when_any_done=False))
+    rollout = env.rollout(env.num_steps, policy=_hold_policy, break_when_any_done=False)
+    stats = training_row(episode_values(rollout, env.config.battery.capacity_kwh))
     assert stats["landings_incl_start"] == 1.0 and stats["vertiport_types_incl_start"] == 1.0
     assert stats["landings"] == 0.0 and stats["vertiport_types"] == 0.0
 

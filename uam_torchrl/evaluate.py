@@ -28,6 +28,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
 from uam_torchrl.config import EvalConfig, RunConfig, to_run_config
 from uam_torchrl.env import EnvConfig, UAMEnv
+from uam_torchrl.metrics import energy_over_episode, episode_values
 from uam_torchrl.rundir import (
     EPISODES_CSV,
     EVALUATIONS,
@@ -40,18 +41,6 @@ from uam_torchrl.rundir import (
     write_rows_atomic,
 )
 
-PER_AGENT = (
-    "services",
-    "landings",
-    "vertiport_types",
-    "landings_incl_start",
-    "vertiport_types_incl_start",
-    "energy_used_kwh",
-    "separation_losses",
-    "collisions",
-    "lost",
-)
-PER_EPISODE = ("passengers_arrived", "passengers_served", "passengers_lost")
 PER_STEP = ("x_m", "y_m", "altitude_m", "energy_kwh", "action")
 # Fairness (paper Table ④) in the paper's counting, where the start pad is one landing and one type:
 # the variance of landings does not change with that +1, but the variance of types and every Jain
@@ -83,26 +72,15 @@ def run_episodes(
     Step 0 of the per-step values is the state after reset; its action is -1 (none taken yet).
     ``record(round_index, env, rollout)``, if given, sees each round's rollout.
     """
-    capacity_kwh = env_config.battery.capacity_kwh
     chunks: dict[str, list[torch.Tensor]] = {}
     for round_index, (env, rollout) in enumerate(evaluation_rollouts(policy, env_config, eval_config, device)):
         if record is not None:
             record(round_index, env, rollout)
-        last = rollout["next"][:, -1]
-        values = {name: last["agents", "info", name] for name in PER_AGENT}
-        values["reward"] = rollout["next", "agents", "reward"].sum(1)[..., 0]
+        values = episode_values(rollout, env_config.battery.capacity_kwh)
         position_m = torch.cat(
             [rollout["agents", "info", "position_m"][:, :1], rollout["next", "agents", "info", "position_m"]], 1
         )
-        energy_kwh = torch.cat(
-            [rollout["agents", "info", "energy_kwh"][:, :1], rollout["next", "agents", "info", "energy_kwh"]], 1
-        )
-        values["min_energy_kwh"] = energy_kwh.amin(1)
-        values["min_soc"] = values["min_energy_kwh"] / capacity_kwh
-        values.update({name: last["info", name] for name in PER_EPISODE})
-        values["share_of_demand_served"] = last["info", "passengers_served"] / last[
-            "info", "passengers_arrived"
-        ].clamp_min(1)
+        energy_kwh = energy_over_episode(rollout)
         action = rollout["agents", "action"].float()
         values.update(
             x_m=position_m[..., 0],

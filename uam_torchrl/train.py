@@ -18,31 +18,11 @@ from tqdm import tqdm
 from uam_torchrl.algorithms import Algorithm, build_algorithm
 from uam_torchrl.checkpoint import best_window_iteration, drop_resume_only, load_checkpoint, save_checkpoint
 from uam_torchrl.config import RunConfig
-from uam_torchrl.env import GROUP, UAMEnv
+from uam_torchrl.env import UAMEnv
 from uam_torchrl.evaluate import evaluate_to
 from uam_torchrl.loggers import CSVLog, RunLogger
+from uam_torchrl.metrics import episode_values, training_row
 from uam_torchrl.rundir import CHECKPOINTS, TRAIN_LOG, is_finished, iteration_file, remove_interrupted_writes
-
-
-def episode_stats(batch) -> dict[str, float]:
-    """Means over the batch's episodes (one per environment) of what the paper reports."""
-    last = batch["next"][:, -1]
-    info = last[GROUP, "info"]
-    agent_reward = batch["next", GROUP, "reward"].sum(1).mean(0).flatten()  # (J,): each agent's episode reward
-    return {
-        "episode_reward": agent_reward.mean().item(),  # per agent
-        "services": info["services"].sum(-1).mean().item(),  # all agents, per episode
-        "landings": info["landings"].mean().item(),  # per agent
-        "vertiport_types": info["vertiport_types"].mean().item(),  # per agent
-        # The paper's counting, the start pad included (its Table ③): per agent.
-        "landings_incl_start": info["landings_incl_start"].mean().item(),
-        "vertiport_types_incl_start": info["vertiport_types_incl_start"].mean().item(),
-        "aircraft_lost": info["lost"].sum(-1).mean().item(),
-        "passengers_served": last["info", "passengers_served"].mean().item(),
-        "passengers_lost": last["info", "passengers_lost"].mean().item(),
-        # Every agent's learning curve (paper Fig. 6).
-        **{f"agent{j}_reward": value for j, value in enumerate(agent_reward.tolist())},
-    }
 
 
 def _checkpoint_state(run: RunConfig, algo: Algorithm, env: UAMEnv, iteration: int, episodes: int) -> dict:
@@ -126,7 +106,8 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False, checkpoi
             if not batch["next", "done"][:, -1].all():
                 raise RuntimeError("a collected batch does not end on episode boundaries")
             collected = time.perf_counter()
-            row = {"iteration": iteration, **episode_stats(batch), **algo.update(batch)}
+            episode_means = training_row(episode_values(batch, run.env.battery.capacity_kwh))
+            row = {"iteration": iteration, **episode_means, **algo.update(batch)}
             collector.update_policy_weights_()
             episodes_done += run.train.num_envs
             now = time.perf_counter()

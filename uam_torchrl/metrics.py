@@ -1,0 +1,66 @@
+"""What an episode reports, defined once: the training log (one row per iteration) and the evaluation
+(metrics.json, eval_episodes.csv) are both computed from :func:`episode_values`."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+
+from uam_torchrl.env import GROUP
+
+# Per agent and episode, read off the env's ("agents", "info") counters at the episode's last step.
+PER_AGENT = (
+    "services",
+    "landings",
+    "vertiport_types",
+    "landings_incl_start",
+    "vertiport_types_incl_start",
+    "energy_used_kwh",
+    "separation_losses",
+    "collisions",
+    "lost",
+)
+# Per episode, from the env's ("info") counters at its last step.
+PER_EPISODE = ("passengers_arrived", "passengers_served", "passengers_lost")
+
+
+def episode_values(episodes: TensorDictBase, capacity_kwh: float) -> dict[str, torch.Tensor]:
+    """Raw values of a batch of whole episodes (E, T), as a rollout or a collector gives them:
+    (E, J) per agent (PER_AGENT, ``reward`` summed over the episode, ``min_energy_kwh`` and
+    ``min_soc`` over its steps, the state after reset included) and (E,) per episode (PER_EPISODE,
+    ``share_of_demand_served``)."""
+    last = episodes["next"][:, -1]
+    values = {name: last[GROUP, "info", name] for name in PER_AGENT}
+    values["reward"] = episodes["next", GROUP, "reward"].sum(1)[..., 0]
+    energy_kwh = energy_over_episode(episodes)
+    values["min_energy_kwh"] = energy_kwh.amin(1)
+    values["min_soc"] = values["min_energy_kwh"] / capacity_kwh
+    values.update({name: last["info", name] for name in PER_EPISODE})
+    values["share_of_demand_served"] = last["info", "passengers_served"] / last["info", "passengers_arrived"].clamp_min(
+        1
+    )
+    return values
+
+
+def energy_over_episode(episodes: TensorDictBase) -> torch.Tensor:
+    """(E, T + 1, J) battery energy, kWh, from the state after reset on."""
+    return torch.cat([episodes[GROUP, "info", "energy_kwh"][:, :1], episodes["next", GROUP, "info", "energy_kwh"]], 1)
+
+
+def training_row(values: dict[str, torch.Tensor]) -> dict[str, float]:
+    """The train_log.csv columns of an iteration's episodes: means over them of what the paper
+    reports, and every agent's episode reward (its learning curve, paper Fig. 6)."""
+    agent_reward = values["reward"].mean(0)  # (J,)
+    return {
+        "episode_reward": agent_reward.mean().item(),  # per agent
+        "services": values["services"].sum(-1).mean().item(),  # all agents, per episode
+        "landings": values["landings"].mean().item(),  # per agent
+        "vertiport_types": values["vertiport_types"].mean().item(),  # per agent
+        # The paper's counting, the start pad included (its Table ③): per agent.
+        "landings_incl_start": values["landings_incl_start"].mean().item(),
+        "vertiport_types_incl_start": values["vertiport_types_incl_start"].mean().item(),
+        "aircraft_lost": values["lost"].sum(-1).mean().item(),
+        "passengers_served": values["passengers_served"].mean().item(),
+        "passengers_lost": values["passengers_lost"].mean().item(),
+        **{f"agent{j}_reward": value for j, value in enumerate(agent_reward.tolist())},
+    }
