@@ -8,7 +8,7 @@ import math
 from pathlib import Path
 
 from uam_torchrl.config import LoggerConfig
-from uam_torchrl.rundir import TENSORBOARD, TRAIN_LOG, WANDB
+from uam_torchrl.rundir import TENSORBOARD, TRAIN_LOG, WANDB, write_rows_atomic
 
 
 class CSVLog:
@@ -40,8 +40,6 @@ class CSVLog:
         rows = self.read()
         kept = [row for row in rows if int(float(row["iteration"])) <= iteration]
         if len(kept) < len(rows):
-            from uam_torchrl.checkpoint import write_rows_atomic
-
             write_rows_atomic(self.path, self.columns, ([row.get(c, "") for c in self.columns] for row in kept))
         return len(rows) - len(kept)
 
