@@ -9,7 +9,14 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from torchrl.objectives import A2CLoss, ValueEstimators
 
-from uam_torchrl.algorithms.base import Algorithm, as_team_reward, replay_buffer, spec_sizes, with_agent_done
+from uam_torchrl.algorithms.base import (
+    Algorithm,
+    as_team_reward,
+    mean_logs,
+    replay_buffer,
+    spec_sizes,
+    with_agent_done,
+)
 from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.models import (
@@ -68,15 +75,6 @@ def critic_module(config: AlgoConfig, env) -> TensorDictModule:
         )
         return TensorDictModule(net, in_keys=[(GROUP, "observation")], out_keys=[VALUE_KEY])
     raise ValueError(f"algo.critic = {config.critic!r} has no network; expected 'centralized' or 'independent'")
-
-
-def mean_logs(steps_logs: list[dict[str, torch.Tensor]]) -> dict[str, float]:
-    """Each logged quantity averaged over a batch's gradient steps, read from the device once."""
-    if not steps_logs:
-        return {}
-    names = list(steps_logs[0])
-    means = torch.stack([torch.stack([logs[name] for logs in steps_logs]).float().mean() for name in names])
-    return dict(zip(names, means.tolist()))
 
 
 class ActorCritic(Algorithm):

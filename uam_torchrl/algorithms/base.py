@@ -130,3 +130,12 @@ def as_team_reward(batch: TensorDictBase, reward_key) -> TensorDictBase:
 def grad_norm(parameters) -> float:
     norms = [p.grad.detach().norm() for p in parameters if p.grad is not None]
     return float(torch.stack(norms).norm()) if norms else 0.0
+
+
+def mean_logs(steps_logs: list[dict[str, torch.Tensor]]) -> dict[str, float]:
+    """Each logged quantity averaged over a batch's gradient steps, read from the device once."""
+    if not steps_logs:
+        return {}
+    names = list(steps_logs[0])
+    means = torch.stack([torch.stack([logs[name] for logs in steps_logs]).float().mean() for name in names])
+    return dict(zip(names, means.tolist()))

@@ -7,7 +7,8 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
-from uam_torchrl.algorithms.actor_critic import ActorCritic, mean_logs
+from uam_torchrl.algorithms.actor_critic import ActorCritic
+from uam_torchrl.algorithms.base import mean_logs
 from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import UAMEnv
 

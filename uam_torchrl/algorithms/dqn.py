@@ -11,7 +11,7 @@ from torchrl.data import Categorical
 from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, SoftUpdate, ValueEstimators
 
-from uam_torchrl.algorithms.base import Algorithm, replay_buffer, spec_sizes, with_agent_done
+from uam_torchrl.algorithms.base import Algorithm, mean_logs, replay_buffer, spec_sizes, with_agent_done
 from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.models import q_network
@@ -72,7 +72,7 @@ class IndependentDQN(Algorithm):
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         self.replay.extend(with_agent_done(batch, self.reward_key).reshape(-1))
-        total = 0.0
+        steps_logs = []
         for _ in range(self.config.updates_per_batch):
             losses = self.loss(self.replay.sample())
             self.optimizer.zero_grad(set_to_none=True)
@@ -82,12 +82,8 @@ class IndependentDQN(Algorithm):
             self.updates += 1
             self.target_update.step()
             self.exploration.step()
-            total += losses["loss"].item()
-        return {
-            "loss_q": total / self.config.updates_per_batch,
-            "grad_norm_q": norm.item(),
-            "epsilon": self.exploration.eps.item(),
-        }
+            steps_logs.append({"loss_q": losses["loss"].detach(), "grad_norm_q": norm})
+        return {**mean_logs(steps_logs), "epsilon": self.exploration.eps.item()}
 
     def state_dict(self) -> dict:
         return {
