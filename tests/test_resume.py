@@ -198,7 +198,7 @@ def test_a_resumed_logger_drops_what_was_logged_after_the_checkpoint(tmp_path):
     assert [int(row["iteration"]) for row in resumed.csv.read()] == [1, 2, 3, 4, 5]
     events = EventAccumulator(str(tmp_path / "tensorboard" / "run"))
     events.Reload()
-    assert [(e.step, e.value) for e in events.Scalars("services")] == [
+    assert [(e.step, e.value) for e in events.Scalars("train/services")] == [
         (1, 1.0),
         (2, 2.0),
         (3, 30.0),
@@ -223,10 +223,10 @@ def test_a_resumed_wandb_run_holds_the_whole_history_once(tmp_path, monkeypatch)
             super().__init__(*args, **kwargs)
             sent.append([])
 
-        def log_scalar(self, name, value, step=None):
-            if name == "services":
-                sent[-1].append((step, value))
-            super().log_scalar(name, value, step=step)
+        def log_metrics(self, metrics, step=None, **kwargs):
+            if "train/services" in metrics:
+                sent[-1].append((step, metrics["train/services"]))
+            return super().log_metrics(metrics, step=step, **kwargs)
 
     monkeypatch.setattr(torchrl_loggers, "WandbLogger", Recording)
     config = LoggerConfig(wandb=True)
@@ -242,5 +242,7 @@ def test_a_resumed_wandb_run_holds_the_whole_history_once(tmp_path, monkeypatch)
     assert sent[1] == [(1, 1.0), (2, 2.0), (3, 30.0), (4, 40.0), (5, 50.0)]
     current = list((tmp_path / "wandb").glob("offline-run-*"))
     assert len(current) == 1 and current[0].name not in interrupted
+    run_id = (tmp_path / "wandb" / "run_id").read_text().strip()
+    assert current[0].name.endswith(f"-{run_id}") and all(name.endswith(f"-{run_id}") for name in interrupted)
     assert list((current[0]).glob("run-*.wandb"))
     assert sorted(p.name for p in (tmp_path / "wandb" / "interrupted").iterdir()) == sorted(interrupted)

@@ -258,8 +258,10 @@ def test_offline_loggers_write_their_files(tmp_path, monkeypatch):
     assert len(events) == 1
     accumulator = EventAccumulator(str(events[0].parent))
     accumulator.Reload()
-    assert {"episode_reward", "services", "loss_actor"} <= set(accumulator.Tags()["scalars"])
-    assert len(accumulator.Scalars("services")) == 2  # one point per iteration
+    tags = set(accumulator.Tags()["scalars"])
+    assert {"train/episode_reward", "train/services", "train/loss_actor", "time/update_s"} <= tags
+    assert len(accumulator.Scalars("train/services")) == 2  # one point per iteration
+    assert [e.step for e in accumulator.Scalars("eval/services_per_episode")] == [2]  # once, at the last one
 
 
 def test_evaluation_files_agree_with_each_other(tmp_path):

@@ -1,14 +1,20 @@
 """Training logs: a CSV file always (dashboards are rebuilt from it offline), TensorBoard and
-wandb (offline mode) on request, through TorchRL's loggers."""
+wandb (offline mode) on request, through TorchRL's loggers.
+
+train_log.csv keeps plain column names (the report, bench/ and earlier runs read them). The
+backends get them namespaced: ``train/<column>`` for what the iteration's episodes and updates
+gave, ``time/<column>`` for its timings, and ``eval/<metric>`` for the final evaluation's scalars
+(metrics.json), logged once at the last iteration."""
 
 from __future__ import annotations
 
 import csv
 import math
+import uuid
 from pathlib import Path
 
 from uam_torchrl.config import LoggerConfig
-from uam_torchrl.rundir import TENSORBOARD, TRAIN_LOG, WANDB, write_rows_atomic
+from uam_torchrl.rundir import TENSORBOARD, TRAIN_LOG, WANDB, WANDB_RUN_ID, write_rows_atomic, write_text_atomic
 
 
 class CSVLog:
@@ -75,6 +81,26 @@ def _set_aside_interrupted_wandb_runs(run_dir: Path) -> None:
             attempt.rename(run_dir / WANDB / "interrupted" / attempt.name)
 
 
+TIME_COLUMNS = ("agent_frames_per_s", "collect_s", "update_s")
+
+
+def backend_name(column: str) -> str:
+    """The name a train_log.csv column has in TensorBoard and wandb."""
+    return f"{'time' if column in TIME_COLUMNS else 'train'}/{column}"
+
+
+def _wandb_run_id(run_dir: Path) -> str:
+    """The run's wandb id, made at its first start and kept in wandb/run_id: every attempt of a
+    resumed run logs under it, so `wandb sync` shows one run."""
+    path = run_dir / WANDB_RUN_ID
+    if path.is_file():
+        return path.read_text().strip()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    run_id = uuid.uuid4().hex[:12]
+    write_text_atomic(path, run_id + "\n")
+    return run_id
+
+
 def _numbers(row: dict) -> dict[str, float]:
     """A CSV row's finite numbers (what was logged to the backends)."""
     values = {}
@@ -120,6 +146,7 @@ class RunLogger:
             wandb = WandbLogger(
                 exp_name=experiment_name,
                 save_dir=str(run_dir),
+                id=_wandb_run_id(run_dir),
                 project=config.project,
                 offline=config.wandb_mode == "offline",
                 config=hparams,
@@ -142,8 +169,23 @@ class RunLogger:
         for backend in self.backends:
             self._send(backend, step, row)
 
+    def log_evaluation(self, step: int, metrics: dict) -> None:
+        """The evaluation's scalars (metrics.json's top level) as eval/<name>, at ``step``."""
+        scalars = {
+            f"eval/{name}": float(value)
+            for name, value in metrics.items()
+            if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        }
+        for backend in self.backends:
+            backend.log_metrics(scalars, step=step)
+
     @staticmethod
     def _send(backend, step: int, row: dict[str, float]) -> None:
-        for name, value in row.items():
-            if isinstance(value, (int, float)) and math.isfinite(value):
-                backend.log_scalar(name, value, step=step)
+        backend.log_metrics(
+            {
+                backend_name(name): value
+                for name, value in row.items()
+                if isinstance(value, (int, float)) and math.isfinite(value)
+            },
+            step=step,
+        )

@@ -11,7 +11,7 @@
       metrics.json             the evaluation's summary, written last: a run that has it is finished
       error.txt                the traceback of a run that failed
       evaluations/<name>/      later evaluations of its checkpoints (the same files as above)
-      tensorboard/, wandb/     the logger backends' files
+      tensorboard/, wandb/     the logger backends' files (wandb/run_id: the run's wandb id)
 
 Every module that reads or writes one of these asks this one, which imports neither torch nor
 TorchRL, so the report can find and read runs without them. Files are written through
@@ -45,6 +45,7 @@ ERROR = "error.txt"
 EVALUATIONS = "evaluations"
 TENSORBOARD = "tensorboard"
 WANDB = "wandb"
+WANDB_RUN_ID = "wandb/run_id"  # the wandb id every attempt of the run logs under
 
 # What Hydra writes into a job's directory before the task starts.
 MADE_BY_HYDRA = (HYDRA_DIR, RUN_LOG)

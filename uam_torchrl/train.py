@@ -137,7 +137,6 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False, checkpoi
             started = time.perf_counter()
         progress.close()
         collector.shutdown()
-    logger.close()
     if not algo.trainable or not remaining:
         save_checkpoint(
             run_dir / CHECKPOINTS, _checkpoint_state(run, algo, env, start_iteration, episodes_done), start_iteration
@@ -145,6 +144,8 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False, checkpoi
     last = iterations if remaining else start_iteration
     extra = _keep_best(run, algo, run_dir, last) if run.train.keep_best and algo.trainable else None
     metrics = evaluate_to(run_dir, algo.policy, run, extra=extra)
+    logger.log_evaluation(last, metrics)
+    logger.close()
     drop_resume_only(run_dir / CHECKPOINTS, last)
     return metrics
 
