@@ -15,22 +15,13 @@ from uam_torchrl.checkpoint import load_checkpoint, save_checkpoint
 from uam_torchrl.config import AlgoConfig, register_configs, to_run_config
 from uam_torchrl.env import EnvConfig, UAMEnv
 from uam_torchrl.evaluate import run_episodes
+from uam_torchrl.report.runs import REQUIRED_METRICS
 from uam_torchrl.train import train
 
 ROOT = Path(__file__).resolve().parents[1]
 register_configs()
-METRIC_KEYS = {
-    "algo",
-    "obs",
-    "seed",
-    "episodes",
-    "services_per_episode",
-    "reward_per_episode",
-    "per_agent",
-    "per_agent_variance",
-    "services_per_episode_std",
-    "reward_per_episode_std",
-}
+# What the report requires of a metrics.json, and the spreads beside the means.
+METRIC_KEYS = {*REQUIRED_METRICS, "services_per_episode_std", "reward_per_episode_std"}
 
 
 def compose_run(*overrides: str):

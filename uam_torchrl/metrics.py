@@ -7,19 +7,10 @@ import torch
 from tensordict import TensorDictBase
 
 from uam_torchrl.env import GROUP
+from uam_torchrl.env.uam_env import AGENT_TOTALS
 
 # Per agent and episode, read off the env's ("agents", "info") counters at the episode's last step.
-PER_AGENT = (
-    "services",
-    "landings",
-    "vertiport_types",
-    "landings_incl_start",
-    "vertiport_types_incl_start",
-    "energy_used_kwh",
-    "separation_losses",
-    "collisions",
-    "lost",
-)
+PER_AGENT = AGENT_TOTALS
 # Per episode, from the env's ("info") counters at its last step.
 PER_EPISODE = ("passengers_arrived", "passengers_served", "passengers_lost")
 

@@ -16,20 +16,9 @@ import math
 import torch
 from tensordict import TensorDictBase
 
-from uam_torchrl.env.uam_env import AGENT_COUNTERS, EPISODE_COUNTERS, GROUP, UAMEnv
+from uam_torchrl.env.uam_env import AGENT_COUNTERS, AGENT_TOTALS, EPISODE_COUNTERS, GROUP, UAMEnv
 
 # Counters that only grow within an episode (Section 9).
-MONOTONE_AGENT = (
-    "services",
-    "landings",
-    "vertiport_types",
-    "landings_incl_start",
-    "vertiport_types_incl_start",
-    "energy_used_kwh",
-    "separation_losses",
-    "collisions",
-    "lost",
-)
 MONOTONE_EPISODE = ("passengers_arrived", "passengers_lost", "passengers_served")
 _SLACK_M = 0.5  # float32 slack at a distance boundary, metres
 
@@ -153,7 +142,7 @@ class InvariantChecker:
             if not bool(torch.as_tensor(ok).all()):
                 failed.append(name)
 
-        for name in MONOTONE_AGENT:
+        for name in AGENT_TOTALS:
             need(after[GROUP, "info", name] >= before[GROUP, "info", name], f"{name} never decreases in an episode")
         for name in MONOTONE_EPISODE:
             need(after["info", name] >= before["info", name], f"{name} never decreases in an episode")

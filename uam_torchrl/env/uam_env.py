@@ -42,6 +42,19 @@ AGENT_COUNTERS = (
     "landings_incl_start",
     "vertiport_types_incl_start",
 )
+# The agent counters that only grow within an episode (all but the battery's energy), in the order
+# the evaluation files list them.
+AGENT_TOTALS = (
+    "services",
+    "landings",
+    "vertiport_types",
+    "landings_incl_start",
+    "vertiport_types_incl_start",
+    "energy_used_kwh",
+    "separation_losses",
+    "collisions",
+    "lost",
+)
 EPISODE_COUNTERS = (
     "passengers_arrived",
     "passengers_waiting",
