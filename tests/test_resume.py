@@ -107,7 +107,8 @@ def test_an_unreadable_checkpoint_file_is_named(tmp_path, content, reason):
         cwd=tmp_path,
     )
     assert done.returncode != 0 and done.stderr.strip().splitlines() == [
-        f"{bad}: not a readable checkpoint " + done.stderr.strip().split("not a readable checkpoint ", 1)[1]
+        f"python -m uam_torchrl.evaluate: error: {bad}: not a readable checkpoint "
+        + done.stderr.strip().split("not a readable checkpoint ", 1)[1]
     ]
 
 

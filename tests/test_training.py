@@ -221,6 +221,9 @@ def test_evaluate_cli_writes_metrics_next_to_the_run(tmp_path):
     metrics = check_metrics(out, "dnn", "pomdp", episodes=3)
     again = subprocess.run(cmd, capture_output=True, text=True)
     assert again.returncode != 0 and "never overwritten" in again.stderr
+    # Overrides are Hydra's: a key the run's config does not have is refused by name, before anything runs.
+    typo = subprocess.run([*cmd[:4], "eval.episodez=3"], capture_output=True, text=True)
+    assert typo.returncode != 0 and "Could not override 'eval.episodez'" in typo.stderr
     assert json.loads(out.read_text()) == metrics
     assert metrics["eval_exploration"] == "deterministic"
     # Sampled actions, as in training: a directory of their own beside the first evaluation.

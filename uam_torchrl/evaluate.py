@@ -19,10 +19,13 @@ from __future__ import annotations
 import json
 import math
 import sys
+import tempfile
 from pathlib import Path
 
 import torch
-from omegaconf import OmegaConf
+from hydra.errors import HydraException
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
@@ -226,16 +229,33 @@ def evaluation_dir(checkpoint_path: Path, state: dict, run: RunConfig) -> Path:
     )
 
 
+def compose_on(saved: dict, overrides: list[str]) -> DictConfig:
+    """A run's saved config with Hydra command-line ``overrides`` applied through Hydra's compose
+    API: its override grammar, its types, and its refusal of a key the config does not have."""
+    from hydra import compose, initialize_config_dir
+
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / "run.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(saved)))
+        with initialize_config_dir(config_dir=tmp, version_base=None, job_name="evaluate"):
+            return compose("run", overrides=list(overrides))
+
+
 def evaluate_checkpoint(
-    checkpoint_path: str | Path, overrides: dict | None = None, out: str | Path | None = None
+    checkpoint_path: str | Path, overrides: dict | list[str] | None = None, out: str | Path | None = None
 ) -> tuple[dict, Path]:
-    """Evaluate a saved policy (``overrides``: config keys, e.g. {"eval": {"exploration": "random"}})
-    into ``out`` (default ``evaluation_dir``); an existing evaluation there is never overwritten."""
+    """Evaluate a saved policy into ``out`` (default ``evaluation_dir``); an existing evaluation
+    there is never overwritten. ``overrides``: Hydra overrides of the run's config
+    (["eval.episodes=100"], as on the command line), or a dict merged into it
+    ({"eval": {"exploration": "random"}})."""
     from uam_torchrl.algorithms import build_algorithm
 
     checkpoint_path = Path(checkpoint_path)
     state = load_checkpoint(checkpoint_path)
-    run = to_run_config(OmegaConf.merge(OmegaConf.create(state["config"]), OmegaConf.create(overrides or {})))
+    if isinstance(overrides, (list, tuple)):
+        config = compose_on(state["config"], overrides)
+    else:
+        config = OmegaConf.merge(OmegaConf.create(state["config"]), OmegaConf.create(overrides or {}))
+    run = to_run_config(config)
     target = Path(out) if out is not None else evaluation_dir(checkpoint_path, state, run)
     if is_finished(target):  # refused before anything is built
         raise FileExistsError(
@@ -248,18 +268,21 @@ def evaluate_checkpoint(
 
 
 def main(argv: list[str]) -> None:
-    overrides = OmegaConf.from_dotlist(argv)
-    if "checkpoint" not in overrides:
+    # checkpoint= and out= say what to evaluate and where; every other argument is a Hydra
+    # override of the run's own config.
+    own = {arg.split("=", 1)[0]: arg.split("=", 1)[1] for arg in argv if arg.startswith(("checkpoint=", "out="))}
+    if "checkpoint" not in own:
         raise SystemExit(
             "usage: python -m uam_torchrl.evaluate checkpoint=<run dir or .pt file> "
             "[eval.episodes=N] [eval.seed=S] [eval.exploration=deterministic|random] [out=<dir>]"
         )
-    checkpoint_path = Path(str(overrides.pop("checkpoint")))
-    out = overrides.pop("out", None)
+    overrides = [arg for arg in argv if not arg.startswith(("checkpoint=", "out="))]
     try:
-        metrics, target = evaluate_checkpoint(checkpoint_path, OmegaConf.to_container(overrides), out)
-    except (FileExistsError, FileNotFoundError, CheckpointError) as error:
-        raise SystemExit(str(error)) from None
+        metrics, target = evaluate_checkpoint(Path(own["checkpoint"]), overrides, own.get("out"))
+    except (OSError, CheckpointError, ValueError, HydraException, OmegaConfBaseException) as error:
+        from uam_torchrl.cli import one_line
+
+        raise SystemExit(f"python -m uam_torchrl.evaluate: error: {one_line(error)}") from None
     print(
         json.dumps(
             {k: metrics[k] for k in ("algo", "obs", "episodes", "services_per_episode", "reward_per_episode")}, indent=2
