@@ -50,7 +50,7 @@ PER_STEP = ("x_m", "y_m", "altitude_m", "energy_kwh", "action")
 # index do.
 FAIRNESS = ("services", "landings_incl_start", "vertiport_types_incl_start")
 # The same two quantities counted from the first take-off on (the start pad not counted); their
-# variances stay in metrics.json under the names earlier runs used (bench/learning.py reads them).
+# variances stay in metrics.json under the names earlier runs used.
 COUNTED_AFTER_START = ("landings", "vertiport_types")
 
 
