@@ -13,6 +13,7 @@ from uam_torchrl.algorithms.base import (
     Algorithm,
     as_team_reward,
     mean_logs,
+    minibatches,
     replay_buffer,
     spec_sizes,
     with_agent_done,
@@ -219,9 +220,8 @@ class TDActorCritic(ActorCritic):
         else:
             for _ in range(self.config.updates_per_batch):
                 # On-policy: the fresh batch, in `minibatches` random parts (1: one step on all of it).
-                order = torch.randperm(transitions.numel(), device=transitions.device)
-                for index in order.chunk(self.config.minibatches):
-                    steps_logs.append(self._step(transitions[index]))
+                for sample in minibatches(transitions, self.config.minibatches):
+                    steps_logs.append(self._step(sample))
         return mean_logs(steps_logs)
 
     def losses(self, sample) -> dict[str, torch.Tensor]:

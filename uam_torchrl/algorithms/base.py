@@ -127,6 +127,14 @@ def as_team_reward(batch: TensorDictBase, reward_key) -> TensorDictBase:
     return batch
 
 
+def minibatches(transitions: TensorDictBase, count: int):
+    """``transitions`` (one batch dimension) in ``count`` random parts that together hold each once:
+    an epoch of on-policy mini-batches."""
+    order = torch.randperm(transitions.numel(), device=transitions.device)
+    for index in order.chunk(count):
+        yield transitions[index]
+
+
 def grad_norm(parameters) -> float:
     norms = [p.grad.detach().norm() for p in parameters if p.grad is not None]
     return float(torch.stack(norms).norm()) if norms else 0.0

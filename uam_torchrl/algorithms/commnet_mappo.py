@@ -8,7 +8,7 @@ from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from uam_torchrl.algorithms.actor_critic import ActorCritic
-from uam_torchrl.algorithms.base import mean_logs
+from uam_torchrl.algorithms.base import mean_logs, minibatches
 from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import UAMEnv
 
@@ -40,9 +40,8 @@ class CommNetMAPPO(ActorCritic):
         transitions = batch.reshape(-1)
         steps_logs = []
         for _ in range(self.config.ppo_epochs):
-            order = torch.randperm(transitions.numel(), device=transitions.device)
-            for index in order.chunk(self.config.minibatches):
-                steps_logs.append(self.optimize(self.loss(transitions[index])))
+            for sample in minibatches(transitions, self.config.minibatches):
+                steps_logs.append(self.optimize(self.loss(sample)))
         return mean_logs(steps_logs)
 
 
