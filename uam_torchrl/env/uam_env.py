@@ -675,53 +675,72 @@ class UAMEnv(EnvBase):
 
     def _observation(self, geometry: dict[str, torch.Tensor]) -> dict:
         """Observation, action mask, state and counters of the current state, as plain tensors."""
+        shared = self._shared_features()
+        return {
+            "observation": self._agent_observation(geometry, shared),
+            "action_mask": self._action_mask(*geometry["vertiport_horizontal_m"].min(-1)),
+            "state": self._global_state(geometry, shared),
+            "done": (self.t >= self.num_steps)[:, None],
+            **self._info(),
+        }
+
+    def _shared_features(self) -> dict[str, torch.Tensor]:
+        """What both an agent's observation and the critic's state hold, normalised."""
+        return {
+            "flying": self.pad < 0,
+            "time_left": ((self.num_steps - self.t).float() / self.num_steps)[:, None],  # (B, 1)
+            "queue_share": self.queues.count.float() / self.queues.capacity,  # (B, N)
+            "energy_share": self.energy_kwh / self.config.battery.capacity_kwh,
+            "position": self.position_m / self._position_scale,
+        }
+
+    def _agent_observation(self, geometry: dict[str, torch.Tensor], shared: dict[str, torch.Tensor]) -> torch.Tensor:
+        """(B, J, F): each agent's own view (Section 4 of docs/environment.md)."""
         cfg = self.config
         b, j, n = self.num_envs, self.num_agents, self.num_vertiports
-        scale = self.half_width_m
-        flying = self.pad < 0
-        time_left = ((self.num_steps - self.t).float() / self.num_steps)[:, None]
-
+        flying = shared["flying"]
         aircraft_distance = geometry["aircraft_m"].gather(2, self._others.expand(b, j, j - 1))
         aircraft_seen = self._seen_distances(aircraft_distance, cfg.observation.nearest_aircraft)
         vertiport_seen = self._seen_distances(geometry["vertiport_m"], cfg.observation.nearest_vertiports)
-        queue_share = self.queues.count.float() / self.queues.capacity  # (B, N)
-        pad_queue = queue_share.gather(1, self.pad.clamp_min(0)) * ~flying
-        energy_share = self.energy_kwh / cfg.battery.capacity_kwh
-        position = self.position_m / self._position_scale
+        pad_queue = shared["queue_share"].gather(1, self.pad.clamp_min(0)) * ~flying
         seat_onehot = torch.zeros(b, j, self.num_seats, n, device=self.device).scatter_(
             -1, self.seats.clamp_min(0)[..., None], (self.seats >= 0)[..., None].float()
         )
-        observation = torch.cat(
+        return torch.cat(
             [
-                position,
+                shared["position"],
                 aircraft_seen,
                 vertiport_seen,
                 seat_onehot.flatten(2),
-                energy_share[..., None],
+                shared["energy_share"][..., None],
                 flying[..., None].float(),
-                time_left[:, None].expand(b, j, 1),
+                shared["time_left"][:, None].expand(b, j, 1),
                 pad_queue[..., None],
             ],
             -1,
         )
+
+    def _global_state(self, geometry: dict[str, torch.Tensor], shared: dict[str, torch.Tensor]) -> torch.Tensor:
+        """(B, S): the centralized critic's input, every agent's situation side by side."""
         seat_distance = geometry["seat_m"]
-        seat_distance = (seat_distance / scale + 1.0) * (seat_distance >= 0) - 1.0  # d / Γ, −1 when empty
-        state = torch.cat(
+        seat_distance = (seat_distance / self.half_width_m + 1.0) * (seat_distance >= 0) - 1.0  # d / Γ, −1: empty
+        return torch.cat(
             [
                 self.counters["services"] / self.num_seats,
                 self.visited.flatten(1).float(),
                 seat_distance.flatten(1),
-                position.flatten(1),
-                energy_share,
-                flying.float(),
+                shared["position"].flatten(1),
+                shared["energy_share"],
+                shared["flying"].float(),
                 self.lost.float(),
-                queue_share,
-                time_left,
+                shared["queue_share"],
+                shared["time_left"],
             ],
             -1,
         )
-        mask = self._action_mask(*geometry["vertiport_horizontal_m"].min(-1))
 
+    def _info(self) -> dict[str, dict[str, torch.Tensor]]:
+        """The counters of ("agents", "info") and ("info")."""
         agent_info = dict(self.counters)
         agent_info["energy_kwh"] = self.energy_kwh
         agent_info["vertiport_types"] = self.visited.sum(-1).float()
@@ -730,14 +749,7 @@ class UAMEnv(EnvBase):
         agent_info["position_m"] = self.position_m
         self.episode["passengers_waiting"] = self.queues.count.sum(-1).float()
         self.episode["passengers_aboard"] = (self.seats >= 0).sum((-1, -2)).float()
-        return {
-            "observation": observation,
-            "action_mask": mask,
-            "state": state,
-            "done": (self.t >= self.num_steps)[:, None],
-            "agent_info": agent_info,
-            "info": dict(self.episode),
-        }
+        return {"agent_info": agent_info, "info": dict(self.episode)}
 
     def _pack(self, out: dict) -> TensorDictBase:
         """The step's (or reset's) TensorDict from the plain tensors of ``_observation`` (and a reward)."""
