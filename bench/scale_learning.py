@@ -99,10 +99,10 @@ def summarize(
     longer runs as if they had stopped there (training minutes and best windows from their first
     ``iterations``; a run's first iterations do not depend on its budget)."""
     runs = []
-    metrics_files = sorted(sweep.glob("*/metrics.json"))
+    metrics_files = sorted(sweep.glob(f"*/{METRICS}"))
     if baselines is not None:
         metrics_files += [
-            f for f in sorted(baselines.glob("*/metrics.json")) if json.loads(f.read_text())["algo"] in BASELINES
+            f for f in sorted(baselines.glob(f"*/{METRICS}")) if json.loads(f.read_text())["algo"] in BASELINES
         ]
     for metrics_file in metrics_files:
         metrics = json.loads(metrics_file.read_text())

@@ -7,7 +7,14 @@ from typing import Sequence
 
 import torch
 
-from uam_torchrl.rundir import LATEST_CHECKPOINT, atomic_write, checkpoints_dir, iteration_file
+from uam_torchrl.rundir import (
+    CHECKPOINTS,
+    ITERATION_GLOB,
+    LATEST_CHECKPOINT,
+    atomic_write,
+    checkpoints_dir,
+    iteration_file,
+)
 
 
 def best_window_iteration(services: Sequence[float], window: int, directory: str | Path) -> int | None:
@@ -67,7 +74,7 @@ def _load_file(path: Path) -> dict:
 
 def checkpoint_candidates(directory: Path) -> list[Path]:
     """Where a run's state may be, best first: latest.pt, then iter_*.pt from the newest."""
-    iterations = sorted(directory.glob("iter_*.pt"), key=lambda p: p.name, reverse=True)
+    iterations = sorted(directory.glob(ITERATION_GLOB), key=lambda p: p.name, reverse=True)
     return [p for p in [directory / LATEST_CHECKPOINT, *iterations] if p.is_file()]
 
 
@@ -88,5 +95,6 @@ def load_checkpoint(path: str | Path) -> dict:
     if unreadable:
         raise CheckpointError(f"no checkpoint in {directory} loads: " + "; ".join(unreadable))
     raise FileNotFoundError(
-        f"no checkpoint at {path} (looked for the file, {LATEST_CHECKPOINT} and iter_*.pt, also under checkpoints/)"
+        f"no checkpoint at {path} (looked for the file, {LATEST_CHECKPOINT} and {ITERATION_GLOB}, also under "
+        f"{CHECKPOINTS}/)"
     )

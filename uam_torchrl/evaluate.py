@@ -172,9 +172,9 @@ def write_episodes_csv(path: str | Path, raw: dict[str, torch.Tensor]) -> None:
     agent_names = [n for n in raw if raw[n].ndim == 2]
     episode_names = [n for n in raw if raw[n].ndim == 1]
     agent_values = torch.stack([raw[n] for n in agent_names], -1).tolist()  # (E, J, A)
-    episode_values = torch.stack([raw[n] for n in episode_names], -1).tolist()  # (E, P)
+    per_episode = torch.stack([raw[n] for n in episode_names], -1).tolist()  # (E, P)
     rows = (
-        [e, j, *agent_values[e][j], *episode_values[e]]
+        [e, j, *agent_values[e][j], *per_episode[e]]
         for e in range(len(agent_values))
         for j in range(len(agent_values[e]))
     )
@@ -240,15 +240,11 @@ def compose_on(saved: dict, overrides: list[str]) -> DictConfig:
             return compose("run", overrides=list(overrides))
 
 
-def evaluate_checkpoint(
+def prepare_evaluation(
     checkpoint_path: str | Path, overrides: dict | list[str] | None = None, out: str | Path | None = None
-) -> tuple[dict, Path]:
-    """Evaluate a saved policy into ``out`` (default ``evaluation_dir``); an existing evaluation
-    there is never overwritten. ``overrides``: Hydra overrides of the run's config
-    (["eval.episodes=100"], as on the command line), or a dict merged into it
-    ({"eval": {"exploration": "random"}})."""
-    from uam_torchrl.algorithms import build_algorithm
-
+) -> tuple[dict, RunConfig, Path]:
+    """(the checkpoint, the run config to evaluate it with, where the evaluation goes), or the
+    refusal: an unreadable checkpoint, a bad override, a finished evaluation at ``out``."""
     checkpoint_path = Path(checkpoint_path)
     state = load_checkpoint(checkpoint_path)
     if isinstance(overrides, (list, tuple)):
@@ -261,6 +257,22 @@ def evaluate_checkpoint(
         raise FileExistsError(
             f"{target / METRICS} exists already; choose another out=<dir> (results are never overwritten)"
         )
+    return state, run, target
+
+
+def evaluate_checkpoint(
+    checkpoint_path: str | Path, overrides: dict | list[str] | None = None, out: str | Path | None = None
+) -> tuple[dict, Path]:
+    """Evaluate a saved policy into ``out`` (default ``evaluation_dir``); an existing evaluation
+    there is never overwritten. ``overrides``: Hydra overrides of the run's config
+    (["eval.episodes=100"], as on the command line), or a dict merged into it
+    ({"eval": {"exploration": "random"}})."""
+    return _evaluate_prepared(*prepare_evaluation(checkpoint_path, overrides, out))
+
+
+def _evaluate_prepared(state: dict, run: RunConfig, target: Path) -> tuple[dict, Path]:
+    from uam_torchrl.algorithms import build_algorithm
+
     env = UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed)
     algo = build_algorithm(run.algo, env)
     algo.load_state_dict(state["algo"])
@@ -268,6 +280,8 @@ def evaluate_checkpoint(
 
 
 def main(argv: list[str]) -> None:
+    from uam_torchrl.cli import full_errors, one_line
+
     # checkpoint= and out= say what to evaluate and where; every other argument is a Hydra
     # override of the run's own config.
     own = {arg.split("=", 1)[0]: arg.split("=", 1)[1] for arg in argv if arg.startswith(("checkpoint=", "out="))}
@@ -277,12 +291,13 @@ def main(argv: list[str]) -> None:
             "[eval.episodes=N] [eval.seed=S] [eval.exploration=deterministic|random] [out=<dir>]"
         )
     overrides = [arg for arg in argv if not arg.startswith(("checkpoint=", "out="))]
-    try:
-        metrics, target = evaluate_checkpoint(Path(own["checkpoint"]), overrides, own.get("out"))
+    try:  # refusals are one line (HYDRA_FULL_ERROR=1: the traceback); a failure while evaluating is not caught
+        prepared = prepare_evaluation(Path(own["checkpoint"]), overrides, own.get("out"))
     except (OSError, CheckpointError, ValueError, HydraException, OmegaConfBaseException) as error:
-        from uam_torchrl.cli import one_line
-
+        if full_errors():
+            raise
         raise SystemExit(f"python -m uam_torchrl.evaluate: error: {one_line(error)}") from None
+    metrics, target = _evaluate_prepared(*prepared)
     print(
         json.dumps(
             {k: metrics[k] for k in ("algo", "obs", "episodes", "services_per_episode", "reward_per_episode")}, indent=2

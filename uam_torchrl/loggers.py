@@ -141,18 +141,22 @@ class RunLogger:
         if config.wandb:
             from torchrl.record.loggers import WandbLogger
 
-            if resumed_at is not None:
+            offline = config.wandb_mode == "offline"
+            if resumed_at is not None and offline:
                 _set_aside_interrupted_wandb_runs(run_dir)
             wandb = WandbLogger(
                 exp_name=experiment_name,
                 save_dir=str(run_dir),
                 id=_wandb_run_id(run_dir),
                 project=config.project,
-                offline=config.wandb_mode == "offline",
+                offline=offline,
                 config=hparams,
             )
             self.backends.append(wandb)
-            if resumed_at is not None:
+            # Offline, the new attempt's files must hold the whole history; online, the server's run
+            # of this id already holds it (the iterations between the checkpoint and the kill come
+            # again, with the same values: the resume is exact).
+            if resumed_at is not None and offline:
                 for row in self.csv.read():
                     self._send(wandb, int(float(row["iteration"])), _numbers(row))
 

@@ -14,7 +14,7 @@
       tensorboard/, wandb/     the logger backends' files (wandb/run_id: the run's wandb id)
 
 Every module that reads or writes one of these asks this one, which imports neither torch nor
-TorchRL, so the report can find and read runs without them. Files are written through
+TorchRL (a script that only needs a run's file names stays light). Files are written through
 :func:`atomic_write`: a kill mid-write leaves the old file or the new one, never half of one.
 """
 
@@ -88,6 +88,9 @@ def checkpoints_dir(path: str | Path) -> Path:
     """The checkpoints folder of a run directory, or ``path`` itself when it is one already."""
     path = Path(path)
     return path / CHECKPOINTS if (path / CHECKPOINTS).is_dir() else path
+
+
+ITERATION_GLOB = "iter_*.pt"  # every iteration's checkpoint in a checkpoints folder
 
 
 def iteration_file(directory: str | Path, iteration: int) -> Path:

@@ -82,72 +82,94 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False, checkpoi
         hparams=OmegaConf.to_container(OmegaConf.structured(run)),
         resumed_at=start_iteration if resume else None,
     )
-    if remaining:
-        frames_per_batch = run.train.num_envs * env.num_steps
-        collector = Collector(
-            env,
-            algo.policy,
-            frames_per_batch=frames_per_batch,
-            total_frames=remaining * frames_per_batch,
-            device=run.device,
-            auto_register_policy_transforms=False,
-        )
-        if state is not None:  # again: building the collector runs the policy once (DQN draws ε-greedy there)
-            torch.set_rng_state(state["rng"]["torch"])
-        progress = tqdm(
-            total=iterations,
-            initial=start_iteration,
-            desc=f"{run.algo.name} ({run.env.obs_mode})",
-            unit="iter",
-            dynamic_ncols=True,
-        )
-        started = time.perf_counter()
-        for iteration, batch in enumerate(collector, start=start_iteration + 1):
-            if not batch["next", "done"][:, -1].all():
-                raise RuntimeError("a collected batch does not end on episode boundaries")
-            collected = time.perf_counter()
-            episode_means = training_row(episode_values(batch, run.env.battery.capacity_kwh))
-            row = {"iteration": iteration, **episode_means, **algo.update(batch)}
-            collector.update_policy_weights_()
-            episodes_done += run.train.num_envs
-            now = time.perf_counter()
-            agent_frames = batch.numel() * env.num_agents
-            row.update(
-                episodes=episodes_done,
-                env_frames=episodes_done * env.num_steps,
-                updates=algo.updates,
-                agent_frames_per_s=agent_frames / (now - started),
-                collect_s=collected - started,
-                update_s=now - collected,
+    try:
+        if remaining:
+            episodes_done = _iterate(run, env, algo, logger, state, run_dir, start_iteration, iterations, episodes_done)
+        if not algo.trainable or not remaining:
+            save_checkpoint(
+                run_dir / CHECKPOINTS,
+                _checkpoint_state(run, algo, env, start_iteration, episodes_done),
+                start_iteration,
             )
-            logger.log(iteration, row)
-            progress.update(1)
-            progress.set_postfix(
-                reward=f"{row['episode_reward']:.1f}",
-                services=f"{row['services']:.1f}",
-                fps=f"{row['agent_frames_per_s']:.0f}",
-            )
-            if iteration % run.train.checkpoint_every == 0 or iteration == iterations:
-                save_checkpoint(
-                    run_dir / CHECKPOINTS,
-                    _checkpoint_state(run, algo, env, iteration, episodes_done),
-                    iteration,
-                    latest_only={"replay": algo.replay_state_dict()},
-                )
-            started = time.perf_counter()
-        progress.close()
-        collector.shutdown()
-    if not algo.trainable or not remaining:
-        save_checkpoint(
-            run_dir / CHECKPOINTS, _checkpoint_state(run, algo, env, start_iteration, episodes_done), start_iteration
-        )
-    last = iterations if remaining else start_iteration
-    extra = _keep_best(run, algo, run_dir, last) if run.train.keep_best and algo.trainable else None
-    metrics = evaluate_to(run_dir, algo.policy, run, extra=extra)
-    logger.log_evaluation(last, metrics)
-    logger.close()
+        last = iterations if remaining else start_iteration
+        extra = _keep_best(run, algo, run_dir, last) if run.train.keep_best and algo.trainable else None
+        metrics = evaluate_to(run_dir, algo.policy, run, extra=extra)
+        logger.log_evaluation(last, metrics)
+    finally:
+        logger.close()
     drop_resume_only(run_dir / CHECKPOINTS, last)
     return metrics
+
+
+def _iterate(
+    run: RunConfig,
+    env: UAMEnv,
+    algo: Algorithm,
+    logger: RunLogger,
+    state: dict | None,
+    run_dir: Path,
+    start_iteration: int,
+    iterations: int,
+    episodes_done: int,
+) -> int:
+    """Collect and update from ``start_iteration`` + 1 to ``iterations``, logging and checkpointing
+    each; returns the episodes done."""
+    remaining = iterations - start_iteration
+    frames_per_batch = run.train.num_envs * env.num_steps
+    collector = Collector(
+        env,
+        algo.policy,
+        frames_per_batch=frames_per_batch,
+        total_frames=remaining * frames_per_batch,
+        device=run.device,
+        auto_register_policy_transforms=False,
+    )
+    if state is not None:  # again: building the collector runs the policy once (DQN draws ε-greedy there)
+        torch.set_rng_state(state["rng"]["torch"])
+    progress = tqdm(
+        total=iterations,
+        initial=start_iteration,
+        desc=f"{run.algo.name} ({run.env.obs_mode})",
+        unit="iter",
+        dynamic_ncols=True,
+    )
+    started = time.perf_counter()
+    for iteration, batch in enumerate(collector, start=start_iteration + 1):
+        if not batch["next", "done"][:, -1].all():
+            raise RuntimeError("a collected batch does not end on episode boundaries")
+        collected = time.perf_counter()
+        episode_means = training_row(episode_values(batch, run.env.battery.capacity_kwh))
+        row = {"iteration": iteration, **episode_means, **algo.update(batch)}
+        collector.update_policy_weights_()
+        episodes_done += run.train.num_envs
+        now = time.perf_counter()
+        agent_frames = batch.numel() * env.num_agents
+        row.update(
+            episodes=episodes_done,
+            env_frames=episodes_done * env.num_steps,
+            updates=algo.updates,
+            agent_frames_per_s=agent_frames / (now - started),
+            collect_s=collected - started,
+            update_s=now - collected,
+        )
+        logger.log(iteration, row)
+        progress.update(1)
+        progress.set_postfix(
+            reward=f"{row['episode_reward']:.1f}",
+            services=f"{row['services']:.1f}",
+            fps=f"{row['agent_frames_per_s']:.0f}",
+        )
+        if iteration % run.train.checkpoint_every == 0 or iteration == iterations:
+            save_checkpoint(
+                run_dir / CHECKPOINTS,
+                _checkpoint_state(run, algo, env, iteration, episodes_done),
+                iteration,
+                latest_only={"replay": algo.replay_state_dict()},
+            )
+        started = time.perf_counter()
+    progress.close()
+    collector.shutdown()
+    return episodes_done
 
 
 def _keep_best(run: RunConfig, algo: Algorithm, run_dir: Path, last: int) -> dict:

@@ -135,11 +135,6 @@ def minibatches(transitions: TensorDictBase, count: int):
         yield transitions[index]
 
 
-def grad_norm(parameters) -> float:
-    norms = [p.grad.detach().norm() for p in parameters if p.grad is not None]
-    return float(torch.stack(norms).norm()) if norms else 0.0
-
-
 def mean_logs(steps_logs: list[dict[str, torch.Tensor]]) -> dict[str, float]:
     """Each logged quantity averaged over a batch's gradient steps, read from the device once."""
     if not steps_logs:

@@ -67,7 +67,9 @@ def build_report(
     per run, no PDFs), what a committed report holds (docs/paper)."""
     sources = [Path(s) for s in ([sources] if isinstance(sources, (str, Path)) else sources)]
     if not sources:
-        raise ReportError("no directory given; usage: python -m uam_torchrl.report <multirun dir> [--out <dir>]")
+        raise ReportError(
+            "no directory given; usage: python -m uam_torchrl.report <multirun dir> [--out <dir>] [--compact]"
+        )
     runs, failed, seen = [], [], set()
     common = Path(os.path.commonpath([s.resolve() for s in sources])) if len(sources) > 1 else None
     for source in sources:
