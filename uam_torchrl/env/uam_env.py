@@ -306,6 +306,11 @@ class UAMEnv(EnvBase):
         self.episode = {name: torch.zeros(b, **f32) for name in EPISODE_COUNTERS}
         self.departure_pad = torch.full((b, j), -1, dtype=torch.long, device=dev)  # pad of the last take-off
         self._potential = torch.zeros(b, j, device=dev)  # last step's state terms, for potential shaping
+        # Derived from the state above, written with every step's and reset's observation (whose
+        # action mask it is) so the next step need not derive them again: which actions the state
+        # allows, and each aircraft's nearest pad (where a landing snaps to).
+        self.allowed_actions = torch.zeros(b, j, NUM_ACTIONS, dtype=torch.bool, device=dev)
+        self.nearest_pad = torch.zeros(b, j, dtype=torch.long, device=dev)
 
     def _set_seed(self, seed: int | None) -> None:
         if seed is None:
@@ -339,7 +344,7 @@ class UAMEnv(EnvBase):
                     "(or let env.step_and_maybe_reset(td) reset finished sub-environments)"
                 )
         self._reset_state(mask)
-        return self._pack(self._phase("_restart", mask))
+        return self._pack(self._observed(self._phase("_restart", mask)))
 
     def _restart(self, mask: torch.Tensor) -> dict:
         """The output of a reset of the sub-environments in ``mask``, and their reward potential."""
@@ -385,7 +390,9 @@ class UAMEnv(EnvBase):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         """One step of every sub-environment: ``_fly`` (energy, motion, alighting), the passengers'
         arrivals, then ``_finish`` (boarding, safety, counters, reward, observation). What a step
-        uses comes from the current state and ``tensordict`` alone, never from an earlier call."""
+        uses comes from the current state (``allowed_actions`` and ``nearest_pad`` are derived from it
+        at the end of the last step or reset) and ``tensordict``: the input's mask narrows what the state
+        allows, never widens it."""
         action = self._action_indices(tensordict)
         given_mask = self._given_mask(tensordict)
         finished = self.t >= self.num_steps
@@ -394,11 +401,17 @@ class UAMEnv(EnvBase):
                 f"step() on finished sub-environments {finished.nonzero().flatten().tolist()[:8]}: reset them "
                 "first (env.reset(), or env.step_and_maybe_reset(td), which TorchRL's collectors and rollouts use)"
             )
-        outcome = self._phase("_fly", action, given_mask)
+        allowed = self.allowed_actions if given_mask is None else self.allowed_actions & given_mask
+        outcome = self._phase("_fly", action, allowed, self.nearest_pad)
         # Passengers: arrive (a data-dependent number of draws: never compiled), give up, board.
         arrived, turned_away = self.queues.arrive(self.t, self._generator)
         outcome.update(arrived=arrived, turned_away=turned_away, gave_up=self.queues.expire())
-        return self._pack(self._phase("_finish", outcome))
+        return self._pack(self._observed(self._phase("_finish", outcome)))
+
+    def _observed(self, out: dict) -> dict:
+        """Keep what the new state allows and its nearest pads (``out``'s mask) for the next step."""
+        self.allowed_actions, self.nearest_pad = out["action_mask"], out.pop("nearest_pad")
+        return out
 
     def _phase(self, name: str, *args):
         """The pure-tensor phase ``name`` (a method of this class), compiled when ``self.compiled``.
@@ -415,16 +428,11 @@ class UAMEnv(EnvBase):
                 )
         return method(self, *args)
 
-    def _fly(self, action: torch.Tensor, given_mask: torch.Tensor | None) -> dict[str, torch.Tensor]:
+    def _fly(self, action: torch.Tensor, allowed: torch.Tensor, nearest_pad: torch.Tensor) -> dict[str, torch.Tensor]:
         """Energy, motion, charging and alighting for one step of ``action`` (B, J); advances t.
 
-        An action is carried out if the state allows it (the mask the last observation showed, which
-        the state still determines) and ``given_mask`` does too; any other is carried out as HOLD
-        (index 0): masked, not punished."""
-        nearest_m, nearest_pad = self._pad_horizontal_m().min(-1)
-        allowed = self._action_mask(nearest_m, nearest_pad)
-        if given_mask is not None:
-            allowed = allowed & given_mask
+        An action ``allowed`` forbids (what the state allows, narrowed by the step's input) is
+        carried out as HOLD (index 0): masked, not punished. A landing snaps to ``nearest_pad``."""
         action = action * allowed.gather(-1, action[..., None]).squeeze(-1)
         acts, runs_out, stranded = self._spend_energy(action)
         landed = self._move(action, acts, nearest_pad)
@@ -604,8 +612,9 @@ class UAMEnv(EnvBase):
     # ------------------------------------------------------------------ observation
     def _geometry(self) -> dict[str, torch.Tensor]:
         """Every distance a step needs, computed once per step from the current positions."""
-        horizontal_m = self._pad_horizontal_m()
-        vertiport_m = torch.hypot(horizontal_m, self.position_m[..., 2:])  # 3-D distance to each pad, (B, J, N)
+        x, y, z = self.position_m.unbind(-1)
+        horizontal_m = torch.hypot(x[..., None] - self.vertiport_xy[:, 0], y[..., None] - self.vertiport_xy[:, 1])
+        vertiport_m = torch.hypot(horizontal_m, z[..., None])  # 3-D distance to each pad, (B, J, N)
         occupied = self.seats >= 0
         seat_m = (vertiport_m.gather(-1, self.seats.clamp_min(0)) + 1.0) * occupied - 1.0
         return {
@@ -614,11 +623,6 @@ class UAMEnv(EnvBase):
             "vertiport_m": vertiport_m,
             "seat_m": seat_m,  # (B, J, Λ) to each seated passenger's destination, −1 for an empty seat
         }
-
-    def _pad_horizontal_m(self) -> torch.Tensor:
-        """(B, J, N) horizontal distance from each aircraft to each pad."""
-        x, y = self.position_m[..., 0], self.position_m[..., 1]
-        return torch.hypot(x[..., None] - self.vertiport_xy[:, 0], y[..., None] - self.vertiport_xy[:, 1])
 
     def _action_mask(self, nearest_m: torch.Tensor, nearest_pad: torch.Tensor) -> torch.Tensor:
         """(B, J, actions) which actions the state allows; ``nearest_m``, ``nearest_pad``: each
@@ -676,9 +680,11 @@ class UAMEnv(EnvBase):
     def _observation(self, geometry: dict[str, torch.Tensor]) -> dict:
         """Observation, action mask, state and counters of the current state, as plain tensors."""
         shared = self._shared_features()
+        nearest_m, nearest_pad = geometry["vertiport_horizontal_m"].min(-1)
         return {
             "observation": self._agent_observation(geometry, shared),
-            "action_mask": self._action_mask(*geometry["vertiport_horizontal_m"].min(-1)),
+            "action_mask": self._action_mask(nearest_m, nearest_pad),
+            "nearest_pad": nearest_pad,
             "state": self._global_state(geometry, shared),
             "done": (self.t >= self.num_steps)[:, None],
             **self._info(),
