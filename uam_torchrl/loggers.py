@@ -175,21 +175,19 @@ class RunLogger:
 
     def log_evaluation(self, step: int, metrics: dict) -> None:
         """The evaluation's scalars (metrics.json's top level) as eval/<name>, at ``step``."""
-        scalars = {
-            f"eval/{name}": float(value)
-            for name, value in metrics.items()
-            if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-        }
+        scalars = {f"eval/{name}": value for name, value in _finite_scalars(metrics).items()}
         for backend in self.backends:
             backend.log_metrics(scalars, step=step)
 
     @staticmethod
     def _send(backend, step: int, row: dict[str, float]) -> None:
-        backend.log_metrics(
-            {
-                backend_name(name): value
-                for name, value in row.items()
-                if isinstance(value, (int, float)) and math.isfinite(value)
-            },
-            step=step,
-        )
+        backend.log_metrics({backend_name(name): value for name, value in _finite_scalars(row).items()}, step=step)
+
+
+def _finite_scalars(values: dict) -> dict[str, float]:
+    """The finite numbers among ``values`` (nested entries, strings and flags left out)."""
+    return {
+        name: float(value)
+        for name, value in values.items()
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    }
