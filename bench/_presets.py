@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from uam_torchrl.config import AlgoConfig, RunConfig
+from uam_torchrl.config import RunConfig
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
@@ -20,9 +20,12 @@ def run_preset(overrides: list[str]) -> RunConfig:
         return to_run_config(compose("config", overrides=overrides))
 
 
-def algo_preset(name: str, **overrides) -> AlgoConfig:
-    """conf/algo/<name>.yaml as an AlgoConfig, with ``overrides`` on top."""
-    available = sorted(p.stem for p in (CONF / "algo").glob("*.yaml"))
+def algo_preset(name: str, *overrides: str) -> RunConfig:
+    """conf/algo/<name>.yaml (its trainer, actor and critic: build_algorithm takes the result), with
+    ``overrides`` (``"trainer.lr_actor=3e-4"``) on top."""
+    from uam_torchrl.cli import algorithm_presets
+
+    available = algorithm_presets()
     if name not in available:
         raise SystemExit(f"unknown algorithm {name!r}; available: {available}")
-    return run_preset([f"algo={name}", *(f"algo.{key}={value}" for key, value in overrides.items())]).algo
+    return run_preset([f"algo={name}", *overrides])

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import torch
 
-from uam_torchrl.algorithms import build_algorithm
-from uam_torchrl.config import AlgoConfig, EvalConfig
+from uam_torchrl.algorithms.fixed import fixed_policy
+from uam_torchrl.config import EvalConfig
 from uam_torchrl.env import EnvConfig, UAMEnv
 from uam_torchrl.env.config import SPEC_V1_RULES
 from uam_torchrl.evaluate import run_episodes, summarize
@@ -66,7 +66,7 @@ def monte_carlo_metrics(config: EnvConfig, seed: int, episodes: int) -> dict:
     """The metrics.json of `run.py algo=monte_carlo seed=<seed>` on ``config``."""
     torch.manual_seed(seed)
     env = UAMEnv(config, num_envs=1, seed=seed)
-    policy = build_algorithm(AlgoConfig(name="monte_carlo", actor="random", critic="none"), env).policy
+    policy = fixed_policy("random", env)
     raw = run_episodes(policy, config, EvalConfig(episodes=episodes, num_envs=episodes))
     return summarize(raw, algo="monte_carlo", obs=config.obs_mode, seed=seed)
 

@@ -16,8 +16,8 @@ from pathlib import Path
 import torch
 from tensordict.nn import TensorDictModule
 
-from uam_torchrl.algorithms import build_algorithm
-from uam_torchrl.config import AlgoConfig, EvalConfig
+from uam_torchrl.algorithms.fixed import fixed_policy
+from uam_torchrl.config import EvalConfig
 from uam_torchrl.env import EnvConfig, RewardWeights, UAMEnv
 from uam_torchrl.evaluate import run_episodes, summarize
 
@@ -36,8 +36,8 @@ def main() -> None:
     torch.manual_seed(0)
     env = UAMEnv(num_envs=1, seed=0)
     policies = {
-        "greedy": build_algorithm(AlgoConfig(name="greedy", actor="greedy", critic="none"), env).policy,
-        "monte_carlo": build_algorithm(AlgoConfig(name="monte_carlo", actor="random", critic="none"), env).policy,
+        "greedy": fixed_policy("greedy", env),
+        "monte_carlo": fixed_policy("random", env),
         "hold": TensorDictModule(_Hold(), in_keys=[("agents", "action_mask")], out_keys=[env.action_key]),
     }
     rows = []

@@ -120,6 +120,10 @@ def measure_training(agents: int, maps: Path, iterations: int = 2) -> dict:
     run = to_run_config(
         {
             "algo": {"name": "commnet_mappo"},
+            # PPO with one mini-batch per epoch and no entropy term: the work this figure has always measured.
+            "trainer": {"name": "ppo", "minibatches": 1, "entropy_coeff": 0.0},
+            "actor": {"name": "commnet"},
+            "critic": {"name": "centralized"},
             "train": {"episodes": iterations * num_envs, "num_envs": num_envs},
             "env": {"map_file": _map_file(20, maps), "num_agents": agents, "observation": NEAREST},
             "logger": {"wandb": False},

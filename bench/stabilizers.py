@@ -38,20 +38,20 @@ RUNGS: list[tuple[str, str, list[str]]] = [
     (
         "importance",
         "truncated importance weights min(1, π/μ) on the replayed actor step",
-        ["algo.importance_weight_clip=1.0"],
+        ["trainer.importance_weight_clip=1.0"],
     ),
     (
         "actor_lr",
         "actor learning rate 1e-4 instead of Table IV's 1e-2 (= the commnet_ctde preset)",
-        ["algo.lr_actor=0.0001"],
+        ["trainer.lr_actor=0.0001"],
     ),
 ]
 # One change to the preset each: leave one stabiliser out, or add one more.
 VARIANTS: list[tuple[str, str, list[str]]] = [
     ("without_potential", "the preset with the paper's per-step reward", ["env.reward.shaping=paper"]),
-    ("without_importance", "the preset without importance weights", ["algo.importance_weight_clip=null"]),
-    ("plus_individual", "the preset, each actor's δ from its own reward", ["algo.reward=individual"]),
-    ("plus_entropy", "the preset with an entropy bonus of 0.01", ["algo.entropy_coeff=0.01"]),
+    ("without_importance", "the preset without importance weights", ["trainer.importance_weight_clip=null"]),
+    ("plus_individual", "the preset, each actor's δ from its own reward", ["trainer.reward=individual"]),
+    ("plus_entropy", "the preset with an entropy bonus of 0.01", ["trainer.entropy_coeff=0.01"]),
 ]
 BASELINE = "monte_carlo"
 REFERENCE = "greedy"  # the rule-based dispatcher: how far from a good dispatcher (issue's goal: 50 %)

@@ -3,7 +3,17 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from uam_torchrl.algorithms import build_algorithm
-from uam_torchrl.config import AlgoConfig, EvalConfig
+from uam_torchrl.algorithms.fixed import fixed_policy
+from uam_torchrl.config import (
+    Components,
+    DQNConfig,
+    EvalConfig,
+    GreedyActorConfig,
+    MLPActorConfig,
+    NoCriticConfig,
+    NoTrainerConfig,
+    RandomActorConfig,
+)
 from uam_torchrl.env import EnvConfig, UAMEnv
 from uam_torchrl.env.config import SPEC_V1_RULES
 from uam_torchrl.evaluate import run_episodes, summarize
@@ -12,8 +22,9 @@ from uam_torchrl.evaluate import run_episodes, summarize
 def test_greedy_dispatcher_serves_passengers_and_keeps_the_fleet():
     env = UAMEnv(num_envs=1, seed=0)
     results = {}
-    for name, actor in (("greedy", "greedy"), ("monte_carlo", "random")):
-        policy = build_algorithm(AlgoConfig(name=name, actor=actor, critic="none"), env).policy
+    for name, actor in (("greedy", GreedyActorConfig()), ("monte_carlo", RandomActorConfig())):
+        policy = build_algorithm(Components(NoTrainerConfig(), actor, NoCriticConfig()), env).policy
+        assert type(policy.module) is type(fixed_policy(actor.name, env).module)
         raw = run_episodes(policy, EnvConfig(), EvalConfig(episodes=8, num_envs=8))
         results[name] = summarize(raw, algo=name, obs="pomdp", seed=0)
     assert results["greedy"]["services_per_episode"] > 10 * max(1.0, results["monte_carlo"]["services_per_episode"])
@@ -27,16 +38,10 @@ def test_greedy_dispatcher_serves_passengers_and_keeps_the_fleet():
 
 def test_dqn_explores_only_valid_actions_and_anneals_epsilon():
     env = UAMEnv(num_envs=4, seed=0)
-    config = AlgoConfig(
-        name="dqn",
-        actor="q_network",
-        critic="none",
-        reward="individual",
-        epsilon_init=0.9,
-        epsilon_end=0.1,
-        epsilon_decay=0.1,
-        updates_per_batch=3,
-        replay_batch_size=8,
+    config = Components(
+        DQNConfig(epsilon_init=0.9, epsilon_end=0.1, epsilon_decay=0.1, updates_per_batch=3, replay_batch_size=8),
+        MLPActorConfig(share_params=False),
+        NoCriticConfig(),
     )
     algo = build_algorithm(config, env)
     with set_exploration_type(ExplorationType.RANDOM):

@@ -58,8 +58,11 @@ CASES = [
     (["+experiment=nope"], r"Could not find 'experiment/nope' .*paper_fomdp"),
     (["foo=1"], r"Could not override 'foo'.* Key 'foo' not in 'RunConfig'"),
     (["algo.lr_actr=0.1"], r"Key 'lr_actr' not in 'AlgoConfig'"),
+    (["trainer.lr_actr=0.1"], r"Key 'lr_actr' not in 'TDActorCriticConfig'"),
+    (["trainer=sarsa"], r"Could not find 'trainer/sarsa' Available options in 'trainer': dqn, none, ppo, td_ac"),
+    (["actor=transformer"], r"Could not find 'actor/transformer' Available options in 'actor': commnet, greedy"),
     (["seed=abc"], r"seed=abc Value 'abc' of type 'str' could not be converted to Integer"),
-    (["algo.hidden=big"], r"algo.hidden=big .*could not be converted to Integer"),
+    (["actor.hidden=big"], r"actor.hidden=big .*could not be converted to Integer"),
     (["eval.video=maybe"], r"eval.video=maybe .*Value 'maybe' is not a valid bool"),
     (["seed=0,1"], r"Ambiguous value for argument 'seed=0,1'.*--multirun"),
     # Run-level values and the device.
@@ -111,12 +114,19 @@ CASES = [
     (["env.map_file={same_ids}"], r"field 'id' must be unique"),
     (["env.map_file={bad_rate}"], r"vertiports\[0\] \(A\): field 'arrivals_per_h' must be >= 0, got -3.0"),
     # The algorithm, training and evaluation.
-    (["algo.gamma=1.5"], r"algo.gamma = 1.5 is not allowed; expected a number in \[0, 1\]"),
-    (["algo.hidden=0"], r"algo.hidden = 0 is not allowed; expected an integer >= 1"),
-    (["algo.actor=transformer"], r"algo.actor = 'transformer' is not allowed"),
-    (["algo.actor=mlp"], r"algo.actor = 'mlp' contradicts algo.name = 'commnet_ctde'"),
-    (["algo.td_lambda=2"], r"algo.td_lambda = 2.0 is not allowed"),
-    (["algo.updates_per_episode=5", "algo.replay=false"], r"algo.updates_per_episode = 5 needs algo.replay = true"),
+    (["trainer.gamma=1.5"], r"trainer.gamma = 1.5 is not allowed; expected a number in \[0, 1\]"),
+    (["actor.hidden=0"], r"actor.hidden = 0 is not allowed; expected an integer >= 1"),
+    (["critic.depth=-1"], r"critic.depth = -1 is not allowed; expected an integer >= 0"),
+    (["actor=random"], r"actor = 'random' with trainer = 'td_ac' is not allowed: it has nothing to learn"),
+    (["algo=monte_carlo", "actor=commnet"], r"actor = 'commnet' with trainer = 'none' is not allowed"),
+    (["algo=dqn", "critic=centralized"], r"critic = 'centralized' with trainer = 'dqn' is not allowed"),
+    (["algo=monte_carlo", "+trainer.entropy_cof=1"], r"trainer.entropy_cof is not allowed: no trainer has it"),
+    (["algo=commnet_ctde_literal", "trainer=ppo"], r"Key 'importance_weight_clip' not in 'PPOConfig'"),
+    (["trainer.td_lambda=2"], r"trainer.td_lambda = 2.0 is not allowed"),
+    (
+        ["trainer.updates_per_episode=5", "trainer.replay=false"],
+        r"trainer.updates_per_episode = 5 needs trainer.replay = true",
+    ),
     (["train.num_envs=0"], r"train.num_envs = 0 is not allowed"),
     (["train.checkpoint_every=0"], r"train.checkpoint_every = 0 is not allowed"),
     (["train.keep_best=0"], r"train.keep_best = 0 is not allowed"),
@@ -162,7 +172,7 @@ CASES = [
         r"checkpoint \(RuntimeError",
     ),
     (["resume={foreign}"], r"foreign/checkpoints/latest.pt: not a checkpoint of this project \(no 'iteration' entry\)"),
-    (["resume={impossible}"], r"algo.gamma = 1.5 is not allowed"),
+    (["resume={impossible}"], r"trainer.gamma = 1.5 is not allowed"),  # an old checkpoint's flat algo node
 ]
 
 
@@ -242,10 +252,20 @@ def test_a_bad_input_is_one_line_and_changes_nothing(workspace, argv, message, c
 
 
 def test_from_the_shell_a_refusal_is_one_line_and_creates_no_directory(tmp_path):
-    done = run_py(tmp_path, *SMOKE, "algo.gamma=1.5")
+    done = run_py(tmp_path, *SMOKE, "trainer.gamma=1.5")
     assert done.returncode == 2
     assert done.stderr.strip().splitlines() == [
-        "run.py: error: algo.gamma = 1.5 is not allowed; expected a number in [0, 1]"
+        "run.py: error: trainer.gamma = 1.5 is not allowed; expected a number in [0, 1]"
+    ]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_old_command_line_still_works_and_says_where_its_keys_went(tmp_path):
+    done = run_py(tmp_path, *SMOKE, "algo.gamma=1.5")  # before the trainer/actor/critic groups: algo.<key>
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        "note: algo.gamma=1.5 is now trainer.gamma=1.5",
+        "run.py: error: trainer.gamma = 1.5 is not allowed; expected a number in [0, 1]",
     ]
     assert list(tmp_path.iterdir()) == []
 
@@ -253,9 +273,9 @@ def test_from_the_shell_a_refusal_is_one_line_and_creates_no_directory(tmp_path)
 def test_hydra_full_error_shows_the_traceback(tmp_path):
     import os
 
-    done = run_py(tmp_path, *SMOKE, "algo.gamma=1.5", env={**os.environ, "HYDRA_FULL_ERROR": "1"})
+    done = run_py(tmp_path, *SMOKE, "trainer.gamma=1.5", env={**os.environ, "HYDRA_FULL_ERROR": "1"})
     assert done.returncode != 0
-    assert "Traceback (most recent call last)" in done.stderr and "algo.gamma = 1.5 is not allowed" in done.stderr
+    assert "Traceback (most recent call last)" in done.stderr and "trainer.gamma = 1.5 is not allowed" in done.stderr
     assert list(tmp_path.iterdir()) == []
 
 

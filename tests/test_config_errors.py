@@ -89,7 +89,17 @@ def test_run_level_values_are_checked(override, match):
     from uam_torchrl.config import to_run_config
 
     with pytest.raises(ValueError, match=match):
-        to_run_config({"algo": {"name": "dnn"}, **override})
+        dnn = {"trainer": {"name": "td_ac"}, "actor": {"name": "mlp"}, "critic": {"name": "centralized"}}
+        to_run_config({"algo": {"name": "dnn"}, **dnn, **override})
+
+
+def test_a_run_without_a_component_names_the_missing_group():
+    from uam_torchrl.config import to_run_config
+
+    with pytest.raises(ValueError, match=r"critic is missing: pick one with critic=<choice>"):
+        to_run_config({"algo": {"name": "mine"}, "trainer": {"name": "ppo"}, "actor": {"name": "mlp"}})
+    with pytest.raises(ValueError, match=r"actor.name = 'lstm' is not allowed; expected one of \('commnet'"):
+        to_run_config({"algo": {"name": "mine"}, "trainer": {"name": "ppo"}, "actor": {"name": "lstm"}})
 
 
 @pytest.mark.parametrize(

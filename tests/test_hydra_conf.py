@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import pytest
+import torch
 import yaml
 
 from uam_torchrl.env import EnvConfig
@@ -78,8 +79,11 @@ def test_the_scale_preset_is_100_aircraft_on_the_metro_map_with_k_nearest_aircra
     assert (run.env.map_file, run.env.num_agents, run.env.observation.nearest_aircraft) == ("dfw_metro", 100, 8)
     assert run.env.observation.nearest_vertiports is None  # every pad, so a destination keeps its identity
     assert run.train.episodes == 4800 and run.train.num_envs == 16
-    assert run.algo.reward == "individual"  # each of 100 actors learns from its own reward
-    assert run.algo.entropy_coeff == 0.03  # with commnet_mappo's 0.01 the training services peak and fall here
+    assert run.trainer.reward == "individual"  # each of 100 actors learns from its own reward
+    assert run.trainer.entropy_coeff == 0.03  # with commnet_mappo's 0.01 the training services peak and fall here
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):  # the baselines ignore the learner's keys
+        baseline = to_run_config(compose("config", overrides=["+experiment=scale", "algo=monte_carlo"]))
+    assert baseline.trainer.name == "none" and not baseline.trainer.trainable
     assert run.train.keep_best == 25 and run.train.checkpoint_every == 25  # the best window's checkpoint
 
 
@@ -111,28 +115,97 @@ def _composed(*overrides):
 @pytest.mark.parametrize("algo", ["commnet_ctde", "commnet_ctde_literal", "hybrid", "dnn", "iac"])
 def test_td_presets_run_algorithm_1s_schedule(algo):
     run = _composed(f"algo={algo}", "env.num_agents=7")
-    assert run.algo.replay and run.algo.replay_size == 50_000 and run.algo.replay_batch_size == 32
-    assert run.algo.updates_per_episode == 7  # J, one update per UAM per finished episode
-    assert run.algo.gamma == 0.98 and run.algo.lr_critic == 2.5e-3
+    trainer = run.trainer
+    assert trainer.name == "td_ac" and not trainer.on_policy
+    assert trainer.replay and trainer.replay_size == 50_000 and trainer.replay_batch_size == 32
+    assert (
+        trainer.updates_per_episode is None
+    )  # J, one update per UAM per finished episode (tests/test_td_actor_critic.py)
+    assert trainer.gamma == 0.98 and trainer.lr_critic == 2.5e-3
+    assert (run.actor.hidden, run.critic.hidden) == (64, 256)  # Table IV
 
 
 def test_the_literal_preset_is_table_iv_and_the_stabilised_one_differs_in_three_switches():
     literal, preset = _composed("algo=commnet_ctde_literal"), _composed("algo=commnet_ctde")
     assert literal.algo.name == preset.algo.name == "commnet_ctde"
     assert literal.label == "commnet_ctde (literal)" and preset.label is None
-    assert (literal.algo.lr_actor, literal.algo.importance_weight_clip, literal.env.reward.shaping) == (
+    assert (literal.trainer.lr_actor, literal.trainer.importance_weight_clip, literal.env.reward.shaping) == (
         1e-2,
         None,
         "paper",
     )
-    assert (preset.algo.lr_actor, preset.algo.importance_weight_clip, preset.env.reward.shaping) == (
+    assert (preset.trainer.lr_actor, preset.trainer.importance_weight_clip, preset.env.reward.shaping) == (
         1e-4,
         1.0,
         "potential",
     )
-    literal.algo.lr_actor, literal.algo.importance_weight_clip = (
-        preset.algo.lr_actor,
-        preset.algo.importance_weight_clip,
+    literal.trainer.lr_actor, literal.trainer.importance_weight_clip = (
+        preset.trainer.lr_actor,
+        preset.trainer.importance_weight_clip,
     )
     literal.env.reward.shaping = preset.env.reward.shaping
-    assert literal.algo == preset.algo and literal.env == preset.env
+    assert literal.components == preset.components and literal.env == preset.env
+
+
+PRESETS = sorted(p.stem for p in (CONF / "algo").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("algo", PRESETS)
+def test_a_preset_picks_three_components_and_holds_only_what_differs_from_their_defaults(algo):
+    from uam_torchrl.config import component_schema
+
+    raw = yaml.safe_load((CONF / "algo" / f"{algo}.yaml").read_text())
+    picked = {next(iter(entry)).lstrip("/"): next(iter(entry.values())) for entry in raw.pop("defaults")}
+    assert sorted(picked) == ["actor", "critic", "trainer"]
+    run = _composed(f"algo={algo}")
+    for group, choice in picked.items():
+        assert getattr(run, group).name == choice
+        defaults = component_schema(group, choice)()
+        for key, value in (raw.pop(group, None) or {}).items():
+            assert getattr(defaults, key) != value, f"{algo}.yaml repeats {group}.{key}'s default {value!r}"
+    assert raw.pop("algo") == {"name": run.algo.name}
+    assert set(raw) <= {"label", "env"}  # what else a preset may set: its label and the rules it runs on
+
+
+def test_every_trainer_has_one_implementation_that_says_whether_it_trains():
+    from uam_torchrl.algorithms import TRAINERS
+    from uam_torchrl.config import COMPONENTS
+
+    assert sorted(TRAINERS) == sorted(COMPONENTS["trainer"])
+    for name, cls in TRAINERS.items():
+        assert cls.config_class is COMPONENTS["trainer"][name]
+    assert [name for name, schema in COMPONENTS["trainer"].items() if not schema.trainable] == ["none"]
+
+
+@pytest.mark.parametrize("trainer", ["td_ac", "ppo", "dqn", "none"])
+def test_every_combination_either_builds_or_is_refused_by_name(trainer):
+    """trainer × actor × critic: a run of every allowed triple builds on the env; every other one
+    is refused before anything is built, naming the group that does not fit."""
+    from uam_torchrl.algorithms import build_algorithm
+    from uam_torchrl.config import COMPONENTS, Components
+    from uam_torchrl.env import EnvConfig, UAMEnv
+
+    env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=2, seed=0)
+    built = 0
+    for actor in COMPONENTS["actor"].values():
+        for critic in COMPONENTS["critic"].values():
+            parts = Components(COMPONENTS["trainer"][trainer](), actor(), critic())
+            try:
+                parts.validate()
+            except ValueError as refusal:
+                assert "is not allowed" in str(refusal) and ("actor = " in str(refusal) or "critic = " in str(refusal))
+                continue
+            algo = build_algorithm(parts, env)
+            with torch.no_grad():  # as the collector does
+                batch = env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False)
+            assert algo.update(batch) == {} or algo.updates > 0
+            built += 1
+    # td_ac/ppo: 3 network actors × 2 critics; dqn: 3 actors; none: random and greedy.
+    assert built == {"td_ac": 6, "ppo": 6, "dqn": 3, "none": 2}[trainer]
+
+
+def test_swapping_a_group_on_the_command_line_is_a_preset_without_its_file():
+    composed, preset = _composed("algo=iac", "trainer=ppo"), _composed("algo=commnet_ippo")
+    assert composed.components == preset.components  # CommNet + independent critics + own reward, under PPO
+    hybrid_ppo = _composed("algo=commnet_mappo", "actor=hybrid")
+    assert hybrid_ppo.components == _composed("algo=hybrid_mappo").components

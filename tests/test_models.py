@@ -10,7 +10,6 @@ from uam_torchrl.models import (
     masked_policy,
     mean_of_others,
     mlp_actor_net,
-    q_network,
 )
 
 J, F, A = 6, 7, 11
@@ -105,8 +104,9 @@ def test_critics():
     x = torch.randn(4, 1, F).expand(4, J, F)  # same observation for everybody
     v = iac(x)
     assert v.shape == (4, J, 1) and not torch.allclose(v[:, 0], v[:, 1])  # per-agent parameters
-    q = q_network(obs_dim=F, n_actions=A, n_agents=J)
-    assert q(torch.randn(4, J, F)).shape == (4, J, A)
+    q = mlp_actor_net(obs_dim=F, n_actions=A, n_agents=J, share_params=False)  # DQN's Q-networks
+    q_values = q(torch.randn(4, 1, F).expand(4, J, F))
+    assert q_values.shape == (4, J, A) and not torch.allclose(q_values[:, 0], q_values[:, 1])
 
 
 @pytest.mark.parametrize("name", ["commnet", "mlp", "hybrid"])

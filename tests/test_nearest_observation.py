@@ -76,7 +76,8 @@ def test_unset_is_the_papers_layout():
 
 
 def test_hydra_keys_and_bad_values():
-    run = to_run_config({"algo": {"name": "dnn"}, "env": {"observation": {"nearest_aircraft": 8}}})
+    dnn = {"trainer": {"name": "td_ac"}, "actor": {"name": "mlp"}, "critic": {"name": "centralized"}}
+    run = to_run_config({"algo": {"name": "dnn"}, **dnn, "env": {"observation": {"nearest_aircraft": 8}}})
     assert run.env.observation.nearest_aircraft == 8 and run.env.observation.nearest_vertiports is None
     with pytest.raises(
         ValueError,
@@ -103,6 +104,9 @@ def test_commnet_mappo_trains_on_the_k_nearest_observation(tmp_path):
     run = to_run_config(
         {
             "algo": {"name": "commnet_mappo"},
+            "trainer": {"name": "ppo"},
+            "actor": {"name": "commnet"},
+            "critic": {"name": "centralized"},
             "train": {"episodes": 2, "num_envs": 2},
             "env": {
                 "num_agents": 20,

@@ -11,8 +11,8 @@ import torch
 from scripted import act
 from tensordict import TensorDict
 
-from uam_torchrl.algorithms import build_algorithm
-from uam_torchrl.config import AlgoConfig, EvalConfig
+from uam_torchrl.algorithms.fixed import fixed_policy
+from uam_torchrl.config import EvalConfig
 from uam_torchrl.env import Action, EnvConfig, UAMEnv
 from uam_torchrl.env.actions import shortest_route
 from uam_torchrl.evaluate import jain_index, run_episodes, summarize, write_episodes_csv
@@ -160,7 +160,7 @@ def test_the_training_log_has_both_countings():
 @pytest.fixture(scope="module")
 def greedy_raw():
     env = UAMEnv(EnvConfig(**SHORT), num_envs=1, seed=0)
-    policy = build_algorithm(AlgoConfig(name="greedy", actor="greedy", critic="none"), env).policy
+    policy = fixed_policy("greedy", env)
     return run_episodes(policy, EnvConfig(**SHORT), EvalConfig(episodes=4, num_envs=4))
 
 

@@ -20,7 +20,7 @@ from torchrl.envs import Compose, PettingZooWrapper, RenameTransform, Transforme
 from torchrl.envs.utils import check_env_specs
 
 from uam_torchrl.algorithms import build_algorithm
-from uam_torchrl.config import AlgoConfig
+from uam_torchrl.config import Components, PPOConfig
 from uam_torchrl.env import GROUP, NUM_ACTIONS, Action, EnvConfig, UAMEnv
 from uam_torchrl.pettingzoo import parallel_env
 
@@ -184,9 +184,7 @@ def test_commnet_mappo_trains_a_few_iterations_on_the_wrapped_env():
     torch.manual_seed(0)
     env = _wrapped(SHORT)
     algo = build_algorithm(
-        AlgoConfig(
-            name="commnet_mappo", actor="commnet", critic="centralized", reward="team", ppo_epochs=2, minibatches=2
-        ),
+        Components(trainer=PPOConfig(ppo_epochs=2, minibatches=2)),  # CommNet + the centralized critic
         env,
     )
     before = [p.detach().clone() for p in algo.policy.parameters()]

@@ -4,8 +4,7 @@ import torch
 from hypothesis import given
 from hypothesis import strategies as st
 
-from uam_torchrl.algorithms import build_algorithm
-from uam_torchrl.config import AlgoConfig
+from uam_torchrl.algorithms.fixed import fixed_policy
 from uam_torchrl.env import NUM_ACTIONS, EnvConfig, UAMEnv
 from uam_torchrl.env.config import DemandConfig
 from uam_torchrl.env.invariants import InvariantChecker
@@ -33,7 +32,7 @@ def test_invariants_over_random_valid_rollouts(seed, policy_seed, demand_scale, 
     env = UAMEnv(config, num_envs=3, seed=seed)
     generator = torch.Generator().manual_seed(policy_seed)
     weights = torch.tensor(preference)
-    dispatcher = build_algorithm(AlgoConfig(name="greedy", actor="greedy", critic="none"), env).policy
+    dispatcher = fixed_policy("greedy", env)
     check = InvariantChecker(env)  # docs/environment.md Section 14
     td = env.reset()
     assert check.observation(td) == []

@@ -226,19 +226,23 @@ def test_dashboard_opens_in_a_headless_browser(report, tmp_path):
 
 def test_a_failed_job_is_named_and_the_others_reported(tmp_path):
     directory = tmp_path / "sweep"
-    done = sweep(directory, "algo=monte_carlo", "algo.hidden=64,0", "obs=pomdp")
+    done = sweep(directory, "algo=monte_carlo", "env.battery.initial_soc=1.0,1.5", "obs=pomdp")
     assert done.returncode == 1  # Hydra runs every job, then reports the failure: one line naming it
-    assert done.stderr.strip().splitlines()[-1].startswith("run.py: error: algo.hidden = 0 is not allowed")
+    assert (
+        done.stderr.strip()
+        .splitlines()[-1]
+        .startswith("run.py: error: EnvConfig.battery.initial_soc = 1.5 is not allowed")
+    )
     runs, failed = discover(directory)
     assert len(runs) == 1 and len(failed) == 1
-    assert "algo.hidden" in failed[0].reason and (failed[0].path / "error.txt").is_file()
+    assert "initial_soc" in failed[0].reason and (failed[0].path / "error.txt").is_file()
     cli = subprocess.run(
         [sys.executable, "-m", "uam_torchrl.report", str(directory), "--out", str(tmp_path / "r")],
         capture_output=True,
         text=True,
     )
     assert cli.returncode == 1
-    assert failed[0].name in cli.stderr and "algo.hidden" in cli.stderr
+    assert failed[0].name in cli.stderr and "initial_soc" in cli.stderr
     results = (tmp_path / "r" / "results.md").read_text()
     assert failed[0].name in results and "| Monte Carlo |" in results
     assert failed[0].name in (tmp_path / "r" / "index.html").read_text()
@@ -301,7 +305,7 @@ def test_runs_of_different_settings_never_share_a_row(smoke_sweep, tmp_path):
     config = run_dir / "config.yaml"
     assert "lr_actor: 0.0001" in config.read_text()
     config.write_text(config.read_text().replace("lr_actor: 0.0001", "lr_actor: 0.5"))
-    with pytest.raises(ReportError, match=r"differ in algo.lr_actor \(0.0001 vs 0.5\)"):
+    with pytest.raises(ReportError, match=r"differ in trainer.lr_actor \(0.0001 vs 0.5\)"):
         build_report(copy, tmp_path / "r")
 
 

@@ -4,8 +4,7 @@ import pytest
 import torch
 from scripted import act, reward
 
-from uam_torchrl.algorithms import build_algorithm
-from uam_torchrl.config import AlgoConfig
+from uam_torchrl.algorithms.fixed import fixed_policy
 from uam_torchrl.env import Action, EnvConfig, RewardWeights, UAMEnv
 from uam_torchrl.env.actions import shortest_route
 from uam_torchrl.env.config import SPEC_V1_RULES
@@ -219,7 +218,7 @@ def test_invalid_action_is_executed_as_hold(dfw_love_map):
 
 
 def greedy_dispatcher(env):
-    return build_algorithm(AlgoConfig(name="greedy", actor="greedy", critic="none"), env).policy
+    return fixed_policy("greedy", env)
 
 
 def state_potential(env, td):

@@ -5,8 +5,23 @@ import pytest
 import torch
 
 from uam_torchrl.algorithms import build_algorithm
-from uam_torchrl.config import AlgoConfig
+from uam_torchrl.config import (
+    CentralizedCriticConfig,
+    CommNetActorConfig,
+    Components,
+    HybridActorConfig,
+    IndependentCriticConfig,
+    MLPActorConfig,
+    TDActorCriticConfig,
+)
 from uam_torchrl.env import GROUP, EnvConfig, UAMEnv
+
+
+def td(**trainer) -> Components:
+    """CommNet + the centralized critic under the TD actor-critic; on-policy and uncorrected (the
+    paper's step) unless ``trainer`` says otherwise."""
+    values = {"replay": False, "importance_weight_clip": None, **trainer}
+    return Components(trainer=TDActorCriticConfig(**values))
 
 
 def _collected(algo, env):
@@ -26,8 +41,11 @@ def _collected(algo, env):
 def test_step_equals_torchrls_a2c_loss_with_td0(critic, actor, entropy):
     torch.manual_seed(0)
     env = UAMEnv(EnvConfig(episode_length_s=600.0), num_envs=3, seed=0)
-    name = {"mlp": "dnn", "hybrid": "hybrid", "commnet": "commnet_ctde" if critic == "centralized" else "iac"}[actor]
-    algo = build_algorithm(AlgoConfig(name=name, actor=actor, critic=critic, entropy_coeff=entropy), env)
+    actors = {"commnet": CommNetActorConfig, "mlp": MLPActorConfig, "hybrid": HybridActorConfig}
+    critics = {"centralized": CentralizedCriticConfig, "independent": IndependentCriticConfig}
+    components = td(entropy_coeff=entropy)
+    components.actor, components.critic = actors[actor](), critics[critic]()
+    algo = build_algorithm(components, env)
     sample = _collected(algo, env)[torch.randperm(60)[:32]]
     reference = algo.reference_loss(env)
 
@@ -52,7 +70,7 @@ def test_step_equals_torchrls_a2c_loss_with_td0(critic, actor, entropy):
 
 def test_algorithm_1_schedule_takes_j_updates_per_finished_episode():
     env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=4, seed=0)
-    config = AlgoConfig(name="commnet_ctde", replay=True, updates_per_episode=env.num_agents, replay_batch_size=32)
+    config = td(replay=True, updates_per_episode=None, replay_batch_size=32)  # None: J per episode
     algo = build_algorithm(config, env)
     batch = env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False)
     algo.update(batch)
@@ -63,13 +81,13 @@ def test_algorithm_1_schedule_takes_j_updates_per_finished_episode():
 
 
 def test_updates_per_episode_needs_the_replay():
-    with pytest.raises(ValueError, match="algo.updates_per_episode = 10 needs algo.replay = true"):
-        AlgoConfig(name="commnet_ctde", updates_per_episode=10).validate()
+    with pytest.raises(ValueError, match="trainer.updates_per_episode = 10 needs trainer.replay = true"):
+        TDActorCriticConfig(replay=False, updates_per_episode=10).validate()
 
 
 def test_td_lambda_one_stores_the_discounted_return_to_go():
     env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=2, seed=0)
-    config = AlgoConfig(name="commnet_ctde", replay=True, updates_per_episode=1, td_lambda=1.0, gamma=0.9)
+    config = td(replay=True, updates_per_episode=1, td_lambda=1.0, gamma=0.9)
     algo = build_algorithm(config, env)
     batch = env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False)
     algo.update(batch)
@@ -89,9 +107,9 @@ def test_td_lambda_one_stores_the_discounted_return_to_go():
 
 def test_normalized_advantage_is_standardised_for_the_actor_only():
     env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=2, seed=0)
-    plain = build_algorithm(AlgoConfig(name="commnet_ctde"), env)
+    plain = build_algorithm(td(), env)
     torch.manual_seed(1)
-    normalized = build_algorithm(AlgoConfig(name="commnet_ctde", normalize_advantage=True), env)
+    normalized = build_algorithm(td(normalize_advantage=True), env)
     normalized.actor_net.load_state_dict(plain.actor_net.state_dict())
     normalized.critic.load_state_dict(plain.critic.state_dict())
     sample = _collected(plain, env)[:16]
@@ -106,8 +124,8 @@ def test_normalized_advantage_is_standardised_for_the_actor_only():
 
 def test_truncated_importance_weights_stop_pushing_actions_the_policy_no_longer_takes():
     env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=2, seed=0)
-    algo = build_algorithm(AlgoConfig(name="commnet_ctde", importance_weight_clip=1.0), env)
-    plain = build_algorithm(AlgoConfig(name="commnet_ctde"), env)
+    algo = build_algorithm(td(importance_weight_clip=1.0), env)
+    plain = build_algorithm(td(), env)
     plain.actor_net.load_state_dict(algo.actor_net.state_dict())
     plain.critic.load_state_dict(algo.critic.state_dict())
     with torch.no_grad():
@@ -133,7 +151,7 @@ def test_truncated_importance_weights_stop_pushing_actions_the_policy_no_longer_
 
 def test_a_checkpointed_replay_holds_only_its_transitions_and_refills_the_same_slots(tmp_path):
     env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=2, seed=0)
-    config = AlgoConfig(name="commnet_ctde", replay=True, replay_size=25, updates_per_episode=1, replay_batch_size=8)
+    config = td(replay=True, replay_size=25, updates_per_episode=1, replay_batch_size=8)
     algo = build_algorithm(config, env)
     algo.update(env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False))  # 2·10 of 25 slots
     state = algo.replay_state_dict()
@@ -141,7 +159,7 @@ def test_a_checkpointed_replay_holds_only_its_transitions_and_refills_the_same_s
 
     torch.save(state, tmp_path / "small.pt")
     big = build_algorithm(
-        AlgoConfig(name="commnet_ctde", replay=True, replay_size=50_000, updates_per_episode=1, replay_batch_size=8),
+        td(replay=True, replay_size=50_000, updates_per_episode=1, replay_batch_size=8),
         env,
     )
     big.load_replay_state_dict(state)
@@ -161,11 +179,9 @@ def test_a_checkpointed_replay_holds_only_its_transitions_and_refills_the_same_s
 
 def test_a_replay_larger_than_the_configured_one_is_refused():
     env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=2, seed=0)
-    config = AlgoConfig(name="commnet_ctde", replay=True, replay_size=50, updates_per_episode=1, replay_batch_size=8)
+    config = td(replay=True, replay_size=50, updates_per_episode=1, replay_batch_size=8)
     algo = build_algorithm(config, env)
     algo.update(env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False))
-    small = build_algorithm(
-        AlgoConfig(name="commnet_ctde", replay=True, replay_size=5, updates_per_episode=1, replay_batch_size=2), env
-    )
-    with pytest.raises(ValueError, match="holds 20 transitions, more than algo.replay_size = 5"):
+    small = build_algorithm(td(replay=True, replay_size=5, updates_per_episode=1, replay_batch_size=2), env)
+    with pytest.raises(ValueError, match="holds 20 transitions, more than trainer.replay_size = 5"):
         small.load_replay_state_dict(algo.replay_state_dict())

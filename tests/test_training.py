@@ -8,11 +8,20 @@ from pathlib import Path
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
 from tensordict import TensorDict
 
-from uam_torchrl.algorithms import ALGORITHMS, build_algorithm
+from uam_torchrl.algorithms import build_algorithm
 from uam_torchrl.checkpoint import load_checkpoint, save_checkpoint
-from uam_torchrl.config import AlgoConfig, register_configs, to_run_config
+from uam_torchrl.cli import algorithm_presets
+from uam_torchrl.config import (
+    CentralizedCriticConfig,
+    Components,
+    MLPActorConfig,
+    TDActorCriticConfig,
+    register_configs,
+    to_run_config,
+)
 from uam_torchrl.env import EnvConfig, UAMEnv
 from uam_torchrl.evaluate import run_episodes
 from uam_torchrl.report.runs import REQUIRED_METRICS
@@ -46,7 +55,9 @@ def run_py(cwd: Path, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(ROOT / "run.py"), *args], capture_output=True, text=True, cwd=cwd)
 
 
-@pytest.mark.parametrize("algo,obs", [(a, "pomdp") for a in ALGORITHMS] + [("commnet_ctde", "fomdp")])
+@pytest.mark.parametrize(
+    "algo,obs", [(a, "pomdp") for a in algorithm_presets() if a != "commnet_ctde_literal"] + [("commnet_ctde", "fomdp")]
+)
 def test_every_algorithm_trains_and_evaluates_through_run_py(tmp_path, algo, obs):
     run_dir = tmp_path / "run"
     video = algo == "commnet_ctde" and obs == "pomdp"  # one run draws its video (tests/test_render.py: the rest)
@@ -91,17 +102,38 @@ def test_run_py_never_overwrites_and_names_config_errors(tmp_path):
     unknown = run("algo=ppo_magic")
     assert unknown.returncode != 0 and "Could not find 'algo/ppo_magic'" in unknown.stderr
     assert "commnet_ctde" in unknown.stderr  # the allowed choices are listed
-    typo = run("algo.lr_actr=0.1")
+    typo = run("trainer.lr_actr=0.1")
     assert typo.returncode != 0 and "lr_actr" in typo.stderr
-    bad = run_py(tmp_path, "train=smoke", "algo.gamma=1.5", f"hydra.run.dir={tmp_path / 'bad'}")
-    assert bad.returncode != 0 and "algo.gamma = 1.5 is not allowed" in bad.stderr
+    bad = run_py(tmp_path, "train=smoke", "trainer.gamma=1.5", f"hydra.run.dir={tmp_path / 'bad'}")
+    assert bad.returncode != 0 and "trainer.gamma = 1.5 is not allowed" in bad.stderr
+
+
+def test_a_composed_algorithm_trains_under_its_own_name(tmp_path):
+    """Hybrid actors under PPO: a command line, not a file; the run says what it is."""
+    done = run_py(
+        tmp_path,
+        "algo=commnet_mappo",
+        "actor=hybrid",
+        "train=smoke",
+        "logger=csv",
+        "eval.episodes=2",
+        "eval.num_envs=2",
+        "eval.video=false",
+        f"hydra.run.dir={tmp_path / 'run'}",
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    check_metrics(tmp_path / "run" / "metrics.json", "commnet_mappo+actor.hybrid", "pomdp")
+    saved = to_run_config(OmegaConf.load(tmp_path / "run" / "config.yaml"))
+    assert (saved.trainer.name, saved.actor.name, saved.critic.name) == ("ppo", "hybrid", "centralized")
 
 
 def test_config_errors_in_process():
-    with pytest.raises(ValueError, match="algo.actor = 'transformer' is not allowed"):
-        compose_run("algo.actor=transformer")
-    with pytest.raises(ValueError, match="algo.actor = 'mlp' contradicts algo.name = 'commnet_ctde'"):
-        build_algorithm(AlgoConfig(name="commnet_ctde", actor="mlp"), UAMEnv(num_envs=1, seed=0))
+    with pytest.raises(Exception, match="Could not find 'actor/transformer'"):
+        compose_run("actor=transformer")
+    with pytest.raises(ValueError, match="actor = 'random' with trainer = 'td_ac' is not allowed"):
+        compose_run("actor=random")
+    with pytest.raises(ValueError, match="critic = 'none' with trainer = 'ppo' is not allowed"):
+        compose_run("algo=commnet_mappo", "critic=none")
     with pytest.raises(ValueError, match="train.num_envs = 0 is not allowed"):
         compose_run("train.num_envs=0")
 
@@ -131,7 +163,11 @@ def handmade_batch(env, reward, terminated, action):
 
 def test_td_actor_critic_update_has_the_right_target_and_sign():
     env = UAMEnv(EnvConfig(num_agents=2), num_envs=3, seed=0)
-    config = AlgoConfig(name="dnn", actor="mlp", critic="centralized", lr_actor=1e-3, lr_critic=1e-2, gamma=0.98)
+    config = Components(
+        TDActorCriticConfig(replay=False, importance_weight_clip=None, lr_actor=1e-3, lr_critic=1e-2, gamma=0.98),
+        MLPActorConfig(),
+        CentralizedCriticConfig(),
+    )
     algo = build_algorithm(config, env)
     value_c = 0.5
     with torch.no_grad():  # V(s) = 0.5 for every state
@@ -172,7 +208,7 @@ def test_checkpoint_round_trip_and_resume(tmp_path):
     state = load_checkpoint(tmp_path)
     assert state["iteration"] == 2 and state["episodes"] == 4
     env = UAMEnv(run.env, num_envs=1, seed=0)
-    algo = build_algorithm(run.algo, env)
+    algo = build_algorithm(run, env)
     algo.load_state_dict(state["algo"])
     reloaded = algo.state_dict()
     for part in ("actor", "critic"):
@@ -266,7 +302,7 @@ def test_evaluation_files_agree_with_each_other(tmp_path):
 
     run = compose_run("algo=monte_carlo", "eval.episodes=3", "eval.num_envs=3")
     env = UAMEnv(run.env, num_envs=1, seed=0)
-    metrics = evaluate_to(tmp_path, build_algorithm(run.algo, env).policy, run)
+    metrics = evaluate_to(tmp_path, build_algorithm(run, env).policy, run)
     with open(tmp_path / "eval_episodes.csv") as f:
         episodes = list(csv.DictReader(f))
     with gzip.open(tmp_path / "eval_steps.csv.gz", "rt") as f:

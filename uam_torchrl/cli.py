@@ -38,6 +38,11 @@ RESUME_KEEPS = ("threads",)
 _checked_resume: dict[Path, tuple[dict | None, DictConfig | dict]] = {}
 
 
+def algorithm_presets() -> list[str]:
+    """The algorithms by name: conf/algo/<name>.yaml, each a trainer, an actor and a critic."""
+    return sorted(path.stem for path in (CONF_DIR / "algo").glob("*.yaml"))
+
+
 def full_errors() -> bool:
     return os.environ.get("HYDRA_FULL_ERROR", "").strip() not in ("", "0")
 
@@ -83,12 +88,36 @@ def _quote(value: str) -> str:
 
 def compose_config(overrides: list[str]) -> DictConfig:
     from hydra import compose, initialize_config_dir
+    from hydra.core.hydra_config import HydraConfig
 
     from uam_torchrl.config import register_configs
 
     register_configs()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None, job_name="run"):
-        return compose("config", overrides=overrides, return_hydra_config=True)
+        cfg = compose("config", overrides=overrides, return_hydra_config=True)
+    HydraConfig.instance().set_config(cfg)  # ${hydra:...} resolves as in the run (name_composition)
+    return cfg
+
+
+COMPONENT_GROUPS = ("trainer", "actor", "critic")
+
+
+def name_composition(argv: list[str]) -> list[str]:
+    """A run that swaps its preset's trainer, actor or critic (``algo=commnet_mappo actor=hybrid``)
+    is named for what it is, ``commnet_mappo+actor.hybrid``, in its directory, metrics and report
+    rows, unless ``algo.name=`` names it; swept choices (``-m actor=commnet,hybrid``) name each job."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:  # Hydra's own flags (--cfg job, -m) and anything unparsable are Hydra's to handle
+        overrides = OverridesParser.create().parse_overrides([a for a in argv if "=" in a and not a.startswith("-")])
+    except HydraException:
+        return argv
+    keys = [o.key_or_group.lstrip("+~") for o in overrides]
+    swapped = [k for k in dict.fromkeys(keys) if k in COMPONENT_GROUPS]
+    if not swapped or "algo.name" in keys:
+        return argv
+    name = "${hydra:runtime.choices.algo}" + "".join(f"+{g}.${{hydra:runtime.choices.{g}}}" for g in swapped)
+    return [*argv, f"algo.name={_quote(name)}"]
 
 
 def resume_config(run_dir: Path) -> tuple[dict | None, DictConfig | dict]:
@@ -142,7 +171,7 @@ def _check_buildable(run) -> None:
     from uam_torchrl.algorithms import build_algorithm
     from uam_torchrl.env import UAMEnv
 
-    build_algorithm(run.algo, UAMEnv(run.env, num_envs=1, device=run.device, seed=run.seed))
+    build_algorithm(run, UAMEnv(run.env, num_envs=1, device=run.device, seed=run.seed))
 
 
 def preflight(argv: list[str]) -> list[str]:
@@ -188,9 +217,12 @@ def preflight(argv: list[str]) -> list[str]:
 def main(hydra_main: Callable[[], object], argv: list[str] | None = None) -> int:
     """Run ``hydra_main`` (run.py's @hydra.main function) on ``argv`` after :func:`preflight`;
     returns the exit code and prints any error as one line on stderr (HYDRA_FULL_ERROR=1: raises)."""
+    from uam_torchrl.legacy import upgrade_overrides
+
     argv = list(sys.argv[1:] if argv is None else argv)
     show_tracebacks = full_errors()
     try:
+        argv = name_composition(upgrade_overrides(argv))
         if not _hydra_flags(argv):
             argv = preflight(argv)
     except Exception as error:

@@ -31,6 +31,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
 from uam_torchrl.config import EvalConfig, RunConfig, to_run_config
 from uam_torchrl.env import EnvConfig, UAMEnv
+from uam_torchrl.legacy import upgrade_config
 from uam_torchrl.metrics import energy_over_episode, episode_values
 from uam_torchrl.rundir import (
     EPISODES_CSV,
@@ -247,6 +248,7 @@ def prepare_evaluation(
     refusal: an unreadable checkpoint, a bad override, a finished evaluation at ``out``."""
     checkpoint_path = Path(checkpoint_path)
     state = load_checkpoint(checkpoint_path)
+    state["config"] = upgrade_config(state["config"])  # a run saved before the trainer/actor/critic groups
     if isinstance(overrides, (list, tuple)):
         config = compose_on(state["config"], overrides)
     else:
@@ -274,7 +276,7 @@ def _evaluate_prepared(state: dict, run: RunConfig, target: Path) -> tuple[dict,
     from uam_torchrl.algorithms import build_algorithm
 
     env = UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed)
-    algo = build_algorithm(run.algo, env)
+    algo = build_algorithm(run, env)
     algo.load_state_dict(state["algo"])
     return evaluate_to(target, algo.policy, run), target
 

@@ -244,7 +244,7 @@ def evaluation_episode(checkpoint_path: str | Path, episode: int = 0):
             f"episode = {episode!r} is not allowed; the evaluation has episodes 0..{run.eval.episodes - 1}"
         )
     policy_env = UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed)
-    algo = build_algorithm(run.algo, policy_env)
+    algo = build_algorithm(run, policy_env)
     algo.load_state_dict(state["algo"])
     num_envs = min(run.eval.num_envs, run.eval.episodes)
     wanted_round, index = divmod(episode, num_envs)

@@ -50,7 +50,7 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False, checkpoi
     torch.set_flush_denormal(True)
     torch.manual_seed(run.seed)
     env = UAMEnv(run.env, num_envs=run.train.num_envs, device=run.device, seed=run.seed)
-    algo = build_algorithm(run.algo, env)
+    algo = build_algorithm(run, env)
     start_iteration, episodes_done = 0, 0
     state = None
     if resume:

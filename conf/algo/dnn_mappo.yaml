@@ -1,13 +1,9 @@
-# MLP actors of CommNet's depth, no communication (the DNN baseline's) + one centralized critic, trained with PPO (beyond the paper)
-# The commnet_mappo learner and hyper-parameters; only the actor differs.
-name: dnn_mappo
-actor: mlp
-critic: centralized
-reward: team
-lr_actor: 0.0003
-lr_critic: 0.001
-entropy_coeff: 0.01
-clip_epsilon: 0.2
-gae_lambda: 0.95
-ppo_epochs: 4
-minibatches: 4
+# @package _global_
+# The DNN baseline's actors + the centralized critic trained with PPO (beyond the paper):
+# commnet_mappo's learner, only the actor differs.
+defaults:
+  - /trainer: ppo
+  - /actor: mlp
+  - /critic: centralized
+algo:
+  name: dnn_mappo

@@ -1,5 +1,8 @@
-# uniformly random valid actions, no training
-name: monte_carlo
-actor: random
-critic: none
-reward: team
+# @package _global_
+# The paper's Monte Carlo baseline: uniformly random valid actions, nothing trained.
+defaults:
+  - /trainer: none
+  - /actor: random
+  - /critic: none
+algo:
+  name: monte_carlo

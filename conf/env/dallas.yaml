@@ -50,4 +50,4 @@ reward:
   common: 1.0
   lost_penalty: 10.0
   shaping: potential        # or paper: pay the energy and seat-distance terms every step, as written
-  shaping_gamma: 1.0        # a step pays shaping_gamma·Φ(s') − Φ(s); ${algo.gamma} is Ng et al.'s form
+  shaping_gamma: 1.0        # a step pays shaping_gamma·Φ(s') − Φ(s); ${trainer.gamma} is Ng et al.'s form

@@ -5,7 +5,7 @@
 # dispatcher on the same map. 300 iterations of 16 episodes: about 16 min for one seed alone on
 # 2 cores, 22-27 min of training each with two side by side (docs/results.md, "Learning at scale").
 # Each actor learns from its own reward (R_indiv^j + R_comm), not the mean of 100: better in each of
-# 3 seeds than the preset's team reward (docs/results.md, "Learning at scale"); algo.reward=team is
+# 3 seeds than the preset's team reward (docs/results.md, "Learning at scale"); trainer.reward=team is
 # the earlier run. Each run evaluates the checkpoint that ends its best 25-iteration window of
 # training services (train.keep_best, chosen from the training log alone): the training services
 # peak and then fall while the reward still rises (the first-visit bonus of 28 pads), and that
@@ -13,10 +13,10 @@
 # PPO's entropy coefficient is 0.03 here (commnet_mappo's default, 0.01, elsewhere): with 0.01 the
 # policy's entropy falls to 0.19-0.25 per agent in seeds 0-2 and the training services peak and
 # fall in seeds 0 and 1; with 0.03 they rise to the end in seeds 0-2, each of which serves >= 5x
-# Monte Carlo (4 of 5 seeds; docs/results.md, "Learning at scale"); algo.entropy_coeff=0.01 is the
+# Monte Carlo (4 of 5 seeds; docs/results.md, "Learning at scale"); trainer.entropy_coeff=0.01 is the
 # earlier preset.
 #   python run.py -m +experiment=scale hydra/launcher=joblib hydra.launcher.n_jobs=2 threads=1
-algo:
+trainer:  # commnet_mappo's; Monte Carlo and greedy train nothing and ignore them
   reward: individual
   entropy_coeff: 0.03
 env:

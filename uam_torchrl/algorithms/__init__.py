@@ -1,44 +1,25 @@
-"""Algorithms by name: each module holds one, with its DEFAULTS and a `build(config, env)`."""
+"""The trainers by name (the trainer group's choices); an algorithm is a trainer with an actor and
+a critic (uam_torchrl.config.Components), built from the env's specs."""
 
 from __future__ import annotations
 
-from importlib import import_module
-
+from uam_torchrl.algorithms.actor_critic import TDActorCritic
 from uam_torchrl.algorithms.base import Algorithm
-from uam_torchrl.config import AlgoConfig
-from uam_torchrl.env import UAMEnv
+from uam_torchrl.algorithms.dqn import IndependentDQN
+from uam_torchrl.algorithms.fixed import FixedPolicy
+from uam_torchrl.algorithms.ppo import PPOActorCritic
+from uam_torchrl.config import check_components
 
-ALGORITHMS = (
-    "commnet_ctde",
-    "hybrid",
-    "dnn",
-    "iac",
-    "dqn",
-    "monte_carlo",
-    "greedy",
-    "commnet_mappo",
-    "hybrid_mappo",
-    "dnn_mappo",
-    "commnet_ippo",
-)
+TRAINERS: dict[str, type[Algorithm]] = {
+    cls.config_class.name: cls for cls in (TDActorCritic, PPOActorCritic, IndependentDQN, FixedPolicy)
+}
 
 
-def algorithm_module(name: str):
-    if name not in ALGORITHMS:
-        raise ValueError(f"algo.name = {name!r} is not allowed; expected one of {ALGORITHMS}")
-    return import_module(f"uam_torchrl.algorithms.{name}")
+def build_algorithm(components, env) -> Algorithm:
+    """``components``: anything with ``trainer``, ``actor`` and ``critic`` configs (a RunConfig, a
+    Components); checked against each other before anything is built."""
+    check_components(components.trainer, components.actor, components.critic)
+    return TRAINERS[components.trainer.name](components, env)
 
 
-def build_algorithm(config: AlgoConfig, env: UAMEnv) -> Algorithm:
-    module = algorithm_module(config.name)
-    for key, value in module.DEFAULTS.items():
-        # The actor and the critic make the algorithm what it is; the reward mode stays free for ablations.
-        if key in ("actor", "critic") and getattr(config, key) != value:
-            raise ValueError(
-                f"algo.{key} = {getattr(config, key)!r} contradicts algo.name = {config.name!r}, "
-                f"which uses {key} = {value!r}"
-            )
-    return module.build(config, env)
-
-
-__all__ = ["ALGORITHMS", "Algorithm", "algorithm_module", "build_algorithm"]
+__all__ = ["TRAINERS", "Algorithm", "build_algorithm"]

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule
 from torchrl.objectives import A2CLoss, ValueEstimators
 
 from uam_torchrl.algorithms.base import (
@@ -18,74 +17,21 @@ from uam_torchrl.algorithms.base import (
     spec_sizes,
     with_agent_done,
 )
-from uam_torchrl.config import AlgoConfig
+from uam_torchrl.algorithms.components import VALUE_KEY, actor_network, critic_module
+from uam_torchrl.config import TDActorCriticConfig
 from uam_torchrl.env import GROUP, UAMEnv
-from uam_torchrl.models import (
-    CentralizedCritic,
-    CommNet,
-    HybridActorNet,
-    independent_critics,
-    masked_policy,
-    mlp_actor_net,
-)
-
-VALUE_KEY = (GROUP, "state_value")
-
-
-def actor_network(config: AlgoConfig, env) -> torch.nn.Module:
-    sizes = spec_sizes(env)
-    common = dict(
-        n_agents=sizes.num_agents,
-        n_agent_inputs=sizes.obs_dim,
-        n_agent_outputs=sizes.num_actions,
-        hidden=config.hidden,
-        comm_steps=config.comm_steps,
-        device=env.device,
-    )
-    if config.actor == "commnet":
-        return CommNet(comm_range_m=config.comm_range_m, **common)
-    if config.actor == "hybrid":
-        return HybridActorNet(**common)
-    if config.actor == "mlp":
-        return mlp_actor_net(
-            obs_dim=sizes.obs_dim,
-            n_actions=sizes.num_actions,
-            n_agents=sizes.num_agents,
-            hidden=config.hidden,
-            comm_steps=config.comm_steps,
-            device=env.device,
-        )
-    raise ValueError(f"algo.actor = {config.actor!r} has no network; expected 'commnet', 'hybrid' or 'mlp'")
-
-
-def critic_module(config: AlgoConfig, env) -> TensorDictModule:
-    sizes = spec_sizes(env)
-    if config.critic == "centralized":
-        if sizes.state_dim is None:
-            raise ValueError(
-                "algo.critic = 'centralized' needs a global \"state\" in the env's observation spec "
-                "(TorchRL's PettingZooWrapper: return_state=True)"
-            )
-        net = CentralizedCritic(
-            state_dim=sizes.state_dim, n_agents=sizes.num_agents, hidden=config.critic_hidden, device=env.device
-        )
-        return TensorDictModule(net, in_keys=["state"], out_keys=[VALUE_KEY])
-    if config.critic == "independent":
-        net = independent_critics(
-            obs_dim=sizes.obs_dim, n_agents=sizes.num_agents, hidden=config.critic_hidden, device=env.device
-        )
-        return TensorDictModule(net, in_keys=[(GROUP, "observation")], out_keys=[VALUE_KEY])
-    raise ValueError(f"algo.critic = {config.critic!r} has no network; expected 'centralized' or 'independent'")
+from uam_torchrl.models import masked_policy
 
 
 class ActorCritic(Algorithm):
     """Masked actors and a critic with their own Adam optimizers; subclasses supply ``update``."""
 
-    def __init__(self, config: AlgoConfig, env: UAMEnv):
-        super().__init__(config, env)
-        self.actor_net = actor_network(config, env)
-        self._policy = masked_policy(self.actor_net, env.action_key, uses_position=config.comm_range_m is not None)
-        self.critic = critic_module(config, env)
+    def __init__(self, components, env: UAMEnv):
+        super().__init__(components, env)
+        config = self.config
+        self.actor_net = actor_network(self.actor_config, env)
+        self._policy = masked_policy(self.actor_net, env.action_key, uses_position=self.actor_config.uses_position)
+        self.critic = critic_module(self.critic_config, env)
         # fused: one kernel per step over all parameters (Algorithm 1 takes 55 000 small steps).
         self.actor_optimizer = torch.optim.Adam(self._policy.parameters(), lr=config.lr_actor, fused=True)
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic, fused=True)
@@ -156,8 +102,11 @@ class TDActorCritic(ActorCritic):
     machinery around each step costs several times the arithmetic.
     """
 
-    def __init__(self, config: AlgoConfig, env: UAMEnv):
-        super().__init__(config, env)
+    config_class = TDActorCriticConfig
+
+    def __init__(self, components, env: UAMEnv):
+        super().__init__(components, env)
+        config = self.config
         self.critic_in_key = self.critic.in_keys[0]
         self.actor_in_keys = self._policy.module[0].in_keys  # observation (and position for a ranged CommNet)
         self.mask_key = (GROUP, "action_mask")
@@ -178,6 +127,7 @@ class TDActorCritic(ActorCritic):
         if config.td_lambda > 0:
             self.lambda_returns = self.reference_loss(env, ValueEstimators.TDLambda, lmbda=config.td_lambda)
             self.sample_keys.append(self.target_key)
+        self.num_agents = spec_sizes(env).num_agents
         if config.replay:
             self.replay = replay_buffer(config, env, fixed_batch=False)  # all of a batch's mini-batches at once
 
@@ -204,11 +154,8 @@ class TDActorCritic(ActorCritic):
         if self.replay is not None:
             self.replay.extend(transitions.select(*self.sample_keys))  # only what a step reads
             episodes = batch.shape[0]  # one finished episode per environment
-            steps = (
-                self.config.updates_per_batch
-                if self.config.updates_per_episode is None
-                else self.config.updates_per_episode * episodes
-            )
+            per_episode = self.config.updates_per_episode or self.num_agents  # None: J, one per agent
+            steps = per_episode * episodes
             # All mini-batches drawn at once: the sampler draws indices uniformly with replacement,
             # so one draw of steps × |B| cut into steps parts is the same as steps draws of |B|.
             # The columns a step reads are taken out once, as plain tensors of (steps, |B|, ...).

@@ -10,22 +10,29 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-from uam_torchrl.config import AlgoConfig
 from uam_torchrl.env import GROUP, UAMEnv
 
 
 class Algorithm(abc.ABC):
     """``policy`` acts in the collector (stochastic); evaluation runs it with deterministic
-    exploration (the mode of the masked distribution). ``update`` learns from one collected batch."""
+    exploration (the mode of the masked distribution). ``update`` learns from one collected batch.
 
-    trainable: bool = True
+    Built from a trainer, an actor and a critic config (``components``); ``config`` is the trainer's."""
+
+    config_class: type  # the trainer schema this class implements (uam_torchrl.config.COMPONENTS)
     _policy: TensorDictModuleBase  # set by each algorithm's constructor
 
-    def __init__(self, config: AlgoConfig, env: UAMEnv):
-        self.config = config
+    def __init__(self, components, env: UAMEnv):
+        self.config = components.trainer
+        self.actor_config = components.actor
+        self.critic_config = components.critic
         self.updates = 0  # gradient steps so far (train_log.csv's `updates`; kept in checkpoints)
         self.action_key = env.action_key
         self.reward_key = env.reward_key
+
+    @property
+    def trainable(self) -> bool:
+        return self.config.trainable
 
     @property
     def policy(self) -> TensorDictModuleBase:
@@ -77,7 +84,7 @@ def spec_sizes(env) -> SpecSizes:
     )
 
 
-def replay_buffer(config: AlgoConfig, env: UAMEnv, *, fixed_batch: bool = True) -> TensorDictReplayBuffer:
+def replay_buffer(config, env: UAMEnv, *, fixed_batch: bool = True) -> TensorDictReplayBuffer:
     """The paper's replay memory: ``replay_size`` transitions, mini-batches of ``replay_batch_size``
     (or, ``fixed_batch=False``, of the size each ``sample(n)`` asks for)."""
     return TensorDictReplayBuffer(
@@ -105,7 +112,7 @@ def load_replay_state(replay: TensorDictReplayBuffer, state: dict) -> None:
         if len(state["transitions"]) > replay.storage.max_size:
             raise ValueError(
                 f"the checkpoint's replay holds {len(state['transitions'])} transitions, "
-                f"more than algo.replay_size = {replay.storage.max_size}"
+                f"more than trainer.replay_size = {replay.storage.max_size}"
             )
         replay.extend(state["transitions"].to(replay.storage.device))
     replay._writer._cursor = state["cursor"]

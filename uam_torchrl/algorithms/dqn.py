@@ -12,29 +12,30 @@ from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, SoftUpdate, ValueEstimators
 
 from uam_torchrl.algorithms.base import Algorithm, mean_logs, replay_buffer, spec_sizes, with_agent_done
-from uam_torchrl.config import AlgoConfig
+from uam_torchrl.algorithms.components import actor_network
+from uam_torchrl.config import DQNConfig
 from uam_torchrl.env import GROUP, UAMEnv
-from uam_torchrl.models import q_network
 
-DEFAULTS = {"actor": "q_network", "critic": "none", "reward": "individual"}
 ACTION_VALUE = (GROUP, "action_value")
 MASK = (GROUP, "action_mask")
 
 
 class IndependentDQN(Algorithm):
-    def __init__(self, config: AlgoConfig, env: UAMEnv):
-        super().__init__(config, env)
+    """Q-values from the actor group's network (the dqn preset: MLP, one per agent)."""
+
+    config_class = DQNConfig
+
+    def __init__(self, components, env: UAMEnv):
+        super().__init__(components, env)
+        config = self.config
         action_spec = env.full_action_spec_unbatched[env.action_key]
         sizes = spec_sizes(env)
-        net = q_network(
-            obs_dim=sizes.obs_dim,
-            n_actions=sizes.num_actions,
-            n_agents=sizes.num_agents,
-            hidden=config.hidden,
-            depth=config.comm_steps + 1,
-            device=env.device,
-        )
-        values = TensorDictModule(net, in_keys=[(GROUP, "observation")], out_keys=[ACTION_VALUE])
+        net = actor_network(self.actor_config, env)
+        in_keys = [
+            (GROUP, "observation"),
+            *([(GROUP, "info", "position_m")] if self.actor_config.uses_position else []),
+        ]
+        values = TensorDictModule(net, in_keys=in_keys, out_keys=[ACTION_VALUE])
         # Masked argmax: invalid actions are never the greedy choice.
         one_agent = Categorical(n=sizes.num_actions, device=env.device)
         greedy = QValueModule(
@@ -96,6 +97,3 @@ class IndependentDQN(Algorithm):
         self.loss.load_state_dict(state["loss"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.exploration.load_state_dict(state["exploration"])
-
-
-build = IndependentDQN

@@ -12,14 +12,9 @@ It reads the global state, so it is a centralized reference, not a decentralized
 from __future__ import annotations
 
 import torch
-from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule
 
-from uam_torchrl.algorithms.base import Algorithm
-from uam_torchrl.config import AlgoConfig
-from uam_torchrl.env import GROUP, Action, UAMEnv
+from uam_torchrl.env import Action, UAMEnv
 
-DEFAULTS = {"actor": "greedy", "critic": "none"}
 MOVES = slice(Action.EAST, Action.SOUTH_EAST + 1)
 
 
@@ -77,21 +72,3 @@ class GreedyDispatcher(torch.nn.Module):
         wants_to_leave = (loaded & (full | ~here_queue)) | (~loaded & ~here_queue & any_queue & (target_m > 0))
         leave = ~airborne & wants_to_leave & ~charge & ~low & mask[..., Action.TAKE_OFF]
         return torch.where(airborne, action, torch.where(leave, Action.TAKE_OFF, Action.HOLD))
-
-
-class Greedy(Algorithm):
-    trainable = False
-
-    def __init__(self, config: AlgoConfig, env: UAMEnv):
-        super().__init__(config, env)
-        self._policy = TensorDictModule(
-            GreedyDispatcher(env),
-            in_keys=[(GROUP, "observation"), "state", (GROUP, "action_mask"), (GROUP, "info", "position_m")],
-            out_keys=[env.action_key],
-        )
-
-    def update(self, batch: TensorDictBase) -> dict[str, float]:
-        return {}
-
-
-build = Greedy

@@ -1,8 +1,8 @@
-"""Networks: CommNet, Hybrid and MLP actors, centralized and independent critics, Q-networks."""
+"""Networks: CommNet, Hybrid and MLP actors, centralized and independent critics."""
 
 from uam_torchrl.models.actors import masked_policy, mlp_actor_net
 from uam_torchrl.models.commnet import CommNet, CommNetCore, HybridActorNet, mean_of_others
-from uam_torchrl.models.critics import CentralizedCritic, PerAgentMLP, independent_critics, q_network
+from uam_torchrl.models.critics import CentralizedCritic, PerAgentMLP, independent_critics
 
 __all__ = [
     "CentralizedCritic",
@@ -14,5 +14,4 @@ __all__ = [
     "mean_of_others",
     "mlp_actor_net",
     "PerAgentMLP",
-    "q_network",
 ]

@@ -19,18 +19,20 @@ def mlp_actor_net(
     n_actions: int,
     n_agents: int,
     hidden: int = 64,
-    comm_steps: int = 2,
+    depth: int = 3,
+    share_params: bool = True,
     activation_class: type[nn.Module] = nn.ReLU,
     device=None,
 ) -> MultiAgentMLP:
-    """The DNN baseline: CommNet's depth (encoder, ``comm_steps`` layers, decoder) without talking."""
+    """Agents that do not talk, one output per action: the DNN baseline's actor (CommNet's depth,
+    parameters shared), or with ``share_params=False`` DQN's independent Q-networks."""
     return MultiAgentMLP(
         n_agent_inputs=obs_dim,
         n_agent_outputs=n_actions,
         n_agents=n_agents,
         centralized=False,
-        share_params=True,
-        depth=comm_steps + 1,
+        share_params=share_params,
+        depth=depth,
         num_cells=hidden,
         activation_class=activation_class,
         device=device,

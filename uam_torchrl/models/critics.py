@@ -1,11 +1,11 @@
-"""Value networks: the centralized critic V(s) of CTDE, independent critics V_j(o_j) for IAC,
-and the per-agent Q-network for DQN."""
+"""Value networks: the centralized critic V(s) of CTDE and independent critics V_j(o_j) for IAC
+(DQN's Q-networks are the MLP actor's, models/actors.py)."""
 
 from __future__ import annotations
 
 import torch
 from torch import nn
-from torchrl.modules import MLP, MultiAgentMLP
+from torchrl.modules import MLP
 
 
 class CentralizedCritic(nn.Module):
@@ -107,31 +107,6 @@ def independent_critics(
         n_agents=n_agents,
         hidden=hidden,
         depth=depth,
-        activation_class=activation_class,
-        device=device,
-    )
-
-
-def q_network(
-    *,
-    obs_dim: int,
-    n_actions: int,
-    n_agents: int,
-    hidden: int = 64,
-    depth: int = 3,
-    share_params: bool = False,
-    activation_class: type[nn.Module] = nn.ReLU,
-    device=None,
-) -> MultiAgentMLP:
-    """Independent Q-learners: Q_j(o_j, ·) for every action, one network per agent by default."""
-    return MultiAgentMLP(
-        n_agent_inputs=obs_dim,
-        n_agent_outputs=n_actions,
-        n_agents=n_agents,
-        centralized=False,
-        share_params=share_params,
-        depth=depth,
-        num_cells=hidden,
         activation_class=activation_class,
         device=device,
     )

@@ -17,9 +17,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from uam_torchrl.config import is_trainable
+from uam_torchrl.legacy import upgrade_config
 from uam_torchrl.rundir import EPISODES_CSV, ERROR, METRICS, NOT_RUNS, STEPS_CSV, TRAIN_LOG, is_run_dir, saved_config
 
-NOT_TRAINED_ACTORS = ("random", "greedy")
 # Config keys that may differ between runs of one table row: the seed, and what does not change results.
 _NOT_SETTING = ("seed", "threads", "device", "resume", "hydra", "logger", "eval.num_envs", "train.checkpoint_every")
 REQUIRED_METRICS = (
@@ -83,7 +84,7 @@ class Run:
     @cached_property
     def config(self) -> dict:
         path = saved_config(self.path)
-        return (yaml.safe_load(path.read_text()) or {}) if path is not None else {}
+        return upgrade_config((yaml.safe_load(path.read_text()) or {}) if path is not None else {})
 
     @cached_property
     def train_log(self) -> dict[str, np.ndarray]:
@@ -102,7 +103,8 @@ class Run:
 
     @property
     def trains(self) -> bool:
-        return self.config.get("algo", {}).get("actor") not in NOT_TRAINED_ACTORS
+        trainer = self.config.get("trainer", {}).get("name")
+        return trainer is None or is_trainable(trainer)
 
     @cached_property
     def episodes(self) -> dict[str, np.ndarray]:

@@ -1,5 +1,5 @@
-"""CommNet actors and the centralized critic trained with PPO and GAE (beyond the paper), on
-TorchRL's ClipPPOLoss and GAE estimator."""
+"""PPO with GAE for any actor and critic (beyond the paper; commnet_mappo and its kin), on TorchRL's
+ClipPPOLoss and GAE estimator."""
 
 from __future__ import annotations
 
@@ -9,15 +9,16 @@ from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from uam_torchrl.algorithms.actor_critic import ActorCritic
 from uam_torchrl.algorithms.base import mean_logs, minibatches
-from uam_torchrl.config import AlgoConfig
+from uam_torchrl.config import PPOConfig
 from uam_torchrl.env import UAMEnv
 
-DEFAULTS = {"actor": "commnet", "critic": "centralized", "reward": "team"}
 
+class PPOActorCritic(ActorCritic):
+    config_class = PPOConfig
 
-class CommNetMAPPO(ActorCritic):
-    def __init__(self, config: AlgoConfig, env: UAMEnv):
-        super().__init__(config, env)
+    def __init__(self, components, env: UAMEnv):
+        super().__init__(components, env)
+        config = self.config
         self.loss = ClipPPOLoss(
             actor_network=self._policy,
             critic_network=self.critic,
@@ -43,6 +44,3 @@ class CommNetMAPPO(ActorCritic):
             for sample in minibatches(transitions, self.config.minibatches):
                 steps_logs.append(self.optimize(self.loss(sample)))
         return mean_logs(steps_logs)
-
-
-build = CommNetMAPPO
