@@ -9,6 +9,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs.transforms import DoneTransform
 
 from uam_torchrl.env import GROUP, UAMEnv
 
@@ -120,11 +121,9 @@ def load_replay_state(replay: TensorDictReplayBuffer, state: dict) -> None:
 
 
 def with_agent_done(batch: TensorDictBase, reward_key) -> TensorDictBase:
-    """Copy the root done flags to the agent group, shaped like the reward (TorchRL's multi-agent convention)."""
-    shape = batch.get(("next", *reward_key)).shape
-    for key in ("done", "terminated"):
-        batch.set(("next", GROUP, key), batch.get(("next", key)).unsqueeze(-1).expand(shape))
-    return batch
+    """The root done flags copied to the agent group, shaped like the reward (TorchRL's multi-agent
+    convention; its DoneTransform, as on a collector's output)."""
+    return DoneTransform(done_keys=["done", "terminated"], reward_key=reward_key)(batch)
 
 
 def as_team_reward(batch: TensorDictBase, reward_key) -> TensorDictBase:
