@@ -17,6 +17,16 @@ from uam_torchrl.env.config import EnvConfig, check_choice, check_int, check_num
 REWARD_MODES = ("team", "individual")
 
 
+@dataclass
+class _Choice:
+    """A group's choice that has no values to check (trainer=none, actor=random, critic=none)."""
+
+    name: str = MISSING
+
+    def validate(self) -> None:
+        pass
+
+
 # --- trainer: how the actors (and the critic) learn -------------------------------------------------
 
 
@@ -164,7 +174,7 @@ class DQNConfig(TrainerConfig):
 
 
 @dataclass
-class NoTrainerConfig:
+class NoTrainerConfig(_Choice):
     """Nothing is learned (Monte Carlo, the greedy dispatcher). An experiment that sweeps learners
     and baselines together may set learner keys (``trainer.entropy_coeff``): a baseline ignores
     them, but a key no trainer has is still refused."""
@@ -173,9 +183,6 @@ class NoTrainerConfig:
     on_policy: ClassVar[bool] = False
 
     name: str = "none"
-
-    def validate(self) -> None:
-        pass
 
 
 # --- actor: the decentralized policy network (or a fixed rule) ---------------------------------------
@@ -239,18 +246,15 @@ class MLPActorConfig(ActorConfig):
 
 
 @dataclass
-class RandomActorConfig:
+class RandomActorConfig(_Choice):
     """Uniformly random valid actions (the paper's Monte Carlo baseline)."""
 
     learnable: ClassVar[bool] = False
     name: str = "random"
 
-    def validate(self) -> None:
-        pass
-
 
 @dataclass
-class GreedyActorConfig:
+class GreedyActorConfig(_Choice):
     """The rule-based dispatcher (beyond the paper; uam_torchrl/algorithms/greedy.py)."""
 
     learnable: ClassVar[bool] = False
@@ -290,11 +294,8 @@ class IndependentCriticConfig(CriticConfig):
 
 
 @dataclass
-class NoCriticConfig:
+class NoCriticConfig(_Choice):
     name: str = "none"
-
-    def validate(self) -> None:
-        pass
 
 
 def _by_name(*schemas) -> dict[str, type]:

@@ -43,27 +43,15 @@ def actor_network(actor, env) -> torch.nn.Module:
 def critic_module(critic, env) -> TensorDictModule:
     """V per agent, (..., J, 1), at ``VALUE_KEY``."""
     sizes = spec_sizes(env)
+    common = dict(n_agents=sizes.num_agents, hidden=critic.hidden, depth=critic.depth, device=env.device)
     if critic.name == "centralized":
         if sizes.state_dim is None:
             raise ValueError(
                 "critic = 'centralized' needs a global \"state\" in the env's observation spec "
                 "(TorchRL's PettingZooWrapper: return_state=True)"
             )
-        net = CentralizedCritic(
-            state_dim=sizes.state_dim,
-            n_agents=sizes.num_agents,
-            hidden=critic.hidden,
-            depth=critic.depth,
-            device=env.device,
-        )
-        return TensorDictModule(net, in_keys=["state"], out_keys=[VALUE_KEY])
+        return TensorDictModule(CentralizedCritic(state_dim=sizes.state_dim, **common), ["state"], [VALUE_KEY])
     if critic.name == "independent":
-        net = independent_critics(
-            obs_dim=sizes.obs_dim,
-            n_agents=sizes.num_agents,
-            hidden=critic.hidden,
-            depth=critic.depth,
-            device=env.device,
-        )
+        net = independent_critics(obs_dim=sizes.obs_dim, **common)
         return TensorDictModule(net, in_keys=[(GROUP, "observation")], out_keys=[VALUE_KEY])
     raise ValueError(f"critic = {critic.name!r} has no network; expected 'centralized' or 'independent'")
