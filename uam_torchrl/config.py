@@ -309,6 +309,8 @@ COMPONENTS: dict[str, dict[str, type]] = {
     "actor": _by_name(CommNetActorConfig, HybridActorConfig, MLPActorConfig, RandomActorConfig, GreedyActorConfig),
     "critic": _by_name(CentralizedCriticConfig, IndependentCriticConfig, NoCriticConfig),
 }
+# Every key some trainer has: trainer=none accepts (and ignores) exactly these.
+LEARNER_KEYS = frozenset(key for schema in COMPONENTS["trainer"].values() for key in schema.__dataclass_fields__)
 
 
 def component_schema(group: str, name) -> type:
@@ -528,10 +530,6 @@ def register_configs() -> None:
             cs.store(group=group, name=name, node={"name": name} if schema is NoTrainerConfig else schema)
 
 
-def _learner_keys() -> set[str]:
-    return {key for schema in COMPONENTS["trainer"].values() for key in getattr(schema, "__dataclass_fields__", {})}
-
-
 def _component(group: str, node) -> Any:
     """``node`` (a mapping with ``name``) as its choice's typed, unvalidated config."""
     values = OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
@@ -539,7 +537,7 @@ def _component(group: str, node) -> Any:
         raise ValueError(f"{group} is missing: pick one with {group}=<choice> (one of {tuple(COMPONENTS[group])})")
     schema = component_schema(group, values.get("name"))
     if schema is NoTrainerConfig:
-        unknown = sorted(set(values) - _learner_keys())
+        unknown = sorted(set(values) - LEARNER_KEYS)
         if unknown:
             raise ValueError(
                 f"trainer.{unknown[0]} is not allowed: no trainer has it (trainer=none ignores only learner keys)"

@@ -54,7 +54,7 @@ def upgrade_config(config: dict) -> dict:
     actor_name = OLD_ACTORS.get(old.get("actor", "commnet"), old.get("actor", "commnet"))
     critic_name = old.get("critic", "centralized")
     trainer = {"name": trainer_name}
-    fields = getattr(component_schema("trainer", trainer_name), "__dataclass_fields__", {})
+    fields = component_schema("trainer", trainer_name).__dataclass_fields__
     for key, value in old.items():
         if key in fields and key != "name":
             trainer[key] = value
@@ -63,30 +63,22 @@ def upgrade_config(config: dict) -> dict:
             "an old config with algo.replay = true and algo.updates_per_episode = null (updates_per_batch "
             "steps from the replay) has no counterpart now; set algo.updates_per_episode in it"
         )
-    actor = {"name": actor_name}
-    actor_fields = getattr(COMPONENTS["actor"][actor_name], "__dataclass_fields__", {})
-    if "hidden" in actor_fields and "hidden" in old:
-        actor["hidden"] = old["hidden"]
-    if "comm_steps" in actor_fields and "comm_steps" in old:
-        actor["comm_steps"] = old["comm_steps"]
-    if "comm_range_m" in actor_fields and "comm_range_m" in old:
-        actor["comm_range_m"] = old["comm_range_m"]
+    parts = {"trainer": trainer, "actor": {"name": actor_name}, "critic": {"name": critic_name}}
+    for old_key, (group, key) in MOVED.items():
+        if old_key in old and key in COMPONENTS[group][parts[group]["name"]].__dataclass_fields__:
+            parts[group][key] = old[old_key]
     if actor_name == "mlp":
-        actor["depth"] = old.get("comm_steps", 2) + 1
-        actor["share_params"] = old.get("actor") != "q_network"
-    critic = {"name": critic_name}
-    if critic_name != "none" and "critic_hidden" in old:
-        critic["hidden"] = old["critic_hidden"]
-    config.update(algo={"name": name}, trainer=trainer, actor=actor, critic=critic)
+        parts["actor"]["depth"] = old.get("comm_steps", 2) + 1
+        parts["actor"]["share_params"] = old.get("actor") != "q_network"
+    config.update(algo={"name": name}, **parts)
     return config
 
 
 def upgrade_overrides(argv: list[str], *, warn=sys.stderr) -> list[str]:
     """Command-line overrides with each old ``algo.<key>=value`` rewritten to its new place (a note
     on ``warn`` says so); everything else unchanged."""
-    from uam_torchrl.config import _learner_keys
+    from uam_torchrl.config import LEARNER_KEYS
 
-    learner = _learner_keys()
     upgraded = []
     for arg in argv:
         key, sep, value = arg.partition("=")
@@ -103,7 +95,7 @@ def upgrade_overrides(argv: list[str], *, warn=sys.stderr) -> list[str]:
         elif old in MOVED:
             group, field = MOVED[old]
             new = [f"{prefix}{group}.{field}={value}"]
-        elif old in learner:
+        elif old in LEARNER_KEYS:
             new = [f"{prefix}trainer.{old}={value}"]
         else:
             upgraded.append(arg)  # not an old key either: composition names it
