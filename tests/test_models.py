@@ -23,7 +23,7 @@ def _seed():
 def nets():
     return {
         "commnet": CommNet(n_agents=J, n_agent_inputs=F, n_agent_outputs=A),
-        "mlp": mlp_actor_net(obs_dim=F, n_actions=A, n_agents=J),
+        "mlp": mlp_actor_net(n_agent_inputs=F, n_agent_outputs=A, n_agents=J),
         "hybrid": HybridActorNet(n_agents=J, n_agent_inputs=F, n_agent_outputs=A),
     }
 
@@ -104,7 +104,7 @@ def test_critics():
     x = torch.randn(4, 1, F).expand(4, J, F)  # same observation for everybody
     v = iac(x)
     assert v.shape == (4, J, 1) and not torch.allclose(v[:, 0], v[:, 1])  # per-agent parameters
-    q = mlp_actor_net(obs_dim=F, n_actions=A, n_agents=J, share_params=False)  # DQN's Q-networks
+    q = mlp_actor_net(n_agent_inputs=F, n_agent_outputs=A, n_agents=J, share_params=False)  # DQN's Q-networks
     q_values = q(torch.randn(4, 1, F).expand(4, J, F))
     assert q_values.shape == (4, J, A) and not torch.allclose(q_values[:, 0], q_values[:, 1])
 
@@ -114,7 +114,7 @@ def test_masked_policies_never_emit_an_invalid_action(name):
     env = UAMEnv(EnvConfig(num_agents=J), num_envs=8, seed=0)
     net = {"commnet": CommNet, "hybrid": HybridActorNet}.get(name)
     if net is None:
-        net = mlp_actor_net(obs_dim=env.obs_layout.size, n_actions=A, n_agents=J)
+        net = mlp_actor_net(n_agent_inputs=env.obs_layout.size, n_agent_outputs=A, n_agents=J)
     else:
         net = net(n_agents=J, n_agent_inputs=env.obs_layout.size, n_agent_outputs=A)
     with torch.no_grad():  # large logits: the mask, not the preference, must decide

@@ -28,15 +28,7 @@ def actor_network(actor, env) -> torch.nn.Module:
     if actor.name == "hybrid":
         return HybridActorNet(comm_steps=actor.comm_steps, **common)
     if actor.name == "mlp":
-        return mlp_actor_net(
-            obs_dim=sizes.obs_dim,
-            n_actions=sizes.num_actions,
-            n_agents=sizes.num_agents,
-            hidden=actor.hidden,
-            depth=actor.depth,
-            share_params=actor.share_params,
-            device=env.device,
-        )
+        return mlp_actor_net(depth=actor.depth, share_params=actor.share_params, **common)
     raise ValueError(f"actor = {actor.name!r} has no network; expected 'commnet', 'hybrid' or 'mlp'")
 
 

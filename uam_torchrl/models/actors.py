@@ -14,28 +14,15 @@ POSITION_KEY = (GROUP, "info", "position_m")
 
 
 def mlp_actor_net(
-    *,
-    obs_dim: int,
-    n_actions: int,
-    n_agents: int,
-    hidden: int = 64,
-    depth: int = 3,
-    share_params: bool = True,
-    activation_class: type[nn.Module] = nn.ReLU,
-    device=None,
+    *, hidden: int = 64, depth: int = 3, share_params: bool = True, **multi_agent_mlp_kwargs
 ) -> MultiAgentMLP:
     """Agents that do not talk, one output per action: the DNN baseline's actor (CommNet's depth,
-    parameters shared), or with ``share_params=False`` DQN's independent Q-networks."""
+    parameters shared), or with ``share_params=False`` DQN's independent Q-networks. The other
+    keywords are MultiAgentMLP's, as CommNet's: ``n_agents``, ``n_agent_inputs``, ``n_agent_outputs``,
+    ``device``, ``activation_class`` (ReLU unless given)."""
+    multi_agent_mlp_kwargs.setdefault("activation_class", nn.ReLU)
     return MultiAgentMLP(
-        n_agent_inputs=obs_dim,
-        n_agent_outputs=n_actions,
-        n_agents=n_agents,
-        centralized=False,
-        share_params=share_params,
-        depth=depth,
-        num_cells=hidden,
-        activation_class=activation_class,
-        device=device,
+        centralized=False, share_params=share_params, depth=depth, num_cells=hidden, **multi_agent_mlp_kwargs
     )
 
 

@@ -72,31 +72,16 @@ class CommNetCore(nn.Module):
 
 
 class _HybridCore(nn.Module):
-    """The first ``n_comm`` agents run a CommNet among themselves, the others a plain MLP."""
+    """The first ``n_comm`` agents run a CommNet among themselves, the others a plain MLP of the
+    same depth (``comm_steps`` hidden layers after the encoder's)."""
 
-    def __init__(
-        self,
-        in_features: int,
-        out_features: int,
-        *,
-        n_comm: int,
-        hidden: int,
-        comm_steps: int,
-        activation_class: type[nn.Module],
-        device=None,
-    ):
+    def __init__(self, in_features: int, out_features: int, *, n_comm: int, device=None, **shape):
         super().__init__()
         self.n_comm = n_comm
-        self.commnet = CommNetCore(
-            in_features,
-            out_features,
-            hidden=hidden,
-            comm_steps=comm_steps,
-            activation_class=activation_class,
-            device=device,
-        )
+        self.commnet = CommNetCore(in_features, out_features, device=device, **shape)
+        hidden, activation_class = shape["hidden"], shape["activation_class"]
         layers: list[nn.Module] = [nn.Linear(in_features, hidden, device=device), activation_class()]
-        for _ in range(comm_steps):  # same depth as the CommNet half
+        for _ in range(shape["comm_steps"]):
             layers += [nn.Linear(hidden, hidden, device=device), activation_class()]
         layers.append(nn.Linear(hidden, out_features, device=device))
         self.mlp = nn.Sequential(*layers)
@@ -106,13 +91,36 @@ class _HybridCore(nn.Module):
 
 
 class _SharedAgentNet(MultiAgentNetBase):
-    """A MultiAgentNetBase whose one shared network sees all agents at once (dim -2)."""
+    """A MultiAgentNetBase whose one shared network (``core``, a CommNetCore-like module) sees all
+    agents at once (dim -2).
 
-    def __init__(self, *, n_agents: int, n_agent_inputs: int, n_agent_outputs: int, device=None, **net_kwargs):
+    Keyword Args:
+        hidden (int): hidden width (Table IV: 64).
+        comm_steps (int): communication steps K (default 2).
+        activation_class: activation (Table IV: ReLU).
+    """
+
+    core: type[nn.Module]
+
+    def __init__(
+        self,
+        *,
+        n_agents: int,
+        n_agent_inputs: int,
+        n_agent_outputs: int,
+        hidden: int = 64,
+        comm_steps: int = 2,
+        activation_class: type[nn.Module] = nn.ReLU,
+        device=None,
+        **core_kwargs,
+    ):
         self.n_agent_inputs = n_agent_inputs
         self.n_agent_outputs = n_agent_outputs
-        self._net_kwargs = net_kwargs
+        self._core_kwargs = dict(hidden=hidden, comm_steps=comm_steps, activation_class=activation_class, **core_kwargs)
         super().__init__(n_agents=n_agents, centralized=False, share_params=True, agent_dim=-2, device=device)
+
+    def _build_single_net(self, *, device, **kwargs):
+        return self.core(self.n_agent_inputs, self.n_agent_outputs, device=device, **self._core_kwargs)
 
     def _pre_forward_check(self, inputs: torch.Tensor) -> torch.Tensor:
         if inputs.shape[-2] != self.n_agents:
@@ -124,72 +132,29 @@ class _SharedAgentNet(MultiAgentNetBase):
 
 
 class CommNet(_SharedAgentNet):
-    """CommNet over (..., n_agents, n_agent_inputs) -> (..., n_agents, n_agent_outputs).
+    """CommNet over (..., n_agents, n_agent_inputs) -> (..., n_agents, n_agent_outputs); keyword
+    arguments as ``_SharedAgentNet``'s, and
 
     Keyword Args:
-        hidden (int): hidden width (Table IV: 64).
-        comm_steps (int): communication steps K (default 2).
-        activation_class: activation (Table IV: ReLU).
         comm_range_m (float, optional): talk only to agents within this range; then the inputs end
             with each agent's position in metres (3 features). Default: everyone, as the paper.
     """
 
-    def __init__(
-        self,
-        *,
-        n_agents: int,
-        n_agent_inputs: int,
-        n_agent_outputs: int,
-        hidden: int = 64,
-        comm_steps: int = 2,
-        activation_class: type[nn.Module] = nn.ReLU,
-        comm_range_m: float | None = None,
-        device=None,
-    ):
-        self.comm_range_m = comm_range_m
-        super().__init__(
-            n_agents=n_agents,
-            n_agent_inputs=n_agent_inputs,
-            n_agent_outputs=n_agent_outputs,
-            device=device,
-            hidden=hidden,
-            comm_steps=comm_steps,
-            activation_class=activation_class,
-            comm_range_m=comm_range_m,
-        )
+    core = CommNetCore
 
-    def _build_single_net(self, *, device, **kwargs):
-        return CommNetCore(self.n_agent_inputs, self.n_agent_outputs, device=device, **self._net_kwargs)
+    def __init__(self, *, comm_range_m: float | None = None, **kwargs):
+        self.comm_range_m = comm_range_m
+        super().__init__(comm_range_m=comm_range_m, **kwargs)
 
 
 class HybridActorNet(_SharedAgentNet):
     """Paper's Hybrid baseline: agents [0, n_agents // 2) run CommNet and talk only among
     themselves; the others run an MLP of the same depth. All agents stay in one group, so one
-    centralized critic spans them."""
+    centralized critic spans them. Keyword arguments as ``_SharedAgentNet``'s."""
 
-    def __init__(
-        self,
-        *,
-        n_agents: int,
-        n_agent_inputs: int,
-        n_agent_outputs: int,
-        hidden: int = 64,
-        comm_steps: int = 2,
-        activation_class: type[nn.Module] = nn.ReLU,
-        device=None,
-    ):
+    core = _HybridCore
+
+    def __init__(self, *, n_agents: int, **kwargs):
         if n_agents < 2:
             raise ValueError(f"HybridActorNet needs n_agents >= 2 to split into two halves, got {n_agents}")
-        super().__init__(
-            n_agents=n_agents,
-            n_agent_inputs=n_agent_inputs,
-            n_agent_outputs=n_agent_outputs,
-            device=device,
-            n_comm=n_agents // 2,
-            hidden=hidden,
-            comm_steps=comm_steps,
-            activation_class=activation_class,
-        )
-
-    def _build_single_net(self, *, device, **kwargs):
-        return _HybridCore(self.n_agent_inputs, self.n_agent_outputs, device=device, **self._net_kwargs)
+        super().__init__(n_agents=n_agents, n_comm=n_agents // 2, **kwargs)

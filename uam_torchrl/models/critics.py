@@ -14,26 +14,12 @@ class CentralizedCritic(nn.Module):
     One value for the team, so every agent's TD error shares it (paper Sec. IV-C, Table IV: 256 hidden).
     """
 
-    def __init__(
-        self,
-        *,
-        state_dim: int,
-        n_agents: int,
-        hidden: int = 256,
-        depth: int = 2,
-        activation_class: type[nn.Module] = nn.ReLU,
-        device=None,
-    ):
+    def __init__(self, *, state_dim: int, n_agents: int, hidden: int = 256, depth: int = 2, **mlp_kwargs):
+        """``mlp_kwargs`` (``activation_class``: ReLU unless given, ``device``) go to TorchRL's MLP."""
         super().__init__()
         self.n_agents = n_agents
-        self.net = MLP(
-            in_features=state_dim,
-            out_features=1,
-            depth=depth,
-            num_cells=hidden,
-            activation_class=activation_class,
-            device=device,
-        )
+        mlp_kwargs.setdefault("activation_class", nn.ReLU)
+        self.net = MLP(in_features=state_dim, out_features=1, depth=depth, num_cells=hidden, **mlp_kwargs)
 
     def forward(self, state: torch.Tensor) -> torch.Tensor:
         value = self.net(state)  # (..., 1)
@@ -91,22 +77,7 @@ class PerAgentMLP(nn.Module):
         return h.transpose(0, 1).reshape(*batch_shape, self.n_agents, h.shape[-1])
 
 
-def independent_critics(
-    *,
-    obs_dim: int,
-    n_agents: int,
-    hidden: int = 256,
-    depth: int = 2,
-    activation_class: type[nn.Module] = nn.ReLU,
-    device=None,
-) -> PerAgentMLP:
-    """IAC: one critic per agent on its own observation, parameters not shared."""
-    return PerAgentMLP(
-        in_features=obs_dim,
-        out_features=1,
-        n_agents=n_agents,
-        hidden=hidden,
-        depth=depth,
-        activation_class=activation_class,
-        device=device,
-    )
+def independent_critics(*, obs_dim: int, n_agents: int, **per_agent_kwargs) -> PerAgentMLP:
+    """IAC: one critic per agent on its own observation, parameters not shared (``per_agent_kwargs``
+    as PerAgentMLP's: hidden 256, depth 2, ReLU unless given)."""
+    return PerAgentMLP(in_features=obs_dim, out_features=1, n_agents=n_agents, **per_agent_kwargs)
