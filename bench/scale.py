@@ -224,22 +224,9 @@ def _figure(points: list[dict], out: Path) -> None:
             if not line:
                 continue
             label = f"N = {n}{', k-nearest' if nearest else ''}"
-            left.plot(
-                [p["agents"] for p in line],
-                [p["step_ms"] / p["num_envs"] for p in line],
-                style,
-                color=colour,
-                marker="o",
-                label=label,
-            )
-            right.plot(
-                [p["agents"] for p in line],
-                [p["peak_mib"] / p["num_envs"] for p in line],
-                style,
-                color=colour,
-                marker="o",
-                label=label,
-            )
+            for axis, key in ((left, "step_ms"), (right, "peak_mib")):  # per environment
+                per_env = [p[key] / p["num_envs"] for p in line]
+                axis.plot([p["agents"] for p in line], per_env, style, color=colour, marker="o", label=label)
     for axis, title in ((left, "time per environment-step (ms)"), (right, "peak memory per environment (MiB)")):
         axis.set_xscale("log")
         axis.set_yscale("log")
@@ -304,12 +291,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=3.0)
     parser.add_argument("--train-agents", type=int, nargs="*", default=[10, 100, 1000])
     parser.add_argument("--out", type=Path, default=RESULTS / "scale.json")
-    parser.add_argument(
-        "--summarize",
-        type=Path,
-        default=None,
-        help="rewrite the fits, table and figure of an earlier --out JSON without measuring",
-    )
+    summarize_help = "rewrite the fits, table and figure of an earlier --out JSON without measuring"
+    parser.add_argument("--summarize", type=Path, default=None, help=summarize_help)
     parser.add_argument("--point", nargs=5, help=argparse.SUPPRESS)  # J N num_envs nearest maps_dir (internal)
     parser.add_argument("--train-point", nargs=2, help=argparse.SUPPRESS)  # J maps_dir (internal)
     args = parser.parse_args(argv)

@@ -11,6 +11,12 @@ sys.path.insert(0, str(ROOT / "bench"))
 import scale_learning  # noqa: E402
 
 
+def summarise(*args) -> subprocess.CompletedProcess:
+    """bench/scale_learning.py run as a user runs it, with ``args`` (paths as str)."""
+    command = [sys.executable, str(ROOT / "bench" / "scale_learning.py"), *map(str, args)]
+    return subprocess.run(command, capture_output=True, text=True)
+
+
 def test_each_learner_meets_the_target_on_its_own_seeds():
     def row(seed, multiple, minutes=20.0, best_multiple=None):
         best = None if best_multiple is None else {"x_monte_carlo": best_multiple, "minutes": minutes}
@@ -56,19 +62,7 @@ def test_the_scale_sweep_runs_and_is_summarised_against_monte_carlo(tmp_path):
     )
     assert done.returncode == 0, done.stderr[-3000:]
     out = tmp_path / "summary.json"
-    summary = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "bench" / "scale_learning.py"),
-            str(sweep),
-            "--out",
-            str(out),
-            "--best-window",
-            "1",
-        ],
-        capture_output=True,
-        text=True,
-    )
+    summary = summarise(sweep, "--out", out, "--best-window", "1")
     assert summary.returncode == 0, summary.stderr[-3000:]
     report = json.loads(out.read_text())
     assert sorted(r["algo"] for r in report["runs"]) == ["commnet_mappo", "greedy", "monte_carlo"]
@@ -87,63 +81,23 @@ def test_the_scale_sweep_runs_and_is_summarised_against_monte_carlo(tmp_path):
     alone = tmp_path / "alone"
     shutil.copytree(sweep / learner["run"], alone / learner["run"])
     out_alone = tmp_path / "alone.json"
-    summary = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "bench" / "scale_learning.py"),
-            str(alone),
-            "--out",
-            str(out_alone),
-            "--baselines",
-            str(sweep),
-        ],
-        capture_output=True,
-        text=True,
-    )
+    summary = summarise(alone, "--out", out_alone, "--baselines", sweep)
     assert summary.returncode == 0, summary.stderr[-3000:]
     alone_report = json.loads(out_alone.read_text())
     assert sorted(r["algo"] for r in alone_report["runs"]) == ["commnet_mappo", "greedy", "monte_carlo"]
     assert alone_report["monte_carlo_mean"] == report["monte_carlo_mean"]
     assert alone_report["greedy_mean"] == report["greedy_mean"]
-    missing = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "bench" / "scale_learning.py"),
-            str(alone),
-            "--baselines",
-            str(tmp_path / "nowhere"),
-        ],
-        capture_output=True,
-        text=True,
-    )
+    missing = summarise(alone, "--baselines", tmp_path / "nowhere")
     assert missing.returncode == 2 and "nowhere: no such directory" in missing.stderr
     # Read as if the runs had stopped after iteration 1: no checkpoint ends a window there.
-    first = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "bench" / "scale_learning.py"),
-            str(sweep),
-            "--out",
-            str(tmp_path / "first.json"),
-            "--best-window",
-            "1",
-            "--iterations",
-            "1",
-        ],
-        capture_output=True,
-        text=True,
-    )
+    first = summarise(sweep, "--out", tmp_path / "first.json", "--best-window", "1", "--iterations", "1")
     assert first.returncode == 0, first.stderr[-3000:]
     first_report = json.loads((tmp_path / "first.json").read_text())
     assert next(r for r in first_report["runs"] if r["algo"] == "commnet_mappo")["best_window"] is None
     assert first_report["learners"]["commnet_mappo"]["seeds_meeting_target_best_window"] == 0
     assert first_report["target_met_best_window"] is False
     assert report["learners"]["commnet_mappo"]["seeds_meeting_target_best_window"] <= 1
-    alone_cli = subprocess.run(
-        [sys.executable, str(ROOT / "bench" / "scale_learning.py"), str(alone), "--iterations", "3"],
-        capture_output=True,
-        text=True,
-    )
+    alone_cli = summarise(alone, "--iterations", "3")
     assert (
         alone_cli.returncode == 2 and "--iterations 3: expected an integer >= 1, with --best-window" in alone_cli.stderr
     )

@@ -17,6 +17,18 @@ def info(td, name):
     return td["agents", "info", name][0]
 
 
+def route_between(env, start: int, goal: int):
+    """The env's shortest move sequence from vertiport ``start`` to ``goal`` (None if unreachable)."""
+    vmap = env.vertiport_map
+    return shortest_route(
+        vmap.xy_m()[start],
+        vmap.xy_m()[goal],
+        step_m=env.step_m,
+        landing_radius_m=env.config.landing_radius_m,
+        half_width_m=vmap.area_half_width_m,
+    )
+
+
 def test_scripted_flight_dfw_to_love_field(dfw_love_map):
     # The paper's per-step reward, so the landing step's reward below is the paper's sum of terms.
     config = EnvConfig(
@@ -32,14 +44,7 @@ def test_scripted_flight_dfw_to_love_field(dfw_love_map):
     seats = obs[env.obs_layout["seat_destination"]].view(4, 2)
     assert seats[:, 1].tolist() == [1.0, 1.0, 1.0, 1.0]  # every seat bound for vertiport 1 (Love Field)
 
-    vmap = env.vertiport_map
-    route = shortest_route(
-        vmap.xy_m()[0],
-        vmap.xy_m()[1],
-        step_m=env.step_m,
-        landing_radius_m=env.config.landing_radius_m,
-        half_width_m=vmap.area_half_width_m,
-    )
+    route = route_between(env, 0, 1)
     assert route is not None and 5 <= len(route) <= 12  # 18.6 km at 2.2 km per step
     td = act(env, td, [Action.TAKE_OFF])
     assert td["agents", "info", "position_m"][0, 0, 2].item() == pytest.approx(600.0)
@@ -53,7 +58,7 @@ def test_scripted_flight_dfw_to_love_field(dfw_love_map):
     assert info(td, "vertiport_types").item() == 1
     assert td["info", "passengers_served"][0].item() == 4
     position = td["agents", "info", "position_m"][0, 0]
-    assert position.tolist() == pytest.approx([*vmap.xy_m()[1], 0.0], abs=1e-2)  # on Love Field's pad
+    assert position.tolist() == pytest.approx([*env.vertiport_map.xy_m()[1], 0.0], abs=1e-2)  # on Love Field's pad
     expected_kwh = 150.0 - 2 * HOVER_STEP_KWH - len(route) * CRUISE_STEP_KWH
     assert info(td, "energy_kwh").item() == pytest.approx(expected_kwh, abs=0.02)
     # The landing step pays 4 services, a first visit and the common reward 4 / J.
@@ -173,14 +178,7 @@ def test_a_flight_cannot_land_where_it_took_off_by_default(dfw_love_map):
     env = UAMEnv(EnvConfig(map_file=dfw_love_map, num_agents=1, initial_pads="round_robin"), seed=0)
     td = act(env, env.reset(), [Action.TAKE_OFF])
     assert not bool(td["agents", "action_mask"][0, 0, Action.LAND])  # right above its own pad
-    vmap = env.vertiport_map
-    route = shortest_route(
-        vmap.xy_m()[0],
-        vmap.xy_m()[1],
-        step_m=env.step_m,
-        landing_radius_m=env.config.landing_radius_m,
-        half_width_m=vmap.area_half_width_m,
-    )
+    route = route_between(env, 0, 1)
     for move in route:
         td = act(env, td, [move])
     assert bool(td["agents", "action_mask"][0, 0, Action.LAND])  # above the other pad

@@ -150,15 +150,17 @@ class DQNConfig(TrainerConfig):
     on_policy: ClassVar[bool] = False
 
     name: str = "dqn"
-    reward: str = "individual"
-    lr_actor: float = 1e-3
+    reward: str = "individual"  # each agent's own Q-network learns from its own reward
+    lr_actor: float = 1e-3  # the Q-networks' rate (Table IV)
+    # Table IV's replay; updates_per_batch gradient steps on it per collected batch.
     replay_size: int = 50_000
     replay_batch_size: int = 32
     updates_per_batch: int = 100
+    # Table IV's ε-greedy: from epsilon_init, minus epsilon_decay per update step, down to epsilon_end.
     epsilon_init: float = 0.275
     epsilon_end: float = 0.01
     epsilon_decay: float = 5e-5
-    target_tau: float = 0.005
+    target_tau: float = 0.005  # soft (Polyak) update of the target networks per step
 
     def validate(self) -> None:
         super().validate()

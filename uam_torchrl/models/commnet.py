@@ -72,16 +72,16 @@ class CommNetCore(nn.Module):
 
 
 class _HybridCore(nn.Module):
-    """The first ``n_comm`` agents run a CommNet among themselves, the others a plain MLP of the
-    same depth (``comm_steps`` hidden layers after the encoder's)."""
+    """The first ``n_comm`` agents run a CommNet among themselves (``commnet_kwargs`` as
+    CommNetCore's), the others a plain MLP of the same width, depth and activation."""
 
-    def __init__(self, in_features: int, out_features: int, *, n_comm: int, device=None, **shape):
+    def __init__(self, in_features: int, out_features: int, *, n_comm: int, device=None, **commnet_kwargs):
         super().__init__()
         self.n_comm = n_comm
-        self.commnet = CommNetCore(in_features, out_features, device=device, **shape)
-        hidden, activation_class = shape["hidden"], shape["activation_class"]
+        self.commnet = CommNetCore(in_features, out_features, device=device, **commnet_kwargs)
+        hidden, activation_class = self.commnet.encoder.out_features, type(self.commnet.activation)
         layers: list[nn.Module] = [nn.Linear(in_features, hidden, device=device), activation_class()]
-        for _ in range(shape["comm_steps"]):
+        for _ in self.commnet.communicate:
             layers += [nn.Linear(hidden, hidden, device=device), activation_class()]
         layers.append(nn.Linear(hidden, out_features, device=device))
         self.mlp = nn.Sequential(*layers)
@@ -91,32 +91,16 @@ class _HybridCore(nn.Module):
 
 
 class _SharedAgentNet(MultiAgentNetBase):
-    """A MultiAgentNetBase whose one shared network (``core``, a CommNetCore-like module) sees all
-    agents at once (dim -2).
-
-    Keyword Args:
-        hidden (int): hidden width (Table IV: 64).
-        comm_steps (int): communication steps K (default 2).
-        activation_class: activation (Table IV: ReLU).
-    """
+    """A MultiAgentNetBase whose one shared network (``core``) sees all agents at once (dim -2).
+    ``core_kwargs`` are CommNetCore's: ``hidden`` (Table IV: 64), ``comm_steps`` K (default 2),
+    ``activation_class`` (Table IV: ReLU); their defaults live there."""
 
     core: type[nn.Module]
 
-    def __init__(
-        self,
-        *,
-        n_agents: int,
-        n_agent_inputs: int,
-        n_agent_outputs: int,
-        hidden: int = 64,
-        comm_steps: int = 2,
-        activation_class: type[nn.Module] = nn.ReLU,
-        device=None,
-        **core_kwargs,
-    ):
+    def __init__(self, *, n_agents: int, n_agent_inputs: int, n_agent_outputs: int, device=None, **core_kwargs):
         self.n_agent_inputs = n_agent_inputs
         self.n_agent_outputs = n_agent_outputs
-        self._core_kwargs = dict(hidden=hidden, comm_steps=comm_steps, activation_class=activation_class, **core_kwargs)
+        self._core_kwargs = core_kwargs
         super().__init__(n_agents=n_agents, centralized=False, share_params=True, agent_dim=-2, device=device)
 
     def _build_single_net(self, *, device, **kwargs):

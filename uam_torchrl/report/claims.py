@@ -42,6 +42,13 @@ def verdict_of(p: Interval) -> str:
     return INCONCLUSIVE
 
 
+def verdict_at_least(ratio: Interval, goal: float) -> str:
+    """Holds when the whole CI of ``ratio`` reaches ``goal``, fails when all of it falls short."""
+    if math.isnan(ratio.low):
+        return NOT_CHECKED
+    return HOLDS if ratio.low >= goal else FAILS if ratio.high < goal else INCONCLUSIVE
+
+
 def combine(verdicts: list[str]) -> str:
     if not verdicts or NOT_CHECKED in verdicts:
         return NOT_CHECKED
@@ -111,13 +118,9 @@ def fold_claim(evidence: Evidence, label: str = "commnet_ctde") -> Claim:
             "needs POMDP runs of " + ", ".join(evidence.missing([(label, "pomdp"), ("monte_carlo", "pomdp")])),
         )
     ratio = iqm_ratio(a, b)
-    if math.isnan(ratio.low):
-        verdict = NOT_CHECKED
-    else:
-        verdict = HOLDS if ratio.low >= FIVE_FOLD else FAILS if ratio.high < FIVE_FOLD else INCONCLUSIVE
     return Claim(
         text,
-        verdict,
+        verdict_at_least(ratio, FIVE_FOLD),
         f"{label} {iqm_interval(a).format()} vs Monte Carlo {iqm_interval(b).format()} "
         f"services per episode: ratio of IQMs {ratio.format(1)}×",
     )
@@ -204,13 +207,9 @@ def greedy_share(evidence: Evidence, learned_labels: list[str]) -> Claim:
         return Claim(text, NOT_CHECKED, "needs POMDP runs of greedy and of a learned policy")
     best = max(candidates, key=lambda label: iqm_interval(candidates[label]).estimate)
     share = iqm_ratio(candidates[best], greedy)
-    if math.isnan(share.low):
-        verdict = NOT_CHECKED
-    else:
-        verdict = HOLDS if share.low >= GREEDY_SHARE_GOAL else FAILS if share.high < GREEDY_SHARE_GOAL else INCONCLUSIVE
     return Claim(
         text,
-        verdict,
+        verdict_at_least(share, GREEDY_SHARE_GOAL),
         f"best: {best} {iqm_interval(candidates[best]).format()} vs greedy "
         f"{iqm_interval(greedy).format()}: share of IQMs {share.format(2)}",
     )
