@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 
 from uam_torchrl.report import ReportError, build_report
+from uam_torchrl.report.compact import compact_report
+from uam_torchrl.report.compact import main as compact_main
 from uam_torchrl.report.paper import display_name
 from uam_torchrl.report.runs import discover, group_settings
 from uam_torchrl.report.stats import Estimate
@@ -79,6 +81,22 @@ def test_a_compact_report_holds_results_md_index_html_and_pngs_only(report, smok
     full, small = report.results_md.read_text(), compact.results_md.read_text()
     assert full.split("## Figures")[0].split("\n", 4)[4] == small.split("## Figures")[0].split("\n", 4)[4]
     assert all(run.name in compact.index_html.read_text() for run in compact.runs)
+
+
+def test_a_full_report_compacted_in_place_is_the_compact_report_of_its_runs(smoke_sweep, tmp_path, capsys):
+    out = tmp_path / "report"
+    build_report(smoke_sweep, out)
+    assert len(list((out / "runs").glob("*.html"))) == 8 and list((out / "figures").glob("*.pdf"))
+    assert compact_main([str(out)]) == 0 and "deleted" in capsys.readouterr().out
+    compacted = {p.relative_to(out).as_posix(): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert not (out / "runs").exists() and not any(name.endswith(".pdf") for name in compacted)
+    build_report(smoke_sweep, out, compact=True)  # what --compact writes from the same runs, same --out
+    for name in ("results.md", "index.html"):
+        assert (out / name).read_bytes() == compacted[name], name
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()) == sorted(compacted)
+    assert compact_report(out) == [] and (out / "results.md").read_bytes() == compacted["results.md"]  # idempotent
+    assert compact_main([str(tmp_path / "elsewhere")]) == 2
+    assert "is not a report directory: no results.md and no index.html there" in capsys.readouterr().err
 
 
 def _row(text: str, name: str) -> list[str]:
