@@ -95,8 +95,7 @@ CASES = [
     (["env.reward.service=inf"], r"EnvConfig.reward.service = inf .*finite"),
     (
         ["env.observation.nearest_aircraft=0"],
-        r"EnvConfig.observation.nearest_aircraft = 0 is not allowed; expected an "
-        r"integer >= 1",
+        r"EnvConfig.observation.nearest_aircraft = 0 is not allowed; expected an integer >= 1",
     ),
     (["env.reward.shaping=dense"], r"EnvConfig.reward.shaping = 'dense'"),
     # The map: a name, a path, and each kind of bad field (blamed on its own site).
@@ -142,8 +141,7 @@ CASES = [
     # Run directories: a finished run is never written to, a new run never lands in a used directory.
     (
         ["hydra.run.dir={finished}", "seed=7"],
-        r"hydra.run.dir = '.*finished' holds a finished run \(metrics.json\); "
-        r"its results are never overwritten",
+        r"hydra.run.dir = '.*finished' holds a finished run \(metrics.json\); its results are never overwritten",
     ),
     (
         ["hydra.run.dir={cut}"],
@@ -168,8 +166,7 @@ CASES = [
     ),
     (
         ["resume={zipbroken}"],
-        r"no checkpoint in .*zipbroken/checkpoints loads: .*latest.pt: not a readable "
-        r"checkpoint \(RuntimeError",
+        r"no checkpoint in .*zipbroken/checkpoints loads: .*latest.pt: not a readable checkpoint \(RuntimeError",
     ),
     (["resume={foreign}"], r"foreign/checkpoints/latest.pt: not a checkpoint of this project \(no 'iteration' entry\)"),
     (["resume={impossible}"], r"trainer.gamma = 1.5 is not allowed"),  # an old checkpoint's flat algo node
