@@ -248,6 +248,20 @@ def test_a_bad_input_is_one_line_and_changes_nothing(workspace, argv, message, c
     assert _tree(root) == before
 
 
+def test_a_job_killed_before_hydra_wrote_its_config_can_be_run_again_not_resumed(tmp_path, capsys):
+    killed = tmp_path / "killed"
+    (killed / ".hydra").mkdir(parents=True)
+    (killed / ".hydra" / "hydra.yaml").write_text("hydra: {}\n")  # the config.yaml beside it never came
+    (killed / "run.log").write_text("")
+    assert cli.main(_hydra_must_not_run, [f"resume={killed}"]) == cli.REFUSED
+    assert f"start it again with hydra.run.dir={killed}" in capsys.readouterr().err
+    argv = [*SMOKE, f"hydra.run.dir={killed}"]
+    assert cli.preflight(argv) == argv  # nothing of a run is there to keep
+    (killed / ".hydra" / "config.yaml").write_text("seed: 0\n")  # now Hydra's record of the run is whole
+    with pytest.raises(FileExistsError, match="holds a run that did not finish"):
+        cli.preflight(argv)
+
+
 def test_from_the_shell_a_refusal_is_one_line_and_creates_no_directory(tmp_path):
     done = run_py(tmp_path, *SMOKE, "trainer.gamma=1.5")
     assert done.returncode == 2

@@ -130,6 +130,11 @@ def resume_config(run_dir: Path) -> tuple[dict | None, DictConfig | dict]:
         return state, state["config"]
     except FileNotFoundError:
         saved = rundir.saved_config(run_dir)
+        if saved is None and (run_dir / rundir.HYDRA_DIR).is_dir():
+            raise FileNotFoundError(
+                f"resume={run_dir}: no checkpoint and no config.yaml there: a job killed before Hydra wrote its "
+                f"config, so nothing to resume; start it again with hydra.run.dir={run_dir}"
+            ) from None
         if saved is None:
             raise FileNotFoundError(
                 f"resume={run_dir}: no checkpoint and no config.yaml there, so not a run directory of this project"
@@ -151,6 +156,8 @@ def refuse_used_run_dir(run_dir: Path, *, key: str, made_by_hydra: tuple[str, ..
     held = (
         sorted(p.name for p in run_dir.iterdir() if p.name not in made_by_hydra) if run_dir.is_dir() else [run_dir.name]
     )
+    if set(held) <= set(rundir.MADE_BY_HYDRA) and rundir.saved_config(run_dir) is None:
+        return  # Hydra's record of a job killed before the config was written: no result to keep
     shown = ", ".join(held[:4]) + (", ..." if len(held) > 4 else "")
     where = f"{key} = {str(run_dir)!r}"
     if rundir.METRICS in held:
