@@ -64,11 +64,15 @@ def _best_window(run_dir: Path, window: int, log: list[dict]) -> dict | None:
     best = best_window_iteration(services, window, run_dir / CHECKPOINTS)
     if best is None:
         return None
-    metrics = _evaluation(
-        iteration_file(run_dir / CHECKPOINTS, best),
-        {"eval": {"video": False}},
-        run_dir / EVALUATIONS / f"best_window{window}_iter{best}",
-    )
+    own = json.loads((run_dir / METRICS).read_text())
+    if own.get("keep_best") == window and own.get("evaluated_iteration") == best:
+        metrics = own  # train.keep_best=<window> already evaluated this checkpoint, on the same episodes
+    else:
+        metrics = _evaluation(
+            iteration_file(run_dir / CHECKPOINTS, best),
+            {"eval": {"video": False}},
+            run_dir / EVALUATIONS / f"best_window{window}_iter{best}",
+        )
     return {"iteration": best, "services": metrics["services_per_episode"], "minutes": _training_minutes(log)}
 
 

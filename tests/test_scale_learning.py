@@ -37,6 +37,24 @@ def test_each_learner_meets_the_target_on_its_own_seeds():
     assert best["seeds_meeting_target_best_window"] == 2 and best["target_met_best_window"] is False
 
 
+def test_a_best_window_the_run_evaluated_itself_is_read_not_evaluated_again(tmp_path):
+    from uam_torchrl import rundir
+
+    run_dir = tmp_path / "run"
+    for k in (1, 2):  # not loadable: an evaluation of either would fail
+        rundir.iteration_file(run_dir / rundir.CHECKPOINTS, k).parent.mkdir(parents=True, exist_ok=True)
+        rundir.iteration_file(run_dir / rundir.CHECKPOINTS, k).write_bytes(b"not a checkpoint")
+    own = {"services_per_episode": 12.5, "keep_best": 1, "evaluated_iteration": 2}
+    (run_dir / rundir.METRICS).write_text(json.dumps(own))
+    log = [
+        {"services": "3.0", "collect_s": "50", "update_s": "10"},
+        {"services": "9.0", "collect_s": "50", "update_s": "10"},
+    ]
+    best = scale_learning._best_window(run_dir, 1, log)
+    assert best["iteration"] == 2 and best["services"] == 12.5
+    assert not (run_dir / rundir.EVALUATIONS).exists()
+
+
 def test_the_scale_sweep_runs_and_is_summarised_against_monte_carlo(tmp_path):
     sweep = tmp_path / "scale"
     done = subprocess.run(
