@@ -93,6 +93,8 @@ def test_shapes_and_bad_inputs():
         CommNet(n_agents=J, n_agent_inputs=F, n_agent_outputs=A, comm_range_m=0)
     with pytest.raises(ValueError, match="n_agents >= 2"):
         HybridActorNet(n_agents=1, n_agent_inputs=F, n_agent_outputs=A)
+    with pytest.raises(TypeError, match="takes no comm_range_m"):
+        HybridActorNet(n_agents=J, n_agent_inputs=F, n_agent_outputs=A, comm_range_m=1_000.0)
 
 
 def test_critics():

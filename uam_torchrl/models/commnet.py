@@ -141,4 +141,6 @@ class HybridActorNet(_SharedAgentNet):
     def __init__(self, *, n_agents: int, **kwargs):
         if n_agents < 2:
             raise ValueError(f"HybridActorNet needs n_agents >= 2 to split into two halves, got {n_agents}")
+        if "comm_range_m" in kwargs:  # its CommNet half would read the last 3 inputs as positions
+            raise TypeError("HybridActorNet takes no comm_range_m: its agents talk to their whole half")
         super().__init__(n_agents=n_agents, n_comm=n_agents // 2, **kwargs)
