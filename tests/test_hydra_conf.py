@@ -87,6 +87,27 @@ def test_the_scale_preset_is_100_aircraft_on_the_metro_map_with_k_nearest_aircra
     assert run.train.keep_best == 25 and run.train.checkpoint_every == 25  # the best window's checkpoint
 
 
+def test_the_scale_ctde_preset_is_the_scale_runs_of_commnet_ctde_with_its_measured_levers():
+    from hydra import compose, initialize_config_dir
+
+    from uam_torchrl.config import register_configs, to_run_config
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):
+        cfg = compose("config", overrides=["+experiment=scale_ctde"], return_hydra_config=True)
+        assert cfg.hydra.sweeper.params.algo == "commnet_ctde"
+        assert str(cfg.hydra.sweeper.params.seed).split(",") == ["0", "1", "2", "3", "4"]
+        run = to_run_config(compose("config", overrides=["+experiment=scale_ctde", "algo=commnet_ctde"]))
+        scale = to_run_config(compose("config", overrides=["+experiment=scale", "algo=commnet_ctde"]))
+    assert run.env == scale.env and run.train == scale.train and run.eval == scale.eval
+    assert (run.trainer.name, run.actor.name, run.critic.name) == ("td_ac", "commnet", "centralized")
+    levers = {"updates_per_episode": 10, "normalize_advantage": True, "entropy_coeff": 0.01, "lr_actor": 3e-4}
+    assert {key: getattr(run.trainer, key) for key in levers} == levers
+    assert run.trainer.reward == "individual"  # +experiment=scale's, as the measured runs had it
+    unchanged = {f: getattr(run.trainer, f) for f in vars(run.trainer) if f not in levers}
+    assert unchanged == {f: getattr(scale.trainer, f) for f in vars(scale.trainer) if f not in levers}
+
+
 def test_make_paper_runs_the_three_sweeps():
     makefile = (CONF.parent / "Makefile").read_text()
     assert "PAPER_SWEEPS ?= paper paper_fomdp paper_learners" in makefile
