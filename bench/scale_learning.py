@@ -54,17 +54,16 @@ def _sampled(run_dir: Path, episodes: int) -> dict:
     )
 
 
-def _best_window(run_dir: Path, window: int, log: list[dict]) -> dict | None:
+def _best_window(run_dir: Path, window: int, log: list[dict], own: dict) -> dict | None:
     """The checkpoint after the ``window`` iterations of ``log`` with the most services (a choice the
     training log alone makes, no evaluation episode involved; what `train.keep_best=<window>` picks),
-    evaluated like the last one."""
+    evaluated like the last one. ``own``: the run's metrics.json, read when keep_best evaluated it."""
     from uam_torchrl.checkpoint import best_window_iteration
 
     services = [float(r["services"]) for r in log]
     best = best_window_iteration(services, window, run_dir / CHECKPOINTS)
     if best is None:
         return None
-    own = json.loads((run_dir / METRICS).read_text())
     if own.get("keep_best") == window and own.get("evaluated_iteration") == best:
         metrics = own  # train.keep_best=<window> already evaluated this checkpoint, on the same episodes
     else:
@@ -124,7 +123,7 @@ def summarize(
         if metrics["algo"] not in BASELINES:
             row["services_sampled"] = _sampled(run_dir, metrics["episodes"])["services_per_episode"]
             if best_window:
-                row["best_window"] = _best_window(run_dir, best_window, log[:iterations])
+                row["best_window"] = _best_window(run_dir, best_window, log[:iterations], metrics)
         runs.append(row)
     if not runs:
         raise SystemExit(f"no finished runs (metrics.json) under {sweep}")

@@ -45,12 +45,11 @@ def test_a_best_window_the_run_evaluated_itself_is_read_not_evaluated_again(tmp_
         rundir.iteration_file(run_dir / rundir.CHECKPOINTS, k).parent.mkdir(parents=True, exist_ok=True)
         rundir.iteration_file(run_dir / rundir.CHECKPOINTS, k).write_bytes(b"not a checkpoint")
     own = {"services_per_episode": 12.5, "keep_best": 1, "evaluated_iteration": 2}
-    (run_dir / rundir.METRICS).write_text(json.dumps(own))
     log = [
         {"services": "3.0", "collect_s": "50", "update_s": "10"},
         {"services": "9.0", "collect_s": "50", "update_s": "10"},
     ]
-    best = scale_learning._best_window(run_dir, 1, log)
+    best = scale_learning._best_window(run_dir, 1, log, own)
     assert best["iteration"] == 2 and best["services"] == 12.5
     assert not (run_dir / rundir.EVALUATIONS).exists()
 

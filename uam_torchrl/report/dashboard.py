@@ -22,6 +22,7 @@ from uam_torchrl.report.tables import Table
 from uam_torchrl.rundir import CONFIG, VIDEO_GIF
 
 RUN_PAGES = "runs"  # folder of the per-run pages, beside index.html
+INDEX_HTML = "index.html"
 CSS = """
 body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;margin:0 auto;max-width:1200px;padding:1rem 2rem;
 color:#222;background:#fff}
@@ -268,6 +269,6 @@ def write_dashboard(
         + "<h2 id='runs'>Runs</h2><table><tr><th>run</th><th>setting</th><th>obs</th><th>seed</th>"
         "<th>services / episode</th><th>reward / agent</th><th>status</th></tr>" + "".join(run_rows) + "</table>"
     )
-    index = out_dir / "index.html"
+    index = out_dir / INDEX_HTML
     index.write_text(page("uam_torchrl results", body))
     return index
