@@ -156,20 +156,18 @@ def refuse_used_run_dir(run_dir: Path, *, key: str, made_by_hydra: tuple[str, ..
     held = (
         sorted(p.name for p in run_dir.iterdir() if p.name not in made_by_hydra) if run_dir.is_dir() else [run_dir.name]
     )
-    if set(held) <= set(rundir.MADE_BY_HYDRA) and rundir.saved_config(run_dir) is None:
-        return  # Hydra's record of a job killed before the config was written: no result to keep
     shown = ", ".join(held[:4]) + (", ..." if len(held) > 4 else "")
     where = f"{key} = {str(run_dir)!r}"
     if rundir.METRICS in held:
         raise FileExistsError(
             f"{where} holds a finished run (metrics.json); its results are never overwritten: choose a new directory"
         )
-    if set(held) & set(rundir.RUN_RECORDS):
+    if rundir.run_records(run_dir, held):
         raise FileExistsError(
             f"{where} holds a run that did not finish ({shown}); it is never "
             f"overwritten: use resume={run_dir} to continue it, or a new directory"
         )
-    if held:
+    if set(held) - set(rundir.MADE_BY_HYDRA):
         raise FileExistsError(f"{where} already holds {shown}; a new run needs a new or empty directory")
 
 

@@ -75,6 +75,16 @@ def is_run_dir(path: str | Path) -> bool:
     )
 
 
+def run_records(run_dir: str | Path, names: Iterable[str]) -> set[str]:
+    """Which of ``names`` (entries of ``run_dir``) show that a run used it (RUN_RECORDS); Hydra's
+    .hydra/ counts only with its config.yaml: without it, the job was killed before anything of a
+    run was written, and a new run may start there."""
+    records = set(names) & set(RUN_RECORDS)
+    if HYDRA_DIR in records and not (Path(run_dir) / HYDRA_DIR / CONFIG).is_file():
+        records.discard(HYDRA_DIR)
+    return records
+
+
 def saved_config(run_dir: str | Path) -> Path | None:
     """The file holding the run's config: config.yaml, else Hydra's record of it (a run killed
     before it wrote its own); None when there is neither."""
