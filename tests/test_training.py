@@ -55,9 +55,11 @@ def run_py(cwd: Path, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(ROOT / "run.py"), *args], capture_output=True, text=True, cwd=cwd)
 
 
-@pytest.mark.parametrize(
-    "algo,obs", [(a, "pomdp") for a in algorithm_presets() if a != "commnet_ctde_literal"] + [("commnet_ctde", "fomdp")]
-)
+# The literal reading is the paper's method: its rows carry commnet_ctde's name and their own label.
+PRESET_NAME_AND_LABEL = {"commnet_ctde_literal": ("commnet_ctde", "commnet_ctde (literal)")}
+
+
+@pytest.mark.parametrize("algo,obs", [(a, "pomdp") for a in algorithm_presets()] + [("commnet_ctde", "fomdp")])
 def test_every_algorithm_trains_and_evaluates_through_run_py(tmp_path, algo, obs):
     run_dir = tmp_path / "run"
     video = algo == "commnet_ctde" and obs == "pomdp"  # one run draws its video (tests/test_render.py: the rest)
@@ -73,14 +75,15 @@ def test_every_algorithm_trains_and_evaluates_through_run_py(tmp_path, algo, obs
         f"hydra.run.dir={run_dir}",
     )
     assert done.returncode == 0, done.stderr[-3000:]
-    check_metrics(run_dir / "metrics.json", algo, obs)
+    name, label = PRESET_NAME_AND_LABEL.get(algo, (algo, algo))
+    assert check_metrics(run_dir / "metrics.json", name, obs)["label"] == label
     assert (run_dir / "eval_episode0.gif").is_file() == video
     assert (run_dir / "checkpoints" / "latest.pt").is_file()
     assert (run_dir / "eval_episodes.csv").read_text().count("\n") == 1 + 2 * 10
     learned = {"dqn": ("loss_q", "grad_norm_q", "epsilon"), "monte_carlo": None, "greedy": None}.get(
         algo, ("loss_actor", "loss_critic", "grad_norm_actor", "grad_norm_critic")
     )
-    if algo in ("commnet_ctde", "hybrid", "dnn", "iac"):
+    if algo in ("commnet_ctde", "commnet_ctde_literal", "hybrid", "dnn", "iac"):
         learned = (*learned, "entropy", "td_error_mean")
     if learned is None:
         assert not (run_dir / "train_log.csv").exists()  # nothing to train

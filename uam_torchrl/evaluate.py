@@ -32,7 +32,7 @@ from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
 from uam_torchrl.config import EvalConfig, RunConfig, to_run_config
 from uam_torchrl.env import EnvConfig, UAMEnv
 from uam_torchrl.legacy import upgrade_config
-from uam_torchrl.metrics import energy_over_episode, episode_values
+from uam_torchrl.metrics import episode_values
 from uam_torchrl.rundir import (
     EPISODES_CSV,
     EVALUATIONS,
@@ -84,13 +84,11 @@ def run_episodes(
         position_m = torch.cat(
             [rollout["agents", "info", "position_m"][:, :1], rollout["next", "agents", "info", "position_m"]], 1
         )
-        energy_kwh = energy_over_episode(rollout)
         action = rollout["agents", "action"].float()
         values.update(
             x_m=position_m[..., 0],
             y_m=position_m[..., 1],
             altitude_m=position_m[..., 2],
-            energy_kwh=energy_kwh,
             action=torch.cat([torch.full_like(action[:, :1], -1.0), action], 1),
         )
         for name, value in values.items():

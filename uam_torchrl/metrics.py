@@ -18,12 +18,12 @@ PER_EPISODE = ("passengers_arrived", "passengers_served", "passengers_lost")
 def episode_values(episodes: TensorDictBase, capacity_kwh: float) -> dict[str, torch.Tensor]:
     """Raw values of a batch of whole episodes (E, T), as a rollout or a collector gives them:
     (E, J) per agent (PER_AGENT, ``reward`` summed over the episode, ``min_energy_kwh`` and
-    ``min_soc`` over its steps, the state after reset included) and (E,) per episode (PER_EPISODE,
-    ``share_of_demand_served``)."""
+    ``min_soc`` over its steps, the state after reset included), (E,) per episode (PER_EPISODE,
+    ``share_of_demand_served``) and (E, T + 1, J) per step (``energy_kwh``)."""
     last = episodes["next"][:, -1]
     values = {name: last[GROUP, "info", name] for name in PER_AGENT}
     values["reward"] = episodes["next", GROUP, "reward"].sum(1)[..., 0]
-    energy_kwh = energy_over_episode(episodes)
+    values["energy_kwh"] = energy_kwh = energy_over_episode(episodes)
     values["min_energy_kwh"] = energy_kwh.amin(1)
     values["min_soc"] = values["min_energy_kwh"] / capacity_kwh
     values.update({name: last["info", name] for name in PER_EPISODE})
