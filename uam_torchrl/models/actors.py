@@ -6,6 +6,8 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import MaskedCategorical, MultiAgentMLP, ProbabilisticActor
 
+from uam_torchrl.models.defaults import ACTIVATION
+
 GROUP = "agents"
 OBSERVATION_KEY = (GROUP, "observation")
 MASK_KEY = (GROUP, "action_mask")
@@ -19,8 +21,8 @@ def mlp_actor_net(
     """Agents that do not talk, one output per action: the DNN baseline's actor (CommNet's depth,
     parameters shared), or with ``share_params=False`` DQN's independent Q-networks. The other
     keywords are MultiAgentMLP's, as CommNet's: ``n_agents``, ``n_agent_inputs``, ``n_agent_outputs``,
-    ``device``, ``activation_class`` (ReLU unless given)."""
-    multi_agent_mlp_kwargs.setdefault("activation_class", nn.ReLU)
+    ``device``, ``activation_class`` (Table IV's ReLU unless given)."""
+    multi_agent_mlp_kwargs.setdefault("activation_class", ACTIVATION)
     return MultiAgentMLP(
         centralized=False, share_params=share_params, depth=depth, num_cells=hidden, **multi_agent_mlp_kwargs
     )

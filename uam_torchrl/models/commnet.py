@@ -12,6 +12,8 @@ import torch
 from torch import nn
 from torchrl.modules.models.multiagent import MultiAgentNetBase
 
+from uam_torchrl.models.defaults import ACTIVATION
+
 
 def mean_of_others(hidden: torch.Tensor, neighbours: torch.Tensor | None = None) -> torch.Tensor:
     """For every agent, the mean hidden state of the other agents, over dim -2.
@@ -43,7 +45,7 @@ class CommNetCore(nn.Module):
         *,
         hidden: int = 64,
         comm_steps: int = 2,
-        activation_class: type[nn.Module] = nn.ReLU,
+        activation_class: type[nn.Module] = ACTIVATION,
         comm_range_m: float | None = None,
         device=None,
     ):

@@ -7,6 +7,8 @@ import torch
 from torch import nn
 from torchrl.modules import MLP
 
+from uam_torchrl.models.defaults import ACTIVATION
+
 
 class CentralizedCritic(nn.Module):
     """V(s) on the global state (..., S), broadcast to every agent: (..., n_agents, 1).
@@ -18,7 +20,7 @@ class CentralizedCritic(nn.Module):
         """``mlp_kwargs`` (``activation_class``: ReLU unless given, ``device``) go to TorchRL's MLP."""
         super().__init__()
         self.n_agents = n_agents
-        mlp_kwargs.setdefault("activation_class", nn.ReLU)
+        mlp_kwargs.setdefault("activation_class", ACTIVATION)
         self.net = MLP(in_features=state_dim, out_features=1, depth=depth, num_cells=hidden, **mlp_kwargs)
 
     def forward(self, state: torch.Tensor) -> torch.Tensor:
@@ -44,7 +46,7 @@ class PerAgentMLP(nn.Module):
         n_agents: int,
         hidden: int = 256,
         depth: int = 2,
-        activation_class: type[nn.Module] = nn.ReLU,
+        activation_class: type[nn.Module] = ACTIVATION,
         device=None,
     ):
         super().__init__()
