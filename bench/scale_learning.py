@@ -64,7 +64,11 @@ def _best_window(run_dir: Path, window: int, log: list[dict], own: dict) -> dict
     best = best_window_iteration(services, window, run_dir / CHECKPOINTS)
     if best is None:
         return None
-    if own.get("keep_best") == window and own.get("evaluated_iteration") == best:
+    if (
+        own.get("keep_best") == window
+        and own.get("keep_best_by", "training") == "training"
+        and (own.get("evaluated_iteration") == best)
+    ):
         metrics = own  # train.keep_best=<window> already evaluated this checkpoint, on the same episodes
     else:
         metrics = _evaluation(
@@ -75,27 +79,71 @@ def _best_window(run_dir: Path, window: int, log: list[dict], own: dict) -> dict
     return {"iteration": best, "services": metrics["services_per_episode"], "minutes": _training_minutes(log)}
 
 
+def _validated(run_dir: Path, window: int, seed: int, log: list[dict], own: dict) -> dict | None:
+    """The checkpoint among those at ``window``, 2·``window``, … whose policy serves most on the
+    validation episodes of ``seed`` (what `train.keep_best=<window> train.keep_best_by=validation
+    train.validation_seed=<seed>` picks, by the same function), evaluated like the last one."""
+    from omegaconf import OmegaConf
+
+    from uam_torchrl.algorithms import build_algorithm
+    from uam_torchrl.checkpoint import load_checkpoint
+    from uam_torchrl.config import to_run_config
+    from uam_torchrl.env import UAMEnv
+    from uam_torchrl.legacy import upgrade_config
+    from uam_torchrl.train import keep_best
+
+    selection = {"keep_best": window, "keep_best_by": "validation", "validation_seed": seed}
+    if all(own.get(key) == value for key, value in selection.items()):  # the run chose so itself
+        chosen, metrics = own, own
+    else:
+        saved = upgrade_config(load_checkpoint(run_dir)["config"])
+        # checkpoint_every: the run is not trained again, and its checkpoints are what they are
+        run = to_run_config(OmegaConf.merge(saved, {"train": {**selection, "checkpoint_every": window}}))
+        algo = build_algorithm(run, UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed))
+        chosen = keep_best(run, algo, run_dir, len(log))
+        if "validation_services" not in chosen or not chosen["validation_services"]:
+            return None
+        metrics = _evaluation(
+            iteration_file(run_dir / CHECKPOINTS, chosen["evaluated_iteration"]),
+            {"eval": {"video": False}},
+            run_dir / EVALUATIONS / f"validated{window}_seed{seed}_iter{chosen['evaluated_iteration']}",
+        )
+    return {
+        "iteration": chosen["evaluated_iteration"],
+        "services": metrics["services_per_episode"],
+        "minutes": _training_minutes(log),
+        "validation_services": chosen["validation_services"],
+    }
+
+
 def _meets_target(result: dict | None) -> bool:
     return bool(result) and result.get("x_monte_carlo", 0) >= TARGET_MULTIPLE and result["minutes"] <= TARGET_MINUTES
 
 
-def _checkpoint_suffixes(best_window: int | None) -> tuple[str, ...]:
-    """The evaluated checkpoints a report counts: the run's own, and with --best-window the best window's."""
-    return ("", "_best_window") if best_window else ("",)
+def _checkpoint_suffixes(best_window: int | None, validation_seed: int | None = None) -> tuple[str, ...]:
+    """The evaluated checkpoints a report counts: the run's own, with --best-window the best window's,
+    and with --validation-seed too the best on validation episodes."""
+    if not best_window:
+        return ("",)
+    return ("", "_best_window", "_validated") if validation_seed is not None else ("", "_best_window")
 
 
-def _target_counts(rows: list[dict], best_window: int | None) -> dict:
-    """How many of one learner's seeds meet the target, with its last and its best-window checkpoint
-    (a seed run twice counts once)."""
+def _target_counts(rows: list[dict], best_window: int | None, validation_seed: int | None = None) -> dict:
+    """How many of one learner's seeds meet the target, with its own checkpoint, its best-window one
+    and its best-on-validation one (a seed run twice counts once)."""
     counts = {"seeds": len({r["seed"] for r in rows})}
-    for suffix in _checkpoint_suffixes(best_window):
-        met = {r["seed"] for r in rows if _meets_target(r.get("best_window") if suffix else r)}
+    for suffix in _checkpoint_suffixes(best_window, validation_seed):
+        met = {r["seed"] for r in rows if _meets_target(r.get(suffix[1:]) if suffix else r)}
         counts.update({f"seeds_meeting_target{suffix}": len(met), f"target_met{suffix}": len(met) >= 3})
     return counts
 
 
 def summarize(
-    sweep: Path, best_window: int | None = None, baselines: Path | None = None, iterations: int | None = None
+    sweep: Path,
+    best_window: int | None = None,
+    baselines: Path | None = None,
+    iterations: int | None = None,
+    validation_seed: int | None = None,
 ) -> dict:
     """``baselines``: a sweep on the same map whose Monte Carlo and greedy runs stand in for the
     sweep's own (for learner runs trained alone, outside the preset's sweep). ``iterations``: read
@@ -124,6 +172,8 @@ def summarize(
             row["services_sampled"] = _sampled(run_dir, metrics["episodes"])["services_per_episode"]
             if best_window:
                 row["best_window"] = _best_window(run_dir, best_window, log[:iterations], metrics)
+            if best_window and validation_seed is not None:
+                row["validated"] = _validated(run_dir, best_window, validation_seed, log, metrics)
         runs.append(row)
     if not runs:
         raise SystemExit(f"no finished runs (metrics.json) under {sweep}")
@@ -139,8 +189,9 @@ def summarize(
             row["x_monte_carlo"] = row["services"] / baseline
             if "services_sampled" in row:
                 row["x_monte_carlo_sampled"] = row["services_sampled"] / baseline
-            if row.get("best_window"):
-                row["best_window"]["x_monte_carlo"] = row["best_window"]["services"] / baseline
+            for chosen in ("best_window", "validated"):
+                if row.get(chosen):
+                    row[chosen]["x_monte_carlo"] = row[chosen]["services"] / baseline
     report = {
         "sweep": str(sweep),
         "runs": runs,
@@ -150,11 +201,13 @@ def summarize(
         f"{TARGET_MINUTES:g} min of training, in >= 3 seeds of each learner",
         "iterations": iterations,
         "learners": {
-            algo: _target_counts(rows, best_window) for algo, rows in by_algo.items() if algo not in BASELINES
+            algo: _target_counts(rows, best_window, validation_seed)
+            for algo, rows in by_algo.items()
+            if algo not in BASELINES
         },
     }
     # Each learner is held to the target on its own seeds: two learners with 2 seeds each are not 4.
-    for suffix in _checkpoint_suffixes(best_window):
+    for suffix in _checkpoint_suffixes(best_window, validation_seed):
         report[f"target_met{suffix}"] = bool(report["learners"]) and all(
             counts[f"target_met{suffix}"] for counts in report["learners"].values()
         )
@@ -187,12 +240,25 @@ def main(argv: list[str] | None = None) -> int:
         help="with --best-window: choose among the windows of the first N iterations and count "
         "their training minutes, as if the runs had stopped there",
     )
+    parser.add_argument(
+        "--validation-seed",
+        type=int,
+        default=None,
+        metavar="S",
+        help="with --best-window K: also evaluate the checkpoint (at K, 2K, ...) that serves most on the "
+        "validation episodes of seed S (train.keep_best_by=validation)",
+    )
     args = parser.parse_args(argv)
     if args.iterations is not None and (args.iterations < 1 or not args.best_window):
         parser.error(f"--iterations {args.iterations}: expected an integer >= 1, with --best-window")
+    if args.validation_seed is not None and (args.validation_seed < 0 or not args.best_window or args.iterations):
+        parser.error(
+            f"--validation-seed {args.validation_seed}: expected an integer >= 0, with --best-window and "
+            "without --iterations"
+        )
     if args.baselines is not None and not args.baselines.is_dir():
         parser.error(f"--baselines {args.baselines}: no such directory")
-    report = summarize(args.sweep, args.best_window, args.baselines, args.iterations)
+    report = summarize(args.sweep, args.best_window, args.baselines, args.iterations, args.validation_seed)
     lines = [
         "| algorithm | seed | services per episode | sampled actions | × Monte Carlo | aircraft lost | training min |",
         "|---|---|---|---|---|---|---|",
@@ -204,17 +270,23 @@ def main(argv: list[str] | None = None) -> int:
             f"| {r['algo']} | {r['seed']} | {r['services']:.2f} | {sampled} | {multiple} | "
             f"{r['aircraft_lost']:.2f} | {r['minutes']:.1f} |"
         )
-    chosen = [r for r in report["runs"] if r.get("best_window")]
-    if chosen:
+    titles = {
+        "best_window": f"Best {args.best_window}-iteration training window's checkpoint",
+        "validated": f"Checkpoint that serves most on validation seed {args.validation_seed}",
+    }
+    for choice, title in titles.items():
+        chosen = [r for r in report["runs"] if r.get(choice)]
+        if not chosen:
+            continue
         lines += [
             "",
-            f"Best {args.best_window}-iteration training window's checkpoint, deterministic evaluation:",
+            f"{title}, deterministic evaluation:",
             "",
             "| algorithm | seed | iteration | services per episode | × Monte Carlo | training min |",
             "|---|---|---|---|---|---|",
         ]
         for r in chosen:
-            best = r["best_window"]
+            best = r[choice]
             multiple = f"{best['x_monte_carlo']:.2f}" if "x_monte_carlo" in best else "–"
             lines.append(
                 f"| {r['algo']} | {r['seed']} | {best['iteration']} | {best['services']:.2f} | {multiple} | "
@@ -240,6 +312,12 @@ def main(argv: list[str] | None = None) -> int:
                 f"; with the best {args.best_window}-iteration window{scope}: "
                 f"{counts['seeds_meeting_target_best_window']} of {counts['seeds']} seeds, "
                 f"{'met' if counts['target_met_best_window'] else 'not met'}"
+            )
+        if "target_met_validated" in counts:
+            line += (
+                f"; with the best on validation seed {args.validation_seed}: "
+                f"{counts['seeds_meeting_target_validated']} of {counts['seeds']} seeds, "
+                f"{'met' if counts['target_met_validated'] else 'not met'}"
             )
         lines.append(line + ".")
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -134,6 +134,12 @@ CASES = [
         r"train.keep_best = 25 is not allowed with train.checkpoint_every = 10: every window must end on a "
         r"checkpoint; expected a multiple of 10",
     ),
+    (["train.keep_best_by=best"], r"train.keep_best_by = 'best' is not allowed; expected one of \('training', 'v"),
+    (["train.keep_best_by=validation"], r"train.keep_best_by = 'validation' .*with train.keep_best = null"),
+    (
+        ["train.keep_best=1", "train.keep_best_by=validation", "train.validation_seed=2023"],
+        r"train.validation_seed = 2023 is not allowed: it is eval.seed, the held-out evaluation episodes",
+    ),
     (["train.episodes=-1"], r"train.episodes = -1 is not allowed; expected an integer >= 0"),
     (["eval.episodes=0"], r"eval.episodes = 0 is not allowed"),
     (["eval.num_envs=0"], r"eval.num_envs = 0 is not allowed"),

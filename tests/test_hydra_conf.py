@@ -1,5 +1,6 @@
 """The Hydra `env` and `obs` groups in conf/ are the EnvConfig defaults, checked key by key."""
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -99,7 +100,11 @@ def test_the_scale_ctde_preset_is_the_scale_runs_of_commnet_ctde_with_its_measur
         assert str(cfg.hydra.sweeper.params.seed).split(",") == ["0", "1", "2", "3", "4"]
         run = to_run_config(compose("config", overrides=["+experiment=scale_ctde", "algo=commnet_ctde"]))
         scale = to_run_config(compose("config", overrides=["+experiment=scale", "algo=commnet_ctde"]))
-    assert run.env == scale.env and run.train == scale.train and run.eval == scale.eval
+    assert run.env == scale.env and run.eval == scale.eval
+    # Training as the measured runs; which checkpoint is evaluated: the best on validation episodes
+    # (bench/scale_learning.py --validation-seed 1 chose so afterwards for those runs).
+    assert dataclasses.replace(run.train, keep_best_by="training") == scale.train
+    assert (run.train.keep_best_by, run.train.validation_seed, run.train.validation_episodes) == ("validation", 1, None)
     assert (run.trainer.name, run.actor.name, run.critic.name) == ("td_ac", "commnet", "centralized")
     levers = {"updates_per_episode": 10, "normalize_advantage": True, "entropy_coeff": 0.01, "lr_actor": 3e-4}
     assert {key: getattr(run.trainer, key) for key in levers} == levers

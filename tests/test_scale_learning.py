@@ -118,3 +118,16 @@ def test_the_scale_sweep_runs_and_is_summarised_against_monte_carlo(tmp_path):
     assert (
         alone_cli.returncode == 2 and "--iterations 3: expected an integer >= 1, with --best-window" in alone_cli.stderr
     )
+    # The checkpoint that serves most on validation episodes (train.keep_best_by=validation's choice).
+    validated = summarise(sweep, "--out", tmp_path / "v.json", "--best-window", "1", "--validation-seed", "1")
+    assert validated.returncode == 0, validated.stderr[-3000:]
+    validated_report = json.loads((tmp_path / "v.json").read_text())
+    chosen = next(r for r in validated_report["runs"] if r["algo"] == "commnet_mappo")["validated"]
+    assert chosen["iteration"] == 2 and list(chosen["validation_services"]) == ["2"]
+    assert (sweep / learner["run"] / "evaluations" / "validated1_seed1_iter2" / "metrics.json").is_file()
+    assert "seeds_meeting_target_validated" in validated_report["learners"]["commnet_mappo"]
+    assert "validation seed 1" in (tmp_path / "v.md").read_text()
+    no_window = summarise(alone, "--validation-seed", "1")
+    assert no_window.returncode == 2 and "--validation-seed 1: expected an integer >= 0, with --best-window" in (
+        no_window.stderr
+    )

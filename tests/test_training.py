@@ -374,3 +374,48 @@ def test_keep_best_evaluates_the_checkpoint_of_the_best_training_window(tmp_path
     assert "evaluated_iteration" not in plain
     last_actor = torch.load(iteration_file(tmp_path / "plain" / "checkpoints", 3), weights_only=False)["algo"]["actor"]
     assert all(torch.equal(evaluated[1][name], value) for name, value in last_actor.items())
+
+
+def test_keep_best_by_validation_evaluates_the_checkpoint_that_serves_most_on_validation_episodes(
+    tmp_path, monkeypatch
+):
+    import uam_torchrl.train as training
+    from uam_torchrl.evaluate import evaluate_checkpoint
+    from uam_torchrl.rundir import iteration_file
+
+    overrides = (
+        "algo=dnn",
+        "train.episodes=8",
+        "train.keep_best=1",
+        "train.keep_best_by=validation",
+        "eval.video=false",
+    )
+    # The scores of the real validation: one per checkpoint (iterations 1-4), each what an evaluation of
+    # that checkpoint on the validation seed gives (the path bench/scale_learning.py takes for old runs).
+    for name in ("real", "designed"):
+        (tmp_path / name).mkdir()
+    metrics = train(compose_run(*overrides), tmp_path / "real")
+    checkpoints = tmp_path / "real" / "checkpoints"
+    assert list(metrics["validation_services"]) == ["1", "2", "3", "4"] and metrics["validation_seed"] == 1
+    scores = {int(k): v for k, v in metrics["validation_services"].items()}
+    assert metrics["evaluated_iteration"] == max(scores, key=scores.get)
+    again, _ = evaluate_checkpoint(
+        iteration_file(checkpoints, 3), {"eval": {"seed": 1, "video": False}}, tmp_path / "v"
+    )
+    assert again["services_per_episode"] == scores[3]
+
+    # The choice follows the scores, whatever they are: here iteration 2's.
+    designed = iter([1.0, 5.0, 2.0, 0.5])
+    monkeypatch.setattr(training, "validation_services", lambda policy, run: next(designed))
+    evaluated = []
+    real_evaluate_to = training.evaluate_to
+
+    def recording_evaluate_to(directory, policy, run, **kwargs):
+        evaluated.append({k: v.clone() for k, v in policy.state_dict().items()})
+        return real_evaluate_to(directory, policy, run, **kwargs)
+
+    monkeypatch.setattr(training, "evaluate_to", recording_evaluate_to)
+    chosen = train(compose_run(*overrides), tmp_path / "designed")
+    assert (chosen["evaluated_iteration"], chosen["keep_best_by"]) == (2, "validation")
+    actor = torch.load(iteration_file(tmp_path / "designed" / "checkpoints", 2), weights_only=False)["algo"]["actor"]
+    assert all(torch.equal(evaluated[0][name], value) for name, value in actor.items())

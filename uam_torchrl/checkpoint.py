@@ -21,10 +21,16 @@ def best_window_iteration(services: Sequence[float], window: int, directory: str
     """The iteration k that ends the ``window`` training iterations with the most services on
     average, among k = window, 2·window, … that have a checkpoint in ``directory`` (the first on a
     tie); None when none has. ``services``: one value per iteration, from the first."""
-    ends = [k for k in range(window, len(services) + 1, window) if iteration_file(directory, k).is_file()]
+    ends = window_ends(len(services), window, directory)
     if not ends:
         return None
     return max(ends, key=lambda k: sum(services[k - window : k]) / window)
+
+
+def window_ends(iterations: int, window: int, directory: str | Path) -> list[int]:
+    """The iterations window, 2·window, … up to ``iterations`` that have a checkpoint in ``directory``:
+    the checkpoints ``train.keep_best`` chooses among."""
+    return [k for k in range(window, iterations + 1, window) if iteration_file(directory, k).is_file()]
 
 
 def save_checkpoint(directory: str | Path, state: dict, iteration: int, *, latest_only: dict | None = None) -> Path:

@@ -172,10 +172,12 @@ def refuse_used_run_dir(run_dir: Path, *, key: str, made_by_hydra: tuple[str, ..
 
 
 def _check_buildable(run) -> None:
-    """The env (map, demand against the map) and the algorithm against the env's specs."""
+    """What training needs of the config, the env (map, demand against the map) and the algorithm
+    against the env's specs."""
     from uam_torchrl.algorithms import build_algorithm
     from uam_torchrl.env import UAMEnv
 
+    run.validate_training()
     build_algorithm(run, UAMEnv(run.env, num_envs=1, device=run.device, seed=run.seed))
 
 

@@ -385,15 +385,29 @@ class TrainConfig:
     episodes: int = 5_500  # the paper's training epochs, one episode each
     num_envs: int = 64  # episodes collected in parallel per iteration
     checkpoint_every: int = 10  # iterations between checkpoints (and one at the end)
-    # Evaluate, instead of the last iterate, the checkpoint that ends the best `keep_best`-iteration
-    # window of training services (windows end at keep_best, 2·keep_best, …): chosen from
-    # train_log.csv alone, no evaluation episode is looked at. None: the last iterate.
+    # Evaluate, instead of the last iterate, the best of the checkpoints at keep_best, 2·keep_best, …
+    # None: the last iterate. Best by `keep_best_by`: "training", the checkpoint that ends the best
+    # keep_best-iteration window of training services (train_log.csv alone); "validation", the one
+    # whose policy serves most on validation episodes: eval's episodes and exploration on their own
+    # seed, `validation_seed` (never eval.seed, so the evaluation stays held out).
     keep_best: Optional[int] = None
+    keep_best_by: str = "training"
+    validation_seed: int = 1
+    validation_episodes: Optional[int] = None  # None: eval.episodes
 
     def validate(self) -> None:
         check_int("train.episodes", self.episodes, low=0)
         check_int("train.num_envs", self.num_envs, low=1)
         check_int("train.checkpoint_every", self.checkpoint_every, low=1)
+        check_choice("train.keep_best_by", self.keep_best_by, KEEP_BEST_BY)
+        check_int("train.validation_seed", self.validation_seed, low=0)
+        if self.validation_episodes is not None:
+            check_int("train.validation_episodes", self.validation_episodes, low=1)
+        if self.keep_best_by == "validation" and self.keep_best is None:
+            raise ValueError(
+                "train.keep_best_by = 'validation' is not allowed with train.keep_best = null: there are "
+                "no checkpoints to choose from; expected train.keep_best=<a multiple of train.checkpoint_every>"
+            )
         if self.keep_best is not None:
             check_int("train.keep_best", self.keep_best, low=1)
             if self.keep_best % self.checkpoint_every:
@@ -404,6 +418,7 @@ class TrainConfig:
                 )
 
 
+KEEP_BEST_BY = ("training", "validation")
 WANDB_MODES = ("offline", "online")
 
 
@@ -483,6 +498,14 @@ class RunConfig:
         check_device(self.device)
         if self.label is not None and not str(self.label).strip():
             raise ValueError(f"label = {self.label!r} is not allowed; expected a non-empty name or null")
+
+    def validate_training(self) -> None:
+        """What only a run that trains must hold (an evaluation of its checkpoint may set any eval.seed)."""
+        if self.train.keep_best_by == "validation" and self.train.validation_seed == self.eval.seed:
+            raise ValueError(
+                f"train.validation_seed = {self.train.validation_seed} is not allowed: it is eval.seed, the "
+                "held-out evaluation episodes; expected another seed"
+            )
 
 
 def check_device(device: str) -> None:

@@ -6,6 +6,7 @@ num_envs × T), so iterations end on episode boundaries and a resumed run starts
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -16,10 +17,16 @@ from torchrl.collectors import Collector
 from tqdm import tqdm
 
 from uam_torchrl.algorithms import Algorithm, build_algorithm
-from uam_torchrl.checkpoint import best_window_iteration, drop_resume_only, load_checkpoint, save_checkpoint
+from uam_torchrl.checkpoint import (
+    best_window_iteration,
+    drop_resume_only,
+    load_checkpoint,
+    save_checkpoint,
+    window_ends,
+)
 from uam_torchrl.config import RunConfig
 from uam_torchrl.env import UAMEnv
-from uam_torchrl.evaluate import evaluate_to
+from uam_torchrl.evaluate import evaluate_to, run_episodes
 from uam_torchrl.loggers import CSVLog, RunLogger
 from uam_torchrl.metrics import episode_values, training_row
 from uam_torchrl.rundir import CHECKPOINTS, TRAIN_LOG, is_finished, iteration_file, remove_interrupted_writes
@@ -43,6 +50,7 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False, checkpoi
     """Train, checkpoint and evaluate into ``run_dir``; returns the evaluation metrics. With
     ``resume``, continue from ``checkpoint`` (the caller loaded it already), else from the newest
     checkpoint that loads, else from the start."""
+    run.validate_training()
     run_dir = Path(run_dir)
     # Adam's second moments of rarely-active inputs decay into subnormal floats, which x86 CPUs
     # compute up to 100x slower: flushed, Algorithm 1's 55 000 steps take ~30 % less time
@@ -92,7 +100,7 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False, checkpoi
                 start_iteration,
             )
         last = iterations if remaining else start_iteration
-        extra = _keep_best(run, algo, run_dir, last) if run.train.keep_best and algo.trainable else None
+        extra = keep_best(run, algo, run_dir, last) if run.train.keep_best and algo.trainable else None
         metrics = evaluate_to(run_dir, algo.policy, run, extra=extra)
         logger.log_evaluation(last, metrics)
     finally:
@@ -172,13 +180,37 @@ def _iterate(
     return episodes_done
 
 
-def _keep_best(run: RunConfig, algo: Algorithm, run_dir: Path, last: int) -> dict:
-    """Load into ``algo`` the checkpoint that ends its best ``train.keep_best``-iteration window of
-    training services (train_log.csv, which a resumed run continues); metrics.json says which."""
+def keep_best(run: RunConfig, algo: Algorithm, run_dir: Path, last: int) -> dict:
+    """Load into ``algo`` the checkpoint ``train.keep_best`` chooses (by ``train.keep_best_by``) among
+    the run's checkpoints at keep_best, 2·keep_best, … of train_log.csv's iterations (which a resumed
+    run continues), ``last`` when there is none; returns the fields that say which for metrics.json."""
     services = [float(row["services"]) for row in CSVLog(run_dir / TRAIN_LOG).read()]  # [] if nothing ran
-    best = best_window_iteration(services, run.train.keep_best, run_dir / CHECKPOINTS)
+    window, directory = run.train.keep_best, run_dir / CHECKPOINTS
+    chosen = {"keep_best": window, "keep_best_by": run.train.keep_best_by}
+    if run.train.keep_best_by == "validation":
+        scores = {}
+        for k in window_ends(len(services), window, directory):
+            algo.load_state_dict(load_checkpoint(iteration_file(directory, k))["algo"])
+            scores[k] = validation_services(algo.policy, run)
+        best = max(scores, key=scores.get) if scores else None  # the first on a tie
+        chosen.update(
+            validation_seed=run.train.validation_seed,
+            validation_services={str(k): value for k, value in scores.items()},
+        )
+    else:
+        best = best_window_iteration(services, window, directory)
     if best is None:  # fewer iterations than one window: the last iterate
         best = last
-    elif best != last:
-        algo.load_state_dict(load_checkpoint(iteration_file(run_dir / CHECKPOINTS, best))["algo"])
-    return {"evaluated_iteration": best, "keep_best": run.train.keep_best}
+    if best != last or run.train.keep_best_by == "validation":  # validation left the last candidate loaded
+        algo.load_state_dict(load_checkpoint(iteration_file(directory, best))["algo"])
+    return {"evaluated_iteration": best, **chosen}
+
+
+def validation_services(policy, run: RunConfig) -> float:
+    """Services per episode of ``policy`` on the validation episodes: ``run.eval``'s episodes and
+    exploration on ``train.validation_seed`` (``train.validation_episodes`` of them when given)."""
+    episodes = run.train.validation_episodes or run.eval.episodes
+    validation = dataclasses.replace(
+        run.eval, seed=run.train.validation_seed, episodes=episodes, num_envs=min(run.eval.num_envs, episodes)
+    )
+    return run_episodes(policy, run.env, validation, run.device)["services"].sum(-1).mean().item()
