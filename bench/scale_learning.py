@@ -64,11 +64,8 @@ def _best_window(run_dir: Path, window: int, log: list[dict], own: dict) -> dict
     best = best_window_iteration(services, window, run_dir / CHECKPOINTS)
     if best is None:
         return None
-    if (
-        own.get("keep_best") == window
-        and own.get("keep_best_by", "training") == "training"
-        and (own.get("evaluated_iteration") == best)
-    ):
+    own_choice = (own.get("keep_best"), own.get("keep_best_by", "training"), own.get("evaluated_iteration"))
+    if own_choice == (window, "training", best):
         metrics = own  # train.keep_best=<window> already evaluated this checkpoint, on the same episodes
     else:
         metrics = _evaluation(
@@ -101,7 +98,7 @@ def _validated(run_dir: Path, window: int, seed: int, log: list[dict], own: dict
         run = to_run_config(OmegaConf.merge(saved, {"train": {**selection, "checkpoint_every": window}}))
         algo = build_algorithm(run, UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed))
         chosen = keep_best(run, algo, run_dir, len(log))
-        if "validation_services" not in chosen or not chosen["validation_services"]:
+        if not chosen["validation_services"]:  # no checkpoint ends a window
             return None
         metrics = _evaluation(
             iteration_file(run_dir / CHECKPOINTS, chosen["evaluated_iteration"]),

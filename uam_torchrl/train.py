@@ -187,11 +187,12 @@ def keep_best(run: RunConfig, algo: Algorithm, run_dir: Path, last: int) -> dict
     services = [float(row["services"]) for row in CSVLog(run_dir / TRAIN_LOG).read()]  # [] if nothing ran
     window, directory = run.train.keep_best, run_dir / CHECKPOINTS
     chosen = {"keep_best": window, "keep_best_by": run.train.keep_best_by}
+    loaded = last  # the iteration whose weights algo holds
     if run.train.keep_best_by == "validation":
         scores = {}
-        for k in window_ends(len(services), window, directory):
-            algo.load_state_dict(load_checkpoint(iteration_file(directory, k))["algo"])
-            scores[k] = validation_services(algo.policy, run)
+        for loaded in window_ends(len(services), window, directory):
+            algo.load_state_dict(load_checkpoint(iteration_file(directory, loaded))["algo"])
+            scores[loaded] = validation_services(algo.policy, run)
         best = max(scores, key=scores.get) if scores else None  # the first on a tie
         chosen.update(
             validation_seed=run.train.validation_seed,
@@ -201,7 +202,7 @@ def keep_best(run: RunConfig, algo: Algorithm, run_dir: Path, last: int) -> dict
         best = best_window_iteration(services, window, directory)
     if best is None:  # fewer iterations than one window: the last iterate
         best = last
-    if best != last or run.train.keep_best_by == "validation":  # validation left the last candidate loaded
+    if best != loaded:
         algo.load_state_dict(load_checkpoint(iteration_file(directory, best))["algo"])
     return {"evaluated_iteration": best, **chosen}
 
