@@ -9,7 +9,7 @@ import yaml
 from uam_torchrl.env import EnvConfig
 from uam_torchrl.env.config import SPEC_V1_RULES, env_config_from_mapping
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "docs" / "experiments" / "scripts"))
 from calibrate_monte_carlo import PAPER, misfit, monte_carlo_metrics  # noqa: E402
 
 CONF = Path(__file__).resolve().parents[1] / "conf"

@@ -13,7 +13,13 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_every_project_import_resolves():
     missing = []
     for path in sorted(
-        {*ROOT.glob("uam_torchrl/**/*.py"), *ROOT.glob("bench/*.py"), *ROOT.glob("tests/*.py"), ROOT / "run.py"}
+        {
+            *ROOT.glob("uam_torchrl/**/*.py"),
+            *ROOT.glob("bench/*.py"),
+            *ROOT.glob("docs/experiments/scripts/*.py"),
+            *ROOT.glob("tests/*.py"),
+            ROOT / "run.py",
+        }
     ):
         for node in ast.walk(ast.parse(path.read_text())):
             if not (isinstance(node, ast.ImportFrom) and (node.module or "").startswith("uam_torchrl")):

@@ -1,4 +1,4 @@
-"""+experiment=scale as a tiny real sweep, and bench/scale_learning.py's summary of it."""
+"""+experiment=scale as a tiny real sweep, and docs/experiments/scripts/scale_learning.py's summary of it."""
 
 import json
 import shutil
@@ -7,13 +7,14 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "bench"))
+SCRIPTS = ROOT / "docs" / "experiments" / "scripts"
+sys.path.insert(0, str(SCRIPTS))
 import scale_learning  # noqa: E402
 
 
 def summarise(*args) -> subprocess.CompletedProcess:
-    """bench/scale_learning.py run as a user runs it, with ``args`` (paths as str)."""
-    command = [sys.executable, str(ROOT / "bench" / "scale_learning.py"), *map(str, args)]
+    """docs/experiments/scripts/scale_learning.py run as a user runs it, with ``args`` (paths as str)."""
+    command = [sys.executable, str(SCRIPTS / "scale_learning.py"), *map(str, args)]
     return subprocess.run(command, capture_output=True, text=True)
 
 

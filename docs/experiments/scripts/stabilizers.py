@@ -1,7 +1,7 @@
 """Which stabilisers make the paper's TD actor-critic learn: a ladder, one lever added per rung.
 
-    python bench/stabilizers.py [--seeds 0 1 2] [--preset-seeds 0 1 2 3 4] [--rungs 0 1 2]
-                                [--variants NAME ...] [--jobs 2] [--out multirun/stabilizers]
+    python docs/experiments/scripts/stabilizers.py [--seeds 0 1 2] [--preset-seeds 0 1 2 3 4] [--rungs 0 1 2]
+                                                   [--variants NAME ...] [--jobs 2] [--out multirun/stabilizers]
 
 Each rung is `python run.py algo=commnet_ctde_literal obs=pomdp seed=<k>` plus the overrides of
 every rung up to it (rung 0 is the literal reading of the paper: its reward, Algorithm 1's replay
@@ -9,8 +9,8 @@ schedule, Table IV's rates); the last rung is the `commnet_ctde` preset (checked
 ``--preset-seeds``. Each variant changes one thing of the preset (a stabiliser left out, or one
 more added). Runs go to
 ``--out/<rung>_seed<k>/`` (two side by side, one torch thread each); a finished run is read, not
-rerun. The table of services per seed goes to bench/results/stabilizers.{json,md}; Monte Carlo on
-the same evaluation episodes is the yardstick (the issue's target: 5× it in every seed).
+rerun. The table of services per seed goes to docs/experiments/results/stabilizers.{json,md}; Monte
+Carlo on the same evaluation episodes is the yardstick (the issue's target: 5× it in every seed).
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ from pathlib import Path
 
 from uam_torchrl.rundir import METRICS
 
-ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "bench" / "results"
+ROOT = Path(__file__).resolve().parents[3]
+RESULTS = ROOT / "docs" / "experiments" / "results"
 
 # (name, what the lever is, its overrides); rung k runs with the overrides of rungs 0..k.
 RUNGS: list[tuple[str, str, list[str]]] = [
@@ -76,7 +76,7 @@ def check_last_rung_is_the_preset() -> None:
     ladder, preset = OmegaConf.to_container(ladder, resolve=True), OmegaConf.to_container(preset, resolve=True)
     ladder.pop("label", None), preset.pop("label", None)
     if ladder != preset:
-        raise SystemExit(f"bench/stabilizers.py: the last rung is not algo={PRESET}; update RUNGS or the preset")
+        raise SystemExit(f"stabilizers.py: the last rung is not algo={PRESET}; update RUNGS or the preset")
 
 
 def run_one(out: Path, name: str, args: list[str]) -> dict:

@@ -2,10 +2,10 @@
 run of a sweep evaluated again on the same 100 episodes with sampled actions (as in training)
 instead of each policy's most likely valid action (the paper's inference, run.py's default):
 
-    python bench/eval_exploration.py multirun/paper-<date>/paper [--threads 1]
+    python docs/experiments/scripts/eval_exploration.py multirun/paper-<date>/paper [--threads 1]
 
 Writes each run's sampled evaluation under <run dir>/evaluations/ (kept, never overwritten: a
-second call reads it back) and the comparison to bench/results/eval_exploration.{json,md}.
+second call reads it back) and the comparison to docs/experiments/results/eval_exploration.{json,md}.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from uam_torchrl.report.runs import discover
 from uam_torchrl.report.stats import iqm_interval
 from uam_torchrl.rundir import METRICS, is_finished
 
-RESULTS = Path(__file__).parent / "results"
+RESULTS = Path(__file__).resolve().parents[1] / "results"
 RANDOM = {"eval": {"exploration": "random"}}
 
 
@@ -97,7 +97,7 @@ def main() -> None:
     )
     text = "\n".join(
         [
-            f"Sampled vs most likely action in evaluation (`python bench/eval_exploration.py "
+            f"Sampled vs most likely action in evaluation (`python docs/experiments/scripts/eval_exploration.py "
             f"{' '.join(map(str, args.sweeps))}`), 100 evaluation episodes (eval.seed 2023).",
             "",
             *lines,

@@ -1,10 +1,10 @@
 """Does the reward rank behaviours the way the task does? Non-learned policies under both shapings.
 
-    python bench/reward_check.py [--episodes 20]
+    python docs/experiments/scripts/reward_check.py [--episodes 20]
 
 Evaluates the greedy dispatcher, uniformly random valid actions (Monte Carlo) and standing still
 (HOLD everywhere) on the same evaluation seeds with EnvConfig.reward.shaping "paper" and
-"potential"; prints services and return per agent and writes bench/results/reward_check.json.
+"potential"; prints services and return per agent and writes docs/experiments/results/reward_check.json.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from uam_torchrl.config import EvalConfig
 from uam_torchrl.env import EnvConfig, RewardWeights, UAMEnv
 from uam_torchrl.evaluate import run_episodes, summarize
 
-RESULTS = Path(__file__).parent / "results" / "reward_check.json"
+RESULTS = Path(__file__).resolve().parents[1] / "results" / "reward_check.json"
 
 
 class _Hold(torch.nn.Module):

@@ -2,14 +2,16 @@
 
     python run.py -m +experiment=scale hydra/launcher=joblib hydra.launcher.n_jobs=2 threads=1 \
         hydra.sweep.dir=multirun/scale-individual
-    python bench/scale_learning.py multirun/scale-individual --out bench/results/scale_learning_individual.json
+    python docs/experiments/scripts/scale_learning.py multirun/scale-individual \
+        --out docs/experiments/results/scale_learning_individual.json
 
 For each seed of each algorithm: evaluation services per episode (deterministic actions, the
 project's default; the learner also with sampled actions, evaluated here once and kept under its
 run's evaluations/), aircraft lost, training minutes, and the learner's services as a multiple of
 Monte Carlo's mean on the same map. Target: >= 5x Monte Carlo in each of >= 3 seeds of each
-learner, within 30 minutes of training on 2 cores. Writes bench/results/scale_learning.{json,md}
-(or --out); the sweep's default directory is multirun/scale-main, the first sweep (team reward).
+learner, within 30 minutes of training on 2 cores. Writes
+docs/experiments/results/scale_learning.{json,md} (or --out); the sweep's default directory is
+multirun/scale-main, the first sweep (team reward).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from pathlib import Path
 
 from uam_torchrl.rundir import CHECKPOINTS, EVALUATIONS, METRICS, TRAIN_LOG, is_finished, iteration_file
 
-RESULTS = Path(__file__).parent / "results"
+RESULTS = Path(__file__).resolve().parents[1] / "results"
 TARGET_MULTIPLE, TARGET_MINUTES = 5.0, 30.0
 BASELINES = ("monte_carlo", "greedy")
 

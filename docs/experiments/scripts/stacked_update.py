@@ -2,14 +2,14 @@
 Algorithm 1's gradient steps of S seeds as one step over parameters stacked along a seed dimension
 (torch.func.vmap over the project's own TDActorCritic.losses), against S separate steps.
 
-    python bench/stacked_update.py [--algos commnet_ctde,iac] [--seeds 5] [--threads 1]
+    python docs/experiments/scripts/stacked_update.py [--algos commnet_ctde,iac] [--seeds 5] [--threads 1]
 
 A measurement for a decision, not a training mode: the project trains one seed per process. Fills
 each seed's replay from one 64-episode rollout, times one iteration's updates (640 steps, as
 training runs them) per seed and then stacked, and checks whether a seed's parameters after a few
 stacked steps equal, bit for bit, those of the same stacked code run with that seed alone (S = 1):
 only then could `run.py seed=<k>` and a stacked sweep give the same runs. Run it with nothing else
-on the machine. Prints the figures and writes bench/results/stacked_update.json.
+on the machine. Prints the figures and writes docs/experiments/results/stacked_update.json.
 """
 
 from __future__ import annotations
@@ -17,16 +17,19 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import sys
 import time
 from pathlib import Path
 
-import profile_update
 import torch
 from torch import nn
 from torch.func import functional_call, stack_module_state, vmap
 from torchrl.modules.models.multiagent import MultiAgentNetBase
 
-RESULTS = Path(__file__).parent / "results"
+ROOT = Path(__file__).resolve().parents[3]
+RESULTS = ROOT / "docs" / "experiments" / "results"
+sys.path.insert(0, str(ROOT / "bench"))  # bench/profile_update.py fills the replays
+import profile_update  # noqa: E402
 
 
 def _plain(net: nn.Module) -> nn.Module:

@@ -1,13 +1,13 @@
 """Calibrate the simulator on the paper's Monte Carlo row (Table ③), the one result that depends on
 the simulator alone.
 
-    python bench/calibrate_monte_carlo.py [--episodes 100] [--seeds 0 1 2]
+    python docs/experiments/scripts/calibrate_monte_carlo.py [--episodes 100] [--seeds 0 1 2]
 
 Each candidate rule set (a reading of a rule the paper leaves open: what 0 kWh in the air does,
 hover in the air, landing back where a flight took off, the landing radius) is evaluated with the
 project's Monte Carlo policy exactly as `python run.py algo=monte_carlo seed=<k>` evaluates it
 (100 episodes on the evaluation seeds, the policy's draws seeded by the run seed). Prints the table
-and writes bench/results/calibration_monte_carlo.{json,md}; docs/environment.md §12 quotes it.
+and writes docs/experiments/results/calibration_monte_carlo.{json,md}; docs/environment.md §12 quotes it.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from uam_torchrl.env import EnvConfig, UAMEnv
 from uam_torchrl.env.config import SPEC_V1_RULES
 from uam_torchrl.evaluate import run_episodes, summarize
 
-RESULTS = Path(__file__).parent / "results"
+RESULTS = Path(__file__).resolve().parents[1] / "results"
 # The paper's Monte Carlo row (Table ③, POMDP, 100 inference episodes) and the issue's tolerances.
 PAPER = {
     "services_per_episode": 2.48,
