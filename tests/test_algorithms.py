@@ -54,3 +54,22 @@ def test_dqn_explores_only_valid_actions_and_anneals_epsilon():
         td = algo.policy(env.reset())
     q = td["agents", "action_value"].masked_fill(~td["agents", "action_mask"], -torch.inf)
     assert torch.equal(td["agents", "action"], q.argmax(-1))
+
+
+def _one_batch(algo, env):
+    with set_exploration_type(ExplorationType.RANDOM), torch.no_grad():  # as the collector gathers it
+        return env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False)
+
+
+def test_ppo_logs_approx_kl_clip_fraction_and_explained_variance():
+    from uam_torchrl.config import CentralizedCriticConfig, CommNetActorConfig, PPOConfig
+
+    torch.manual_seed(0)
+    env = UAMEnv(EnvConfig(episode_length_s=600.0), num_envs=2, seed=0)
+    algo = build_algorithm(Components(PPOConfig(ppo_epochs=2), CommNetActorConfig(), CentralizedCriticConfig()), env)
+    logs = algo.update(_one_batch(algo, env))
+    assert {"approx_kl", "clip_fraction", "explained_variance", "loss_actor", "loss_critic"} <= logs.keys()
+    assert all(isinstance(logs[name], float) for name in ("approx_kl", "clip_fraction", "explained_variance"))
+    assert torch.isfinite(torch.tensor(logs["approx_kl"]))
+    assert 0.0 <= logs["clip_fraction"] <= 1.0
+    assert logs["explained_variance"] <= 1.0

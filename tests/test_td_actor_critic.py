@@ -185,3 +185,20 @@ def test_a_replay_larger_than_the_configured_one_is_refused():
     small = build_algorithm(td(replay=True, replay_size=5, updates_per_episode=1, replay_batch_size=2), env)
     with pytest.raises(ValueError, match="holds 20 transitions, more than trainer.replay_size = 5"):
         small.load_replay_state_dict(algo.replay_state_dict())
+
+
+@pytest.mark.parametrize("trainer", [{}, {"replay": True, "updates_per_episode": 2, "replay_batch_size": 8}])
+def test_an_update_logs_the_critics_explained_variance(trainer):
+    from uam_torchrl.algorithms.base import explained_variance
+
+    env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=2, seed=0)
+    algo = build_algorithm(td(**trainer), env)
+    batch = env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False)
+    logs = algo.update(batch)
+    assert isinstance(logs["explained_variance"], float) and logs["explained_variance"] <= 1.0
+    # The formula: 1 − Var(target − V)/Var(target) over the mini-batch, per agent, averaged over agents.
+    target = torch.tensor([[1.0, 0.0], [2.0, 0.0], [3.0, 1.0]])
+    assert explained_variance(target, target).item() == pytest.approx(1.0)
+    mean = target.mean(0, keepdim=True).expand_as(target)
+    assert explained_variance(target, mean).item() == pytest.approx(0.0, abs=1e-5)
+    assert explained_variance(target, -target).item() == pytest.approx(-3.0, abs=1e-5)  # Var(2 target) = 4 Var(target)

@@ -84,7 +84,9 @@ def test_every_algorithm_trains_and_evaluates_through_run_py(tmp_path, algo, obs
         algo, ("loss_actor", "loss_critic", "grad_norm_actor", "grad_norm_critic")
     )
     if algo in ("commnet_ctde", "commnet_ctde_literal", "hybrid", "dnn", "iac"):
-        learned = (*learned, "entropy", "td_error_mean")
+        learned = (*learned, "entropy", "td_error_mean", "explained_variance")
+    if algo.endswith(("mappo", "ippo")):  # PPO's diagnostics (actor_critic.DIAGNOSTICS)
+        learned = (*learned, "entropy", "approx_kl", "clip_fraction", "explained_variance")
     if learned is None:
         assert not (run_dir / "train_log.csv").exists()  # nothing to train
     else:

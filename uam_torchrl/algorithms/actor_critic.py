@@ -11,6 +11,7 @@ from torchrl.objectives import A2CLoss, ValueEstimators
 from uam_torchrl.algorithms.base import (
     Algorithm,
     as_team_reward,
+    explained_variance,
     mean_logs,
     minibatches,
     replay_buffer,
@@ -21,6 +22,17 @@ from uam_torchrl.algorithms.components import VALUE_KEY, actor_network, critic_m
 from uam_torchrl.config import TDActorCriticConfig
 from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.models import masked_policy
+
+# Diagnostics a loss may output, logged as train/<name> beside the losses (mean over a batch's
+# mini-batches): the policy's entropy; PPO's share of clipped ratios and approximate KL between the
+# behaviour and the current policy (TorchRL's kl_approx, the mean of log π_old − log π); the
+# critic's explained variance of its targets (``explained_variance``).
+DIAGNOSTICS = {
+    "entropy": "entropy",
+    "clip_fraction": "clip_fraction",
+    "kl_approx": "approx_kl",
+    "explained_variance": "explained_variance",
+}
 
 
 class ActorCritic(Algorithm):
@@ -72,9 +84,9 @@ class ActorCritic(Algorithm):
         self.actor_optimizer.step()
         self.critic_optimizer.step()
         self.updates += 1
-        for name in ("entropy", "clip_fraction"):
+        for name, logged in DIAGNOSTICS.items():
             if name in losses.keys():
-                logs[name] = losses[name].detach()
+                logs[logged] = losses[name].detach().float().mean()  # ClipPPOLoss: one EV per agent
         return logs
 
     def state_dict(self) -> dict:
@@ -202,6 +214,7 @@ class TDActorCritic(ActorCritic):
         }
         entropy = -(log_p.exp() * log_p).sum(-1)
         out["entropy"] = entropy.detach().mean()
+        out["explained_variance"] = explained_variance(target, value.detach())
         if self.config.entropy_coeff > 0:
             out["loss_entropy"] = -self.config.entropy_coeff * entropy.mean()
         return out

@@ -141,6 +141,17 @@ def minibatches(transitions: TensorDictBase, count: int):
         yield transitions[index]
 
 
+def explained_variance(target: torch.Tensor, value: torch.Tensor) -> torch.Tensor:
+    """1 − Var(target − V) / Var(target) of the critic's values ``value`` against the ``target`` it
+    fits, over the mini-batch (dim 0) for each agent, then averaged over the agents: 1 when V
+    predicts each target, 0 when it does no better than their mean, below 0 when worse. TorchRL's
+    ClipPPOLoss ``explained_variance`` (the same formula and eps), as a 0-d tensor."""
+    with torch.no_grad():
+        residual = torch.var(target - value, correction=0, dim=0)
+        total = torch.var(target, correction=0, dim=0)
+        return (1.0 - residual / (total + torch.finfo(target.dtype).eps)).mean()
+
+
 def mean_logs(steps_logs: list[dict[str, torch.Tensor]]) -> dict[str, float]:
     """Each logged quantity averaged over a batch's gradient steps, read from the device once."""
     if not steps_logs:

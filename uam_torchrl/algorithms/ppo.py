@@ -28,6 +28,7 @@ class PPOActorCritic(ActorCritic):
             critic_coeff=config.critic_coeff,
             normalize_advantage=True,
             loss_critic_type="l2",
+            log_explained_variance=True,  # with clip_fraction and kl_approx: logged (actor_critic.DIAGNOSTICS)
         )
         self.set_loss_keys(self.loss, env)
         self.loss.make_value_estimator(ValueEstimators.GAE, gamma=config.gamma, lmbda=config.gae_lambda)
