@@ -16,7 +16,7 @@ import math
 import torch
 from tensordict import TensorDictBase
 
-from uam_torchrl.env.uam_env import AGENT_COUNTERS, AGENT_TOTALS, EPISODE_COUNTERS, GROUP, UAMEnv
+from uam_torchrl.env.uam_env import AGENT_COUNTERS, AGENT_TOTALS, EPISODE_COUNTERS, EXACT_CDIST, GROUP, UAMEnv
 
 # Counters that only grow within an episode (Section 9).
 MONOTONE_EPISODE = ("passengers_arrived", "passengers_lost", "passengers_served")
@@ -105,7 +105,7 @@ class InvariantChecker:
         env, failed = self.env, []
         d_th, scale = env.config.observation_range_m, env.half_width_m
         b, j = position.shape[:2]
-        true_aircraft = torch.cdist(position, position).gather(2, self._others.expand(b, -1, -1))
+        true_aircraft = torch.cdist(position, position, compute_mode=EXACT_CDIST).gather(2, self._others.expand(b, -1, -1))
         true_vertiport = torch.linalg.vector_norm(position[..., None, :] - self._pads, dim=-1)
         nearest = env.config.observation
         for name, true, k in (

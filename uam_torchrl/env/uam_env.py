@@ -24,6 +24,7 @@ from uam_torchrl.env.map import VertiportMap, load_map
 from uam_torchrl.env.passengers import EMPTY_SEAT, PassengerQueues, gravity_probabilities
 
 GROUP = "agents"
+EXACT_CDIST = "donot_use_mm_for_euclid_dist"
 # Action indices as plain ints: torch.compile does not compare tensors with IntEnum members.
 _HOLD, _EAST, _SOUTH_EAST, _TAKE_OFF, _LAND = (
     int(a) for a in (Action.HOLD, Action.EAST, Action.SOUTH_EAST, Action.TAKE_OFF, Action.LAND)
@@ -618,7 +619,10 @@ class UAMEnv(EnvBase):
         occupied = self.seats >= 0
         seat_m = (vertiport_m.gather(-1, self.seats.clamp_min(0)) + 1.0) * occupied - 1.0
         return {
-            "aircraft_m": torch.cdist(self.position_m, self.position_m),  # (B, J, J)
+            # Exact differences, not cdist's |a|²+|b|²−2a·b matrix product (taken from J > 25): that
+            # is off by tens of metres at the map's coordinates, and by a different amount on each
+            # CPU's BLAS, which decided collisions and nearest-aircraft ties differently across CPUs.
+            "aircraft_m": torch.cdist(self.position_m, self.position_m, compute_mode=EXACT_CDIST),  # (B, J, J)
             "vertiport_horizontal_m": horizontal_m,
             "vertiport_m": vertiport_m,
             "seat_m": seat_m,  # (B, J, Λ) to each seated passenger's destination, −1 for an empty seat

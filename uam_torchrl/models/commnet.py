@@ -64,7 +64,8 @@ class CommNetCore(nn.Module):
         neighbours = None
         if self.comm_range_m is not None:
             inputs, position_m = inputs[..., :-3], inputs[..., -3:]
-            gap_m = torch.cdist(position_m, position_m)
+            # exact differences: cdist's matrix-product form (J > 25) errs by tens of metres, per CPU
+            gap_m = torch.cdist(position_m, position_m, compute_mode="donot_use_mm_for_euclid_dist")
             eye = torch.eye(gap_m.shape[-1], dtype=torch.bool, device=gap_m.device)
             neighbours = (gap_m <= self.comm_range_m) & ~eye
         h = self.activation(self.encoder(inputs))
