@@ -47,9 +47,10 @@ soak: $(STAMP)
 	$(BIN)/python bench/soak.py
 
 # The paper's evaluation end to end (docs/results.md), two jobs at a time, then the report:
-#   paper          POMDP, 5 seeds: commnet_ctde, hybrid, dnn, iac, dqn, monte_carlo, greedy, commnet_mappo
-#   paper_fomdp    FOMDP, 3 seeds: every paper algorithm and commnet_mappo
-#   paper_learners POMDP, 3 seeds: the architectural claims under PPO (hybrid_mappo, dnn_mappo, commnet_ippo)
+#   paper          POMDP, 5 seeds: every algorithm of the paper, the greedy dispatcher and PPO's CommNet
+#   paper_fomdp    FOMDP, 3 seeds: every learner of the paper and PPO's CommNet
+#   paper_learners POMDP, 3 seeds: the architectural claims under PPO
+# (each sweep's algorithms are listed once, in conf/experiment/<sweep>.yaml)
 # docs/results.md says how long each took on 2 CPU cores. A failed job does not stop the others; the
 # report names it and make still exits non-zero. One sweep alone: PAPER_SWEEPS=paper_fomdp make paper.
 PAPER_STAMP := $(shell date +%Y%m%d-%H%M%S)

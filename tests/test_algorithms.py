@@ -4,16 +4,16 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from uam_torchrl.algorithms import build_algorithm
 from uam_torchrl.algorithms.fixed import fixed_policy
-from uam_torchrl.config import (
+from uam_torchrl.components import (
     Components,
     DQNConfig,
-    EvalConfig,
     GreedyActorConfig,
     MLPActorConfig,
     NoCriticConfig,
     NoTrainerConfig,
     RandomActorConfig,
 )
+from uam_torchrl.config import EvalConfig
 from uam_torchrl.env import EnvConfig, UAMEnv
 from uam_torchrl.env.config import SPEC_V1_RULES
 from uam_torchrl.evaluate import run_episodes, summarize
@@ -62,7 +62,7 @@ def _one_batch(algo, env):
 
 
 def test_ppo_logs_approx_kl_clip_fraction_and_explained_variance():
-    from uam_torchrl.config import CentralizedCriticConfig, CommNetActorConfig, PPOConfig
+    from uam_torchrl.components import CentralizedCriticConfig, CommNetActorConfig, PPOConfig
 
     torch.manual_seed(0)
     env = UAMEnv(EnvConfig(episode_length_s=600.0), num_envs=2, seed=0)

@@ -175,7 +175,8 @@ CASES = [
         r"no checkpoint in .*zipbroken/checkpoints loads: .*latest.pt: not a readable checkpoint \(RuntimeError",
     ),
     (["resume={foreign}"], r"foreign/checkpoints/latest.pt: not a checkpoint of this project \(no 'iteration' entry\)"),
-    (["resume={impossible}"], r"trainer.gamma = 1.5 is not allowed"),  # an old checkpoint's flat algo node
+    # an old checkpoint's flat algo node (the layout before the trainer/actor/critic groups)
+    (["resume={impossible}"], r"Key 'gamma' not in 'AlgoConfig'"),
 ]
 
 
@@ -231,8 +232,8 @@ def workspace(finished_run, tmp_path_factory) -> tuple[Path, dict[str, str]]:
     return root, paths
 
 
-def _hydra_must_not_run():
-    pytest.fail("the input was not refused before Hydra started the run")
+def _must_not_run(prepared):
+    pytest.fail("the input was not refused before the run started")
 
 
 def test_the_table_is_large_and_its_cases_distinct():
@@ -246,7 +247,7 @@ def test_a_bad_input_is_one_line_and_changes_nothing(workspace, argv, message, c
     monkeypatch.chdir(root)  # where a new run's outputs/ would appear
     before = _tree(root)
     base = [] if any(arg.startswith("resume=") for arg in argv) else SMOKE  # a resume takes its run's config
-    code = cli.main(_hydra_must_not_run, [*base, *(arg.format(**paths) for arg in argv)])
+    code = cli.main([*base, *(arg.format(**paths) for arg in argv)], job=_must_not_run)
     lines = capsys.readouterr().err.strip().splitlines()
     assert code == cli.REFUSED
     assert len(lines) == 1 and lines[0].startswith("run.py: error: "), lines
@@ -259,13 +260,13 @@ def test_a_job_killed_before_hydra_wrote_its_config_can_be_run_again_not_resumed
     (killed / ".hydra").mkdir(parents=True)
     (killed / ".hydra" / "hydra.yaml").write_text("hydra: {}\n")  # the config.yaml beside it never came
     (killed / "run.log").write_text("")
-    assert cli.main(_hydra_must_not_run, [f"resume={killed}"]) == cli.REFUSED
+    assert cli.main([f"resume={killed}"], job=_must_not_run) == cli.REFUSED
     assert f"start it again with hydra.run.dir={killed}" in capsys.readouterr().err
     argv = [*SMOKE, f"hydra.run.dir={killed}"]
-    assert cli.preflight(argv) == argv  # nothing of a run is there to keep
+    assert cli.prepare(argv).run_dir == killed  # nothing of a run is there to keep
     (killed / ".hydra" / "config.yaml").write_text("seed: 0\n")  # now Hydra's record of the run is whole
     with pytest.raises(FileExistsError, match="holds a run that did not finish"):
-        cli.preflight(argv)
+        cli.prepare(argv)
 
 
 def test_from_the_shell_a_refusal_is_one_line_and_creates_no_directory(tmp_path):
@@ -277,13 +278,11 @@ def test_from_the_shell_a_refusal_is_one_line_and_creates_no_directory(tmp_path)
     assert list(tmp_path.iterdir()) == []
 
 
-def test_an_old_command_line_still_works_and_says_where_its_keys_went(tmp_path):
-    done = run_py(tmp_path, *SMOKE, "algo.gamma=1.5")  # before the trainer/actor/critic groups: algo.<key>
+def test_an_old_layout_command_line_is_refused_naming_its_key(tmp_path):
+    done = run_py(tmp_path, *SMOKE, "algo.gamma=0.9")  # before the trainer/actor/critic groups: algo.<key>
     assert done.returncode == 2
-    assert done.stderr.strip().splitlines() == [
-        "note: algo.gamma=1.5 is now trainer.gamma=1.5",
-        "run.py: error: trainer.gamma = 1.5 is not allowed; expected a number in [0, 1]",
-    ]
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and re.search(r"^run.py: error: .*Key 'gamma' not in 'AlgoConfig'", lines[0]), lines
     assert list(tmp_path.iterdir()) == []
 
 
@@ -296,13 +295,15 @@ def test_hydra_full_error_shows_the_traceback(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_a_failure_while_running_is_one_line_that_points_to_its_traceback(capsys):
-    def fails():
+def test_a_failure_while_running_is_one_line_that_points_to_its_traceback(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # where the run's directory is made
+
+    def fails(prepared):
         error = RuntimeError("the collector lost a worker")
         error.add_note("(traceback in outputs/x/error.txt)")
         raise error
 
-    assert cli.main(fails, ["train=smoke"]) == cli.FAILED
+    assert cli.main(["train=smoke"], job=fails) == cli.FAILED
     assert capsys.readouterr().err.strip().splitlines() == [
         "run.py: error: RuntimeError: the collector lost a worker (traceback in outputs/x/error.txt) "
         "(HYDRA_FULL_ERROR=1 shows the traceback)"

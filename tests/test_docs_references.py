@@ -39,8 +39,6 @@ INSTALLED_MODULES = {"pytest", "pip", "venv", "tensorboard", "wandb"}
 PENDING = {
     # make test-quick: the inner-loop target another change adds to the Makefile.
     ("README.md", "make test-quick"),
-    # docs/training.md's section "The algorithms" is being rewritten for the component registry.
-    ("docs/training.md", "bench/stabilizers.py"),
 }
 
 FENCE = re.compile(r"^(\s*)(```|~~~)")

@@ -178,7 +178,7 @@ PRESETS = sorted(p.stem for p in (CONF / "algo").glob("*.yaml"))
 
 @pytest.mark.parametrize("algo", PRESETS)
 def test_a_preset_picks_three_components_and_holds_only_what_differs_from_their_defaults(algo):
-    from uam_torchrl.config import component_schema
+    from uam_torchrl.components import component_schema
 
     raw = yaml.safe_load((CONF / "algo" / f"{algo}.yaml").read_text())
     picked = {next(iter(entry)).lstrip("/"): next(iter(entry.values())) for entry in raw.pop("defaults")}
@@ -193,14 +193,21 @@ def test_a_preset_picks_three_components_and_holds_only_what_differs_from_their_
     assert set(raw) <= {"label", "env"}  # what else a preset may set: its label and the rules it runs on
 
 
-def test_every_trainer_has_one_implementation_that_says_whether_it_trains():
-    from uam_torchrl.algorithms import TRAINERS
-    from uam_torchrl.config import COMPONENTS
+def test_every_registered_component_has_a_builder_that_imports():
+    from uam_torchrl.algorithms import Algorithm
+    from uam_torchrl.components import REGISTRY, builder
 
-    assert sorted(TRAINERS) == sorted(COMPONENTS["trainer"])
-    for name, cls in TRAINERS.items():
-        assert cls.config_class is COMPONENTS["trainer"][name]
-    assert [name for name, schema in COMPONENTS["trainer"].items() if not schema.trainable] == ["none"]
+    for group, registered in REGISTRY.items():
+        for name, entry in registered.items():
+            assert entry.schema.__dataclass_fields__["name"].default == name
+            if entry.builder is None:
+                assert (group, name) == ("critic", "none")
+                continue
+            built = builder(group, name)
+            assert callable(built)
+            if group == "trainer":
+                assert issubclass(built, Algorithm)
+    assert [name for name, entry in REGISTRY["trainer"].items() if not entry.schema.trainable] == ["none"]
 
 
 @pytest.mark.parametrize("trainer", ["td_ac", "ppo", "dqn", "none"])
@@ -208,14 +215,14 @@ def test_every_combination_either_builds_or_is_refused_by_name(trainer):
     """trainer × actor × critic: a run of every allowed triple builds on the env; every other one
     is refused before anything is built, naming the group that does not fit."""
     from uam_torchrl.algorithms import build_algorithm
-    from uam_torchrl.config import COMPONENTS, Components
+    from uam_torchrl.components import REGISTRY, Components
     from uam_torchrl.env import EnvConfig, UAMEnv
 
     env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=2, seed=0)
     built = 0
-    for actor in COMPONENTS["actor"].values():
-        for critic in COMPONENTS["critic"].values():
-            parts = Components(COMPONENTS["trainer"][trainer](), actor(), critic())
+    for actor in REGISTRY["actor"].values():
+        for critic in REGISTRY["critic"].values():
+            parts = Components(REGISTRY["trainer"][trainer].schema(), actor.schema(), critic.schema())
             try:
                 parts.validate()
             except ValueError as refusal:

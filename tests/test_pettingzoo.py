@@ -20,7 +20,7 @@ from torchrl.envs import Compose, PettingZooWrapper, RenameTransform, Transforme
 from torchrl.envs.utils import check_env_specs
 
 from uam_torchrl.algorithms import build_algorithm
-from uam_torchrl.config import Components, PPOConfig
+from uam_torchrl.components import Components, PPOConfig
 from uam_torchrl.env import GROUP, NUM_ACTIONS, Action, EnvConfig, UAMEnv
 from uam_torchrl.pettingzoo import parallel_env
 

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from uam_torchrl.algorithms import build_algorithm
-from uam_torchrl.config import (
+from uam_torchrl.components import (
     CentralizedCriticConfig,
     CommNetActorConfig,
     Components,

@@ -1,16 +1,18 @@
-"""run.py's front door: a run is composed and checked before Hydra creates anything, and every
-refusal is one line.
+"""run.py's front door, one way: the command line is composed once, checked, and run with that
+composed config; every refusal is one line.
 
-Hydra makes the run directory, writes ``.hydra/`` and opens ``run.log`` before the task function
-starts, so a refusal found there has already touched the disk (a stray directory for a bad value, a
-rewritten ``.hydra/config.yaml`` in a finished run). :func:`preflight` therefore composes the same
-overrides with Hydra's compose API and checks all a start can refuse: the composition itself
-(unknown group choice or key, wrong type), every config value, the device, the map (the env is
-built once), the algorithm against the env, the run directory, and for ``resume=`` the checkpoint.
-Only then does Hydra run. A resume runs in its own directory without rewriting its ``.hydra/``.
+A single run (:func:`prepare`) is composed by Hydra's config loader and checked for all a start can
+refuse before anything is created: the composition itself (unknown group choice or key, wrong
+type), every config value, the device, the map (the env is built once), the algorithm against the
+env, the run directory, and for ``resume=`` the checkpoint. :func:`launch` then hands that same
+composed config to Hydra's job runner, which makes the run directory, writes ``.hydra/`` and
+``run.log``, and calls the run (:func:`run_checked`) with the checked RunConfig. A resume runs in
+its own directory without rewriting its ``.hydra/``.
 
-A multirun is not checked up front: each job fails on its own, writes ``error.txt`` and the report
-names it, while the other jobs go on.
+A multirun (``-m``) goes to Hydra's sweeper, and each job is composed and checked on its own
+(:func:`sweep_job`): a job that fails writes ``error.txt`` and the report names it, while the other
+jobs go on; the first failure is reported after the sweep. Hydra's other flags (``--cfg``,
+``--help``, ...) go to Hydra's own command line.
 
 Exit codes: 0 done, 2 refused before anything was created, 1 failed while running (the traceback is
 in the run's ``error.txt``). ``HYDRA_FULL_ERROR=1`` shows every traceback instead.
@@ -18,24 +20,26 @@ in the run's ``error.txt``). ``HYDRA_FULL_ERROR=1`` shows every traceback instea
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import os
 import sys
+import traceback
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
 from hydra.errors import HydraException
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, read_write
 from omegaconf.errors import OmegaConfBaseException
 
 from uam_torchrl import rundir
+from uam_torchrl.components import GROUPS
 
 REFUSED, FAILED = 2, 1
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 # Keys a resume accepts beside resume=: how it runs, never what it computes.
 RESUME_KEEPS = ("threads",)
-
-# run dir -> what preflight loaded for it: (checkpoint or None, the run's config)
-_checked_resume: dict[Path, tuple[dict | None, DictConfig | dict]] = {}
 
 
 def algorithm_presets() -> list[str]:
@@ -86,20 +90,35 @@ def _quote(value: str) -> str:
     return "'" + value.replace("\\", "\\\\").replace("'", "\\'") + "'"
 
 
-def compose_config(overrides: list[str]) -> DictConfig:
-    from hydra import compose, initialize_config_dir
-    from hydra.core.hydra_config import HydraConfig
+@contextlib.contextmanager
+def _hydra():
+    """Hydra's app over conf/, named ``run`` as run.py's jobs are (run.log, hydra.job.name); Hydra's
+    global state is cleared after, as its compose API does."""
+    from hydra import version
+    from hydra._internal.hydra import Hydra
+    from hydra._internal.utils import create_config_search_path
+    from hydra.core.global_hydra import GlobalHydra
 
     from uam_torchrl.config import register_configs
 
+    version.setbase(None)  # as @hydra.main(version_base=None): this Hydra's defaults (no chdir)
     register_configs()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None, job_name="run"):
-        cfg = compose("config", overrides=overrides, return_hydra_config=True)
+    GlobalHydra.instance().clear()
+    try:
+        yield Hydra.create_main_hydra2(task_name="run", config_search_path=create_config_search_path(str(CONF_DIR)))
+    finally:
+        GlobalHydra.instance().clear()
+
+
+def compose_config(overrides: list[str]) -> DictConfig:
+    """The run's config with its ``hydra`` node, composed as Hydra composes a single run."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    with _hydra() as hydra:
+        cfg = hydra.compose_config("config", overrides, run_mode=RunMode.RUN, with_log_configuration=False)
     HydraConfig.instance().set_config(cfg)  # ${hydra:...} resolves as in the run (name_composition)
     return cfg
-
-
-COMPONENT_GROUPS = ("trainer", "actor", "critic")
 
 
 def name_composition(argv: list[str]) -> list[str]:
@@ -113,7 +132,7 @@ def name_composition(argv: list[str]) -> list[str]:
     except HydraException:
         return argv
     keys = [o.key_or_group.lstrip("+~") for o in overrides]
-    swapped = [k for k in dict.fromkeys(keys) if k in COMPONENT_GROUPS]
+    swapped = [k for k in dict.fromkeys(keys) if k in GROUPS]
     if not swapped or "algo.name" in keys:
         return argv
     name = "${hydra:runtime.choices.algo}" + "".join(f"+{g}.${{hydra:runtime.choices.{g}}}" for g in swapped)
@@ -140,12 +159,6 @@ def resume_config(run_dir: Path) -> tuple[dict | None, DictConfig | dict]:
                 f"resume={run_dir}: no checkpoint and no config.yaml there, so not a run directory of this project"
             ) from None
         return None, OmegaConf.load(saved)
-
-
-def take_checked_resume(run_dir: Path) -> tuple[dict | None, DictConfig | dict]:
-    """What preflight loaded for this resume (loaded once per process), else loaded now."""
-    checked = _checked_resume.pop(run_dir.resolve(), None)
-    return checked if checked is not None else resume_config(run_dir)
 
 
 def refuse_used_run_dir(run_dir: Path, *, key: str, made_by_hydra: tuple[str, ...] = ()) -> None:
@@ -181,76 +194,190 @@ def _check_buildable(run) -> None:
     build_algorithm(run, UAMEnv(run.env, num_envs=1, device=run.device, seed=run.seed))
 
 
-def preflight(argv: list[str]) -> list[str]:
-    """Check the single run ``argv`` describes; returns the overrides Hydra should run it with.
-    Raises (with a message naming the value, key or file, and what is allowed) on any refusal."""
+@dataclass
+class Prepared:
+    """A single run, composed once and checked: what :func:`launch` runs."""
+
+    cfg: DictConfig  # the composed config, hydra node included, run directory resolved
+    run: object  # the checked RunConfig (for a resume, the run's own)
+    run_dir: Path
+    checkpoint: dict | None = None  # a resume's checkpoint (None: from the start)
+    resumed: bool = False
+    threads: int | None = None  # the command line's threads=, which a resume may change
+
+
+def prepare(argv: list[str]) -> Prepared:
+    """Compose and check the single run ``argv`` describes. Raises (with a message naming the value,
+    key or file, and what is allowed) on any refusal; nothing is created."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
     from uam_torchrl.config import to_run_config
 
-    keys = [o.key_or_group for o in OverridesParser.create().parse_overrides(argv)]
-    cfg = compose_config(argv)
-    hydra_cfg = cfg.hydra
-    job = OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"])
-    run = to_run_config(job)
-    if run.resume is None:
+    parsed = OverridesParser.create().parse_overrides(argv)
+    keys = [o.key_or_group for o in parsed]
+    resume = next((o.value() for o in parsed if o.key_or_group == "resume"), None)
+    if resume is None:
+        cfg = compose_config(argv)
+        run = to_run_config(OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"]))
         _check_buildable(run)
-        refuse_used_run_dir(Path(str(hydra_cfg.run.dir)), key="hydra.run.dir")
-        return argv
-    run_dir = Path(run.resume)
+        run_dir = Path(str(cfg.hydra.run.dir))  # resolved once: the directory checked is the one made
+        refuse_used_run_dir(run_dir, key="hydra.run.dir")
+        with read_write(cfg.hydra):
+            cfg.hydra.run.dir = str(run_dir)
+        return Prepared(cfg, run, run_dir, threads=run.threads)
     extra = [k for k in keys if k != "resume" and k.lstrip("+~") not in RESUME_KEEPS]
     if extra:
         raise ValueError(
-            f"{', '.join(extra)} beside resume={run.resume} is not allowed: a resumed run continues "
+            f"{', '.join(extra)} beside resume={resume} is not allowed: a resumed run continues "
             f"with its own config (only {', '.join(RESUME_KEEPS)} may be given)"
         )
+    run_dir = Path(str(resume))
+    # Hydra runs in the resumed directory (no extra outputs/<date>/ one) and leaves its .hydra/ record alone.
+    cfg = compose_config([*argv, f"hydra.run.dir={_quote(str(run_dir))}", "hydra.output_subdir=null"])
+    given = to_run_config(OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"]))
     if not run_dir.is_dir():
         raise FileNotFoundError(
-            f"resume = {run.resume!r}: no such directory; expected a run directory (outputs/<date>/<run>)"
+            f"resume = {resume!r}: no such directory; expected a run directory (outputs/<date>/<run>)"
         )
     if rundir.is_finished(run_dir):
         raise FileExistsError(
-            f"resume = {run.resume!r} is a finished run (metrics.json is written): nothing to "
+            f"resume = {resume!r} is a finished run (metrics.json is written): nothing to "
             "resume, and its results are never overwritten"
         )
-    state, saved = resume_config(run_dir)
-    resumed = to_run_config(saved)
-    _check_buildable(resumed)
-    _checked_resume[run_dir.resolve()] = state, saved
-    # Hydra runs in the resumed directory (no extra outputs/<date>/ one) and leaves its .hydra/ record alone.
-    return [*argv, f"hydra.run.dir={_quote(str(run_dir))}", "hydra.output_subdir=null"]
+    # The run continues with its own config: its checkpoint's, else config.yaml's (killed before
+    # its first checkpoint, so it starts again from the beginning).
+    checkpoint, saved = resume_config(run_dir)
+    run = to_run_config(saved)
+    _check_buildable(run)
+    return Prepared(cfg, run, run_dir, checkpoint=checkpoint, resumed=True, threads=given.threads)
 
 
-def main(hydra_main: Callable[[], object], argv: list[str] | None = None) -> int:
-    """Run ``hydra_main`` (run.py's @hydra.main function) on ``argv`` after :func:`preflight`;
-    returns the exit code and prints any error as one line on stderr (HYDRA_FULL_ERROR=1: raises)."""
-    from uam_torchrl.legacy import upgrade_overrides
+def run_checked(prepared: Prepared) -> float:
+    """Train and evaluate a prepared run in its directory (Hydra's job runner made it); returns the
+    services per episode. A failure writes its traceback to the run's error.txt, unless the run
+    had finished (a finished run's directory is never touched)."""
+    import torch
+
+    from uam_torchrl.train import train
+
+    run, run_dir = prepared.run, prepared.run_dir
+    try:
+        if prepared.threads is not None:
+            torch.set_num_threads(prepared.threads)
+        if prepared.resumed:
+            print(f"resuming {run.algo.name} ({run.env.obs_mode}) in {run_dir}")
+            metrics = train(run, run_dir, resume=True, checkpoint=prepared.checkpoint)
+            (run_dir / rundir.ERROR).unlink(missing_ok=True)  # an earlier failed attempt's, now outdated
+        else:
+            rundir.write_text_atomic(run_dir / rundir.CONFIG, OmegaConf.to_yaml(OmegaConf.structured(run)))
+            metrics = train(run, run_dir)
+    except BaseException as error:
+        # Sweeps go on past a failed job; the report names it and quotes this file.
+        if run_dir.is_dir() and not rundir.is_finished(run_dir):
+            (run_dir / rundir.ERROR).write_text(traceback.format_exc())
+            error.add_note(f"(traceback in {run_dir / rundir.ERROR})")
+        raise
+    print(
+        f"{run.algo.name} ({run.env.obs_mode}, seed {run.seed}): {metrics['services_per_episode']:.2f} "
+        f"services per episode over {metrics['episodes']} evaluation episodes -> {run_dir / rundir.METRICS}"
+    )
+    return metrics["services_per_episode"]
+
+
+def _job_returning_errors(job: Callable[[Prepared], object], prepared: Prepared, _cfg) -> object:
+    """Hydra's task function: the job's value, or the exception it raised (so Hydra prints nothing
+    of its own and the caller reports it in one line)."""
+    try:
+        return job(prepared)
+    except Exception as error:
+        return error
+
+
+def launch(prepared: Prepared, job: Callable[[Prepared], object] = run_checked) -> object:
+    """Run ``job`` on a prepared run through Hydra's job runner, with the config composed once:
+    it makes the run directory, writes ``.hydra/`` (not for a resume) and ``run.log``."""
+    from hydra._internal.callbacks import Callbacks
+    from hydra.core.utils import run_job
+    from hydra.types import HydraContext, RunMode
+
+    cfg = prepared.cfg
+    with read_write(cfg.hydra):
+        cfg.hydra.mode = RunMode.RUN
+    with _hydra() as hydra:  # its config loader serves the job's callbacks; the config is the one composed
+        done = run_job(
+            task_function=functools.partial(_job_returning_errors, job, prepared),
+            config=cfg,
+            job_dir_key="hydra.run.dir",
+            job_subdir_key=None,
+            hydra_context=HydraContext(config_loader=hydra.config_loader, callbacks=Callbacks(cfg)),
+        )
+    value = done.return_value
+    if isinstance(value, BaseException):
+        raise value
+    return value
+
+
+def sweep_job(cfg: DictConfig) -> object:
+    """One job of a multirun, composed by Hydra's sweeper: checked past what Hydra itself just
+    wrote in its directory, then run. Returns the exception it failed with (see
+    :func:`_job_returning_errors`)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    from uam_torchrl.config import to_run_config
+
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    try:
+        run = to_run_config(cfg)
+        refuse_used_run_dir(run_dir, key="run directory", made_by_hydra=rundir.MADE_BY_HYDRA)
+    except Exception as error:
+        (run_dir / rundir.ERROR).write_text(traceback.format_exc())
+        error.add_note(f"(traceback in {run_dir / rundir.ERROR})")
+        return error
+    return _job_returning_errors(run_checked, Prepared(cfg, run, run_dir, threads=run.threads), cfg)
+
+
+def _sweep(args) -> None:
+    """A multirun: every job runs; the first that failed is raised afterwards."""
+    with _hydra() as hydra:
+        returns = hydra.multirun("config", sweep_job, [*args.overrides, "hydra.mode=MULTIRUN"])
+    for batch in returns:
+        for job in batch:
+            if isinstance(job.return_value, BaseException):
+                raise job.return_value
+
+
+def main(argv: list[str] | None = None, *, job: Callable[[Prepared], object] = run_checked) -> int:
+    """run.py on ``argv`` (default: the command line); returns the exit code and prints any error
+    as one line on stderr (HYDRA_FULL_ERROR=1: raises). ``job`` is what a prepared single run does."""
+    from hydra._internal.utils import _run_hydra, get_args_parser
 
     argv = list(sys.argv[1:] if argv is None else argv)
     show_tracebacks = full_errors()
     try:
-        argv = name_composition(upgrade_overrides(argv))
-        if not _hydra_flags(argv):
-            argv = preflight(argv)
+        argv = name_composition(argv)
+        parser = get_args_parser()
+        args = parser.parse_args(argv)
+        multirun = args.multirun or any(a.replace(" ", "").lower() == "hydra.mode=multirun" for a in args.overrides)
+        if not multirun and _hydra_flags(argv):
+            # --cfg, --help, --info, ...: Hydra's own command line; nothing runs.
+            from uam_torchrl.config import register_configs
+
+            register_configs()
+            args.config_dir = args.config_dir or str(CONF_DIR)
+            args.overrides.append("hydra.job.name=run")  # as run.py's jobs are named, not after this module
+            _run_hydra(args=args, args_parser=parser, task_function=sweep_job, config_path=None, config_name="config")
+            return 0
+        prepared = None if multirun else prepare(args.overrides)
     except Exception as error:
         if show_tracebacks:
             raise
         print(f"run.py: error: {one_line(error)}", file=sys.stderr)
         return REFUSED
-    saved_argv, saved_flag = sys.argv, os.environ.get("HYDRA_FULL_ERROR")
-    sys.argv = [sys.argv[0], *argv]
-    os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra re-raises instead of printing; reported below
     try:
-        hydra_main()
+        _sweep(args) if multirun else launch(prepared, job)
     except Exception as error:
         if show_tracebacks:
             raise
         print(f"run.py: error: {one_line(error)}", file=sys.stderr)
         return FAILED
-    finally:
-        sys.argv = saved_argv
-        if saved_flag is None:
-            del os.environ["HYDRA_FULL_ERROR"]
-        else:
-            os.environ["HYDRA_FULL_ERROR"] = saved_flag
     return 0

@@ -18,8 +18,8 @@ from uam_torchrl.algorithms.base import (
     spec_sizes,
     with_agent_done,
 )
-from uam_torchrl.algorithms.components import VALUE_KEY, actor_network, critic_module
-from uam_torchrl.config import TDActorCriticConfig
+from uam_torchrl.algorithms.networks import VALUE_KEY
+from uam_torchrl.components import build
 from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.models import masked_policy
 
@@ -41,9 +41,9 @@ class ActorCritic(Algorithm):
     def __init__(self, components, env: UAMEnv):
         super().__init__(components, env)
         config = self.config
-        self.actor_net = actor_network(self.actor_config, env)
+        self.actor_net = build("actor", self.actor_config, env)
         self._policy = masked_policy(self.actor_net, env.action_key, uses_position=self.actor_config.uses_position)
-        self.critic = critic_module(self.critic_config, env)
+        self.critic = build("critic", self.critic_config, env)
         # fused: one kernel per step over all parameters (Algorithm 1 takes 55 000 small steps).
         self.actor_optimizer = torch.optim.Adam(self._policy.parameters(), lr=config.lr_actor, fused=True)
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic, fused=True)
@@ -113,8 +113,6 @@ class TDActorCritic(ActorCritic):
     takes 55 000 steps of 32 transitions over the paper's budget, and at that size the tensordict
     machinery around each step costs several times the arithmetic.
     """
-
-    config_class = TDActorCriticConfig
 
     def __init__(self, components, env: UAMEnv):
         super().__init__(components, env)

@@ -20,7 +20,6 @@ class Algorithm(abc.ABC):
 
     Built from a trainer, an actor and a critic config (``components``); ``config`` is the trainer's."""
 
-    config_class: type  # the trainer schema this class implements (uam_torchrl.config.COMPONENTS)
     _policy: TensorDictModuleBase  # set by each algorithm's constructor
 
     def __init__(self, components, env: UAMEnv):

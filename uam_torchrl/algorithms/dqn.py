@@ -12,8 +12,7 @@ from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, SoftUpdate, ValueEstimators
 
 from uam_torchrl.algorithms.base import Algorithm, mean_logs, replay_buffer, spec_sizes, with_agent_done
-from uam_torchrl.algorithms.components import actor_network
-from uam_torchrl.config import DQNConfig
+from uam_torchrl.components import build
 from uam_torchrl.env import GROUP, UAMEnv
 
 ACTION_VALUE = (GROUP, "action_value")
@@ -23,14 +22,12 @@ MASK = (GROUP, "action_mask")
 class IndependentDQN(Algorithm):
     """Q-values from the actor group's network (the dqn preset: MLP, one per agent)."""
 
-    config_class = DQNConfig
-
     def __init__(self, components, env: UAMEnv):
         super().__init__(components, env)
         config = self.config
         action_spec = env.full_action_spec_unbatched[env.action_key]
         sizes = spec_sizes(env)
-        net = actor_network(self.actor_config, env)
+        net = build("actor", self.actor_config, env)
         in_keys = [
             (GROUP, "observation"),
             *([(GROUP, "info", "position_m")] if self.actor_config.uses_position else []),

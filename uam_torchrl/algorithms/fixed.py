@@ -1,5 +1,6 @@
 """Policies that learn nothing (the trainer ``none``): the paper's Monte Carlo baseline (uniformly
-random valid actions, actor=random) and the rule-based dispatcher (actor=greedy). Evaluation only."""
+random valid actions, actor=random) and, through the actor registry, any other fixed actor (the
+rule-based dispatcher, actor=greedy). Evaluation only."""
 
 from __future__ import annotations
 
@@ -8,8 +9,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 
 from uam_torchrl.algorithms.base import Algorithm
-from uam_torchrl.algorithms.greedy import GreedyDispatcher
-from uam_torchrl.config import NoTrainerConfig, component_schema
+from uam_torchrl.components import build, component_schema
 from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.env.actions import random_valid_action
 
@@ -29,28 +29,15 @@ def random_policy(actor, env: UAMEnv) -> TensorDictModule:
     return TensorDictModule(_RandomValid(generator), in_keys=[(GROUP, "action_mask")], out_keys=[env.action_key])
 
 
-def greedy_policy(actor, env: UAMEnv) -> TensorDictModule:
-    return TensorDictModule(
-        GreedyDispatcher(env, soc_threshold=actor.soc_threshold),
-        in_keys=[(GROUP, "observation"), "state", (GROUP, "action_mask"), (GROUP, "info", "position_m")],
-        out_keys=[env.action_key],
-    )
-
-
-FIXED_POLICIES = {"random": random_policy, "greedy": greedy_policy}
-
-
 def fixed_policy(actor_name: str, env: UAMEnv) -> TensorDictModule:
     """The policy of the fixed actor ``actor_name`` ("random": Monte Carlo, "greedy") with its defaults."""
-    return FIXED_POLICIES[actor_name](component_schema("actor", actor_name)(), env)
+    return build("actor", component_schema("actor", actor_name)(), env)
 
 
 class FixedPolicy(Algorithm):
-    config_class = NoTrainerConfig
-
     def __init__(self, components, env: UAMEnv):
         super().__init__(components, env)
-        self._policy = FIXED_POLICIES[self.actor_config.name](self.actor_config, env)
+        self._policy = build("actor", self.actor_config, env)
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         return {}

@@ -12,8 +12,9 @@ It reads the global state, so it is a centralized reference, not a decentralized
 from __future__ import annotations
 
 import torch
+from tensordict.nn import TensorDictModule
 
-from uam_torchrl.env import Action, UAMEnv
+from uam_torchrl.env import GROUP, Action, UAMEnv
 
 MOVES = slice(Action.EAST, Action.SOUTH_EAST + 1)
 
@@ -72,3 +73,12 @@ class GreedyDispatcher(torch.nn.Module):
         wants_to_leave = (loaded & (full | ~here_queue)) | (~loaded & ~here_queue & any_queue & (target_m > 0))
         leave = ~airborne & wants_to_leave & ~charge & ~low & mask[..., Action.TAKE_OFF]
         return torch.where(airborne, action, torch.where(leave, Action.TAKE_OFF, Action.HOLD))
+
+
+def greedy_policy(actor, env: UAMEnv) -> TensorDictModule:
+    """The dispatcher as a policy (the actor ``greedy``'s builder)."""
+    return TensorDictModule(
+        GreedyDispatcher(env, soc_threshold=actor.soc_threshold),
+        in_keys=[(GROUP, "observation"), "state", (GROUP, "action_mask"), (GROUP, "info", "position_m")],
+        out_keys=[env.action_key],
+    )

@@ -9,13 +9,10 @@ from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from uam_torchrl.algorithms.actor_critic import ActorCritic
 from uam_torchrl.algorithms.base import mean_logs, minibatches
-from uam_torchrl.config import PPOConfig
 from uam_torchrl.env import UAMEnv
 
 
 class PPOActorCritic(ActorCritic):
-    config_class = PPOConfig
-
     def __init__(self, components, env: UAMEnv):
         super().__init__(components, env)
         config = self.config

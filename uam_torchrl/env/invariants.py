@@ -105,7 +105,8 @@ class InvariantChecker:
         env, failed = self.env, []
         d_th, scale = env.config.observation_range_m, env.half_width_m
         b, j = position.shape[:2]
-        true_aircraft = torch.cdist(position, position, compute_mode=EXACT_CDIST).gather(2, self._others.expand(b, -1, -1))
+        true_aircraft = torch.cdist(position, position, compute_mode=EXACT_CDIST)
+        true_aircraft = true_aircraft.gather(2, self._others.expand(b, -1, -1))
         true_vertiport = torch.linalg.vector_norm(position[..., None, :] - self._pads, dim=-1)
         nearest = env.config.observation
         for name, true, k in (

@@ -257,7 +257,7 @@ def check_claims(settings: dict[tuple[str, str], Setting], final_rewards) -> lis
                 SERVICES,
             )
         )
-    learned = [label for label, _ in settings if label not in ("greedy", "monte_carlo")]
+    learned = [label for (label, _), setting in settings.items() if all(run.trains for run in setting.runs)]
     claims.append(greedy_share(evidence, sorted(set(learned))))
     return claims
 

@@ -345,7 +345,9 @@ def all_figures(settings, out_dir: Path, *, pdf: bool = True) -> tuple[list[Figu
 def _draw_all(settings, out_dir: Path) -> tuple[list[Figure], list[str]]:
     labels = ordered_labels(settings)
     proposed = paper.PROPOSED if (paper.PROPOSED, "pomdp") in settings else labels[0]
-    contrast = "dnn" if ("dnn", "pomdp") in settings else next((lab for lab in labels if lab != proposed), proposed)
+    contrast = (
+        paper.DNN if (paper.DNN, "pomdp") in settings else next((lab for lab in labels if lab != proposed), proposed)
+    )
     plans = [
         (
             "fig04_learning_curves_commnet_group",

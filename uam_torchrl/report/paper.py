@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+# The presets (conf/algo/<name>.yaml) the paper's rows are; tests/test_registry.py checks every
+# algorithm name the report writes down is one.
 PROPOSED = "commnet_ctde"
+DNN = "dnn"
 COMMNET_GROUP = ("commnet_ctde", "hybrid", "dnn", "monte_carlo")  # Sec. V-B1, Table ①, Figs. 4, 10
 CTDE_GROUP = ("commnet_ctde", "iac", "dqn", "monte_carlo")  # Sec. V-B2, Table ②, Figs. 5, 11
 PAPER_ORDER = ("commnet_ctde", "hybrid", "dnn", "iac", "dqn", "monte_carlo")
