@@ -12,9 +12,8 @@ from uam_torchrl.env.actions import (
     Action,
     move_table_m,
     random_valid_action,
-    route_search_limit,
-    shortest_route,
 )
+from uam_torchrl.env.routes import route_search_limit, shortest_route
 
 STEP_M = 73.762 * 30
 

@@ -14,7 +14,7 @@ from tensordict import TensorDict
 from uam_torchrl.algorithms.fixed import fixed_policy
 from uam_torchrl.config import EvalConfig
 from uam_torchrl.env import Action, EnvConfig, UAMEnv
-from uam_torchrl.env.actions import shortest_route
+from uam_torchrl.env.routes import shortest_route
 from uam_torchrl.evaluate import jain_index, run_episodes, summarize, write_episodes_csv
 from uam_torchrl.report.paper import display_name
 from uam_torchrl.report.runs import ReportError, discover, group_settings

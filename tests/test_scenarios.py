@@ -6,8 +6,8 @@ from scripted import act, reward
 
 from uam_torchrl.algorithms.fixed import fixed_policy
 from uam_torchrl.env import Action, EnvConfig, RewardWeights, UAMEnv
-from uam_torchrl.env.actions import shortest_route
 from uam_torchrl.env.config import SPEC_V1_RULES
+from uam_torchrl.env.routes import shortest_route
 
 HOVER_STEP_KWH = 636.9 * 30 / 3600
 CRUISE_STEP_KWH = 261.6 * 30 / 3600

@@ -6,24 +6,24 @@ batched tensor operations: no Python loop runs over environments, agents, passen
 
 from __future__ import annotations
 
-import functools
-import math
 import warnings
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from torchrl.data import Binary, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from uam_torchrl.env import compile as step_compile
-from uam_torchrl.env.actions import MOVE_DIRECTIONS, NUM_ACTIONS, Action, move_table_m, shortest_route
+from uam_torchrl.env import observation
+from uam_torchrl.env.actions import MOVE_DIRECTIONS, NUM_ACTIONS, Action, move_table_m
 from uam_torchrl.env.config import EnvConfig
 from uam_torchrl.env.energy import charge_step_kwh, cruise_power_w, energy_kwh, hover_power_w
 from uam_torchrl.env.layout import observation_layout, state_layout
-from uam_torchrl.env.map import VertiportMap, load_map
+from uam_torchrl.env.map import load_map
+from uam_torchrl.env.observation import GROUP
 from uam_torchrl.env.passengers import EMPTY_SEAT, PassengerQueues, gravity_probabilities
+from uam_torchrl.env.routes import route_steps
 
-GROUP = "agents"
 EXACT_CDIST = "donot_use_mm_for_euclid_dist"
 # Action indices as plain ints: torch.compile does not compare tensors with IntEnum members.
 _HOLD, _EAST, _SOUTH_EAST, _TAKE_OFF, _LAND = (
@@ -63,25 +63,6 @@ EPISODE_COUNTERS = (
     "passengers_lost",
     "passengers_served",
 )
-
-
-@functools.lru_cache(maxsize=32)
-def route_steps(vertiport_map: VertiportMap, step_m: float, landing_radius_m: float) -> tuple:
-    """Fewest moves between every ordered pair of vertiports (None where no route was found)."""
-    xy = vertiport_map.xy_m()
-    steps = [[0] * len(xy) for _ in xy]
-    for i, start in enumerate(xy):
-        for j, goal in enumerate(xy):
-            if i != j:
-                route = shortest_route(
-                    start,
-                    goal,
-                    step_m=step_m,
-                    landing_radius_m=landing_radius_m,
-                    half_width_m=vertiport_map.area_half_width_m,
-                )
-                steps[i][j] = None if route is None else len(route)
-    return tuple(map(tuple, steps))
 
 
 class UAMEnv(EnvBase):
@@ -241,55 +222,17 @@ class UAMEnv(EnvBase):
         )
 
     def field_bounds(self) -> dict[str, tuple[float, float]]:
-        """The range every entry of an observation or state field can take, by field name.
-
-        Aircraft stay inside [-Γ, Γ]² (moves that would leave are masked) at altitude 0 or the cruise
-        altitude, and pads lie inside the area, so no 3-D distance exceeds the box's diagonal. In POMDP a
-        distance beyond D_th reads −1. An aircraft delivers at most one full cabin per step.
-        """
-        cfg = self.config
-        farthest = math.sqrt(8.0 + (cfg.aircraft.cruise_altitude_m / self.half_width_m) ** 2)
-        if cfg.obs_mode == "pomdp":
-            seen = (-1.0, min(farthest, cfg.observation_range_m / self.half_width_m))
-        else:
-            seen = (0.0, farthest)
-        padded = (-1.0, seen[1])  # k nearest: −1 where there are fewer than k
-        unit, share = (0.0, 1.0), (0.0, 1.0)
-        nearest = cfg.observation
-        return {
-            "aircraft_distance": seen if nearest.nearest_aircraft is None else padded,
-            "vertiport_distance": seen if nearest.nearest_vertiports is None else padded,
-            "seat_destination": unit,
-            "energy": share,
-            "airborne": unit,
-            "time_left": share,
-            "pad_queue": share,
-            "services": (0.0, float(self.num_steps)),
-            "visited": unit,
-            "seat_distance": (-1.0, farthest),
-            "lost": unit,
-            "queue_length": share,
-        }
-
-    def _layout_bounds(self, layout) -> tuple[torch.Tensor, torch.Tensor]:
-        bounds = self.field_bounds()
-        low, high = torch.empty(layout.size), torch.empty(layout.size)
-        for field in layout.fields:
-            if field.name == "position":  # x/Γ, y/Γ, z/cruise altitude for each aircraft of the field
-                low[layout[field.name]] = torch.tensor([-1.0, -1.0, 0.0]).repeat(field.size // 3)
-                high[layout[field.name]] = 1.0
-            else:
-                low[layout[field.name]], high[layout[field.name]] = bounds[field.name]
-        # float32 rounding of a distance on the diagonal must not leave the range
-        return low, torch.nextafter(high, torch.tensor(math.inf))
+        """The range every entry of an observation or state field can take, by field name
+        (uam_torchrl.env.observation.field_bounds)."""
+        return observation.field_bounds(self)
 
     def observation_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(low, high) of one agent's observation vector, each of shape (obs_layout.size,)."""
-        return self._layout_bounds(self.obs_layout)
+        return observation.layout_bounds(self, self.obs_layout)
 
     def state_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(low, high) of the global state vector, each of shape (state_layout.size,)."""
-        return self._layout_bounds(self.state_layout)
+        return observation.layout_bounds(self, self.state_layout)
 
     def _allocate_state(self) -> None:
         b, j, n, s, dev = self.num_envs, self.num_agents, self.num_vertiports, self.num_seats, self.device
@@ -345,7 +288,7 @@ class UAMEnv(EnvBase):
                     "(or let env.step_and_maybe_reset(td) reset finished sub-environments)"
                 )
         self._reset_state(mask)
-        return self._pack(self._observed(self._phase("_restart", mask)))
+        return observation.pack(self, self._observed(self._phase("_restart", mask)))
 
     def _restart(self, mask: torch.Tensor) -> dict:
         """The output of a reset of the sub-environments in ``mask``, and their reward potential."""
@@ -407,7 +350,7 @@ class UAMEnv(EnvBase):
         # Passengers: arrive (a data-dependent number of draws: never compiled), give up, board.
         arrived, turned_away = self.queues.arrive(self.t, self._generator)
         outcome.update(arrived=arrived, turned_away=turned_away, gave_up=self.queues.expire())
-        return self._pack(self._observed(self._phase("_finish", outcome)))
+        return observation.pack(self, self._observed(self._phase("_finish", outcome)))
 
     def _observed(self, out: dict) -> dict:
         """Keep what the new state allows and its nearest pads (``out``'s mask) for the next step."""
@@ -664,123 +607,15 @@ class UAMEnv(EnvBase):
                 hold = hold | ~(torch.stack(moves, -1).any(-1) | can_land)
         return torch.stack([hold, *moves, can_take_off, can_land], -1)
 
-    def _seen_distances(self, distance_m: torch.Tensor, nearest: int | None) -> torch.Tensor:
-        """Distances as observed, /Γ: all of them (beyond D_th −1 in POMDP), or the ``nearest`` k
-        (within D_th in POMDP) sorted, padded with −1."""
-        cfg, scale = self.config, self.half_width_m
-        pomdp = cfg.obs_mode == "pomdp"
-        if nearest is None:
-            if not pomdp:
-                return distance_m / scale
-            within = distance_m <= cfg.observation_range_m
-            return (distance_m / scale + 1.0) * within - 1.0
-        if pomdp:
-            distance_m = distance_m.masked_fill(distance_m > cfg.observation_range_m, math.inf)
-        count = min(nearest, distance_m.shape[-1])
-        closest = distance_m.topk(count, dim=-1, largest=False, sorted=True).values
-        seen = torch.where(torch.isfinite(closest), closest / scale, -1.0)
-        return torch.nn.functional.pad(seen, (0, nearest - count), value=-1.0) if count < nearest else seen
-
     def _observation(self, geometry: dict[str, torch.Tensor]) -> dict:
         """Observation, action mask, state and counters of the current state, as plain tensors."""
-        shared = self._shared_features()
+        shared = observation.shared_features(self)
         nearest_m, nearest_pad = geometry["vertiport_horizontal_m"].min(-1)
         return {
-            "observation": self._agent_observation(geometry, shared),
+            "observation": observation.agent_observation(self, geometry, shared),
             "action_mask": self._action_mask(nearest_m, nearest_pad),
             "nearest_pad": nearest_pad,
-            "state": self._global_state(geometry, shared),
+            "state": observation.global_state(self, geometry, shared),
             "done": (self.t >= self.num_steps)[:, None],
-            **self._info(),
+            **observation.info(self),
         }
-
-    def _shared_features(self) -> dict[str, torch.Tensor]:
-        """What both an agent's observation and the critic's state hold, normalised."""
-        return {
-            "flying": self.pad < 0,
-            "time_left": ((self.num_steps - self.t).float() / self.num_steps)[:, None],  # (B, 1)
-            "queue_share": self.queues.count.float() / self.queues.capacity,  # (B, N)
-            "energy_share": self.energy_kwh / self.config.battery.capacity_kwh,
-            "position": self.position_m / self._position_scale,
-        }
-
-    def _agent_observation(self, geometry: dict[str, torch.Tensor], shared: dict[str, torch.Tensor]) -> torch.Tensor:
-        """(B, J, F): each agent's own view (Section 4 of docs/environment.md)."""
-        cfg = self.config
-        b, j, n = self.num_envs, self.num_agents, self.num_vertiports
-        flying = shared["flying"]
-        aircraft_distance = geometry["aircraft_m"].gather(2, self._others.expand(b, j, j - 1))
-        aircraft_seen = self._seen_distances(aircraft_distance, cfg.observation.nearest_aircraft)
-        vertiport_seen = self._seen_distances(geometry["vertiport_m"], cfg.observation.nearest_vertiports)
-        pad_queue = shared["queue_share"].gather(1, self.pad.clamp_min(0)) * ~flying
-        seat_onehot = torch.zeros(b, j, self.num_seats, n, device=self.device).scatter_(
-            -1, self.seats.clamp_min(0)[..., None], (self.seats >= 0)[..., None].float()
-        )
-        return torch.cat(
-            [
-                shared["position"],
-                aircraft_seen,
-                vertiport_seen,
-                seat_onehot.flatten(2),
-                shared["energy_share"][..., None],
-                flying[..., None].float(),
-                shared["time_left"][:, None].expand(b, j, 1),
-                pad_queue[..., None],
-            ],
-            -1,
-        )
-
-    def _global_state(self, geometry: dict[str, torch.Tensor], shared: dict[str, torch.Tensor]) -> torch.Tensor:
-        """(B, S): the centralized critic's input, every agent's situation side by side."""
-        seat_distance = geometry["seat_m"]
-        seat_distance = (seat_distance / self.half_width_m + 1.0) * (seat_distance >= 0) - 1.0  # d / Γ, −1: empty
-        return torch.cat(
-            [
-                self.counters["services"] / self.num_seats,
-                self.visited.flatten(1).float(),
-                seat_distance.flatten(1),
-                shared["position"].flatten(1),
-                shared["energy_share"],
-                shared["flying"].float(),
-                self.lost.float(),
-                shared["queue_share"],
-                shared["time_left"],
-            ],
-            -1,
-        )
-
-    def _info(self) -> dict[str, dict[str, torch.Tensor]]:
-        """The counters of ("agents", "info") and ("info")."""
-        agent_info = dict(self.counters)
-        agent_info["energy_kwh"] = self.energy_kwh
-        agent_info["vertiport_types"] = self.visited.sum(-1).float()
-        agent_info["landings_incl_start"] = self.counters["landings"] + 1.0
-        agent_info["vertiport_types_incl_start"] = (self.visited | self.start_visited).sum(-1).float()
-        agent_info["position_m"] = self.position_m
-        self.episode["passengers_waiting"] = self.queues.count.sum(-1).float()
-        self.episode["passengers_aboard"] = (self.seats >= 0).sum((-1, -2)).float()
-        return {"agent_info": agent_info, "info": dict(self.episode)}
-
-    def _pack(self, out: dict) -> TensorDictBase:
-        """The step's (or reset's) TensorDict from the plain tensors of ``_observation`` (and a reward)."""
-        b, j = self.num_envs, self.num_agents
-        agents = {
-            "observation": out["observation"],
-            "action_mask": out["action_mask"],
-            "info": TensorDict(out["agent_info"], batch_size=(b, j), device=self.device),
-        }
-        if "reward" in out:
-            agents["reward"] = out["reward"]
-        done = out["done"]
-        return TensorDict(
-            {
-                GROUP: TensorDict(agents, batch_size=(b, j), device=self.device),
-                "state": out["state"],
-                "info": TensorDict(out["info"], batch_size=(b,), device=self.device),
-                "done": done,
-                "terminated": done,
-                "truncated": torch.zeros_like(done),
-            },
-            batch_size=(b,),
-            device=self.device,
-        )

@@ -69,7 +69,7 @@ def generate_city(
     log-normal spread (σ = 0.8) scaled to ``mean_arrivals_per_h``, tripled for a cluster's nearest
     site (its downtown). Every ordered pair of sites is checked reachable on the move lattice."""
     from uam_torchrl.env.config import EnvConfig
-    from uam_torchrl.env.uam_env import route_steps
+    from uam_torchrl.env.routes import route_steps
 
     # Checked at the default step and landing radius; an env with others checks its own routes.
     defaults = EnvConfig()
