@@ -102,7 +102,7 @@ def test_the_scale_ctde_preset_is_the_scale_runs_of_commnet_ctde_with_its_measur
         scale = to_run_config(compose("config", overrides=["+experiment=scale", "algo=commnet_ctde"]))
     assert run.env == scale.env and run.eval == scale.eval
     # Training as the measured runs; which checkpoint is evaluated: the best on validation episodes
-    # (bench/scale_learning.py --validation-seed 1 chose so afterwards for those runs).
+    # (docs/experiments/scripts/scale_learning.py --validation-seed 1 chose so afterwards for those runs).
     assert dataclasses.replace(run.train, keep_best_by="training") == scale.train
     assert (run.train.keep_best_by, run.train.validation_seed, run.train.validation_episodes) == ("validation", 1, None)
     assert (run.trainer.name, run.actor.name, run.critic.name) == ("td_ac", "commnet", "centralized")

@@ -1,7 +1,7 @@
 # @package _global_
 # The proposed method read literally (paper Sec. IV, Algorithm 1, Table IV): the reward's state
 # terms paid every step, the TD actor-critic step on replayed transitions without correction, actor
-# lr 1e-2. It collapses (docs/results.md); `algo=commnet_ctde` is the stabilised preset.
+# lr 1e-2. It collapses (docs/experiments/2026-12-16-stabilizers.md); `algo=commnet_ctde` is the stabilised preset.
 #   python run.py algo=commnet_ctde_literal obs=pomdp seed=<k>
 defaults:
   - /trainer: td_ac

@@ -3,17 +3,17 @@
 # aircraft on the 28-site Dallas–Fort Worth metro map, each agent observing its 8 nearest aircraft
 # (and every pad, so destinations keep their identity), against Monte Carlo and the greedy
 # dispatcher on the same map. 300 iterations of 16 episodes: about 16 min for one seed alone on
-# 2 cores, 22-27 min of training each with two side by side (docs/results.md, "Learning at scale").
+# 2 cores, 22-27 min of training each with two side by side (docs/experiments/2026-12-16-scale-commnet-mappo.md).
 # Each actor learns from its own reward (R_indiv^j + R_comm), not the mean of 100: better in each of
-# 3 seeds than the preset's team reward (docs/results.md, "Learning at scale"); trainer.reward=team is
+# 3 seeds than the preset's team reward (docs/experiments/2026-12-16-scale-commnet-mappo.md); trainer.reward=team is
 # the earlier run. Each run evaluates the checkpoint that ends its best 25-iteration window of
 # training services (train.keep_best, chosen from the training log alone): the training services
 # peak and then fall while the reward still rises (the first-visit bonus of 28 pads), and that
-# checkpoint scored at least the last iterate's services in each of 6 runs (docs/results.md).
+# checkpoint scored at least the last iterate's services in each of 6 runs (docs/experiments/2026-12-16-scale-commnet-mappo.md).
 # PPO's entropy coefficient is 0.03 here (commnet_mappo's default, 0.01, elsewhere): with 0.01 the
 # policy's entropy falls to 0.19-0.25 per agent in seeds 0-2 and the training services peak and
 # fall in seeds 0 and 1; with 0.03 they rise to the end in seeds 0-2, each of which serves >= 5x
-# Monte Carlo (4 of 5 seeds; docs/results.md, "Learning at scale"); trainer.entropy_coeff=0.01 is the
+# Monte Carlo (4 of 5 seeds; docs/experiments/2026-12-16-scale-commnet-mappo.md); trainer.entropy_coeff=0.01 is the
 # earlier preset.
 #   python run.py -m +experiment=scale hydra/launcher=joblib hydra.launcher.n_jobs=2 threads=1
 trainer:  # commnet_mappo's; Monte Carlo and greedy train nothing and ignore them

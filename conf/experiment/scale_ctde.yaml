@@ -1,7 +1,7 @@
 # @package _global_
 # The paper's method at scale (issue #10): commnet_ctde (TD actor-critic, centralized critic) on
 # +experiment=scale's map, fleet and budget, with the levers that make its argmax serve there, each
-# measured one at a time (docs/results.md, "Learning at scale"): 10 gradient steps per finished
+# measured one at a time (docs/experiments/2026-12-17-scale-commnet-ctde.md): 10 gradient steps per finished
 # episode (J = 100 would take about 175 min), δ standardised over each mini-batch, an entropy bonus
 # of 0.01 and PPO's actor learning rate 3e-4; and it evaluates the checkpoint (every 25 iterations)
 # that serves most on 20 validation episodes of their own seed (train.keep_best_by=validation), not
@@ -11,7 +11,7 @@
 # Monte Carlo and greedy come from +experiment=scale (their trainer ignores these keys, PPO has not
 # all of them, so this sweep runs commnet_ctde alone):
 #   python run.py -m +experiment=scale_ctde hydra/launcher=joblib hydra.launcher.n_jobs=2 threads=1
-#   python bench/scale_learning.py multirun/scale-ctde --best-window 25 --validation-seed 1 \
+#   python docs/experiments/scripts/scale_learning.py multirun/scale-ctde --best-window 25 --validation-seed 1 \
 #       --baselines <the scale sweep>
 defaults:
   - scale
