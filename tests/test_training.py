@@ -14,9 +14,16 @@ from tensordict import TensorDict
 from uam_torchrl.algorithms import build_algorithm
 from uam_torchrl.checkpoint import load_checkpoint, save_checkpoint
 from uam_torchrl.cli import algorithm_presets
-from uam_torchrl.components import CentralizedCriticConfig, Components, MLPActorConfig, TDActorCriticConfig
-from uam_torchrl.config import register_configs, to_run_config
+from uam_torchrl.config import (
+    CentralizedCriticConfig,
+    Components,
+    MLPActorConfig,
+    TDActorCriticConfig,
+    register_configs,
+    to_run_config,
+)
 from uam_torchrl.env import EnvConfig, UAMEnv
+from uam_torchrl.eval_agents import read_evaluation
 from uam_torchrl.evaluate import run_episodes
 from uam_torchrl.report.runs import REQUIRED_METRICS
 from uam_torchrl.train import train
@@ -36,7 +43,12 @@ def compose_run(*overrides: str):
 
 
 def check_metrics(path: Path, algo: str, obs: str, episodes: int = 2):
-    metrics = json.loads(path.read_text())
+    """metrics.json at ``path`` (summaries only) with its per-agent arrays from eval_agents.csv."""
+    from uam_torchrl.eval_agents import AGENTS_CSV, PER_AGENT_KEYS
+
+    assert not PER_AGENT_KEYS & json.loads(path.read_text()).keys()  # they are in eval_agents.csv
+    assert (path.parent / AGENTS_CSV).read_text().count("\n") == 1 + 10  # header + one row per agent
+    metrics = read_evaluation(path.parent)
     assert METRIC_KEYS <= metrics.keys()
     assert (metrics["algo"], metrics["obs"], metrics["episodes"]) == (algo, obs, episodes)
     for name in ("services", "landings", "vertiport_types"):
@@ -259,7 +271,7 @@ def test_evaluate_cli_writes_metrics_next_to_the_run(tmp_path):
     # Overrides are Hydra's: a key the run's config does not have is refused by name, before anything runs.
     typo = subprocess.run([*cmd[:4], "eval.episodez=3"], capture_output=True, text=True)
     assert typo.returncode != 0 and "Could not override 'eval.episodez'" in typo.stderr
-    assert json.loads(out.read_text()) == metrics
+    assert read_evaluation(out.parent) == metrics
     assert metrics["eval_exploration"] == "deterministic"
     # Sampled actions, as in training: a directory of their own beside the first evaluation.
     from uam_torchrl.evaluate import evaluate_checkpoint
@@ -355,7 +367,7 @@ def test_keep_best_evaluates_the_checkpoint_of_the_best_training_window(tmp_path
     with (tmp_path / "train_log.csv").open() as f:
         assert len(list(csv.DictReader(f))) == 3
     assert (metrics["evaluated_iteration"], metrics["keep_best"]) == (2, 2)
-    assert json.loads((tmp_path / "metrics.json").read_text()) == metrics
+    assert read_evaluation(tmp_path) == metrics  # metrics.json and eval_agents.csv, as evaluate_to returned them
     checkpoints = tmp_path / "checkpoints"
     actor = {k: torch.load(iteration_file(checkpoints, k), weights_only=False)["algo"]["actor"] for k in (2, 3)}
     policy = evaluated[0]

@@ -6,7 +6,9 @@ Evaluation runs the policy deterministically (the most likely valid action; Mont
 uniformly random) on its own environment seeded with ``eval.seed``, apart from training's RNG.
 It writes, next to each other:
 
-- ``metrics.json``: the summary the report reads (per agent and in total; fairness);
+- ``metrics.json``: the summary the report reads (in total and per agent on average; fairness);
+- ``eval_agents.csv``: its per-agent arrays, one row per agent (``uam_torchrl.eval_agents``:
+  per-agent means and spreads over the episodes, battery energy over time);
 - ``eval_episodes.csv``: one row per (episode, agent) with every per-episode raw value;
 - ``eval_steps.csv.gz``: one row per (episode, step, agent): position, altitude, battery energy and
   action, so trajectories and energy over time can be redrawn without rerunning;
@@ -17,22 +19,20 @@ It writes, next to each other:
 from __future__ import annotations
 
 import json
-import math
 import sys
-import tempfile
 from pathlib import Path
 
 import torch
 from hydra.errors import HydraException
-from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
-from uam_torchrl.config import EvalConfig, RunConfig, to_run_config
-from uam_torchrl.env import EnvConfig, UAMEnv
-from uam_torchrl.legacy import upgrade_config
+from uam_torchrl.checkpoint import CheckpointError
+from uam_torchrl.config import EvalConfig, RunConfig
+from uam_torchrl.env import EnvConfig
+from uam_torchrl.eval_agents import AGENTS_CSV, split_per_agent, write_agents_csv
 from uam_torchrl.metrics import episode_values
+from uam_torchrl.policy import LoadedPolicy, load_policy
+from uam_torchrl.rollouts import evaluation_rollouts
 from uam_torchrl.rundir import (
     EPISODES_CSV,
     EVALUATIONS,
@@ -53,18 +53,6 @@ FAIRNESS = ("services", "landings_incl_start", "vertiport_types_incl_start")
 # The same two quantities counted from the first take-off on (the start pad not counted); their
 # variances stay in metrics.json under the names earlier runs used.
 COUNTED_AFTER_START = ("landings", "vertiport_types")
-
-
-@torch.no_grad()
-def evaluation_rollouts(policy, env_config: EnvConfig, eval_config: EvalConfig, device: str = "cpu"):
-    """Yield (env, rollout) per round: ``eval_config.num_envs`` episodes at a time (at most
-    ``episodes``) on one env seeded with ``eval_config.seed``; the rollouts have shape (num_envs, T).
-    Episode k is environment k % num_envs of round k // num_envs."""
-    num_envs = min(eval_config.num_envs, eval_config.episodes)
-    env = UAMEnv(env_config, num_envs=num_envs, device=device, seed=eval_config.seed)
-    with set_exploration_type(ExplorationType[eval_config.exploration.upper()]):
-        for _ in range(math.ceil(eval_config.episodes / num_envs)):
-            yield env, env.rollout(env.num_steps, policy=policy, break_when_any_done=False)
 
 
 @torch.no_grad()
@@ -108,6 +96,8 @@ def jain_index(values: torch.Tensor) -> float | None:
 
 
 def summarize(raw: dict[str, torch.Tensor], *, algo: str, obs: str, seed: int, label: str | None = None) -> dict:
+    """The evaluation's summary: what metrics.json holds, with the per-agent arrays that
+    ``evaluate_to`` writes to eval_agents.csv instead (``eval_agents.PER_AGENT_KEYS``)."""
     services_total = raw["services"].sum(-1)
     per_agent_mean = {
         name: raw[name].mean(0)
@@ -193,7 +183,9 @@ def write_steps_csv(path: str | Path, raw: dict[str, torch.Tensor]) -> None:
 
 
 def evaluate_to(directory: str | Path, policy, run: RunConfig, *, extra: dict | None = None) -> dict:
-    """Evaluate ``policy`` as ``run.eval`` says into ``directory``; ``extra``: more fields for metrics.json."""
+    """Evaluate ``policy`` as ``run.eval`` says into ``directory``; ``extra``: more fields for
+    metrics.json. Returns the whole summary: metrics.json's fields and eval_agents.csv's arrays (what
+    ``eval_agents.read_evaluation(directory)`` reads back)."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     episode_0 = {}
@@ -214,7 +206,9 @@ def evaluate_to(directory: str | Path, policy, run: RunConfig, *, extra: dict | 
         from uam_torchrl.render import render_episode
 
         render_episode(episode_0["env"], episode_0["snapshots"], directory / VIDEO_GIF)
-    write_json_atomic(directory / METRICS, metrics)  # last: its presence marks a finished evaluation
+    summary, per_agent = split_per_agent(metrics)
+    write_agents_csv(directory / AGENTS_CSV, per_agent)
+    write_json_atomic(directory / METRICS, summary)  # last: its presence marks a finished evaluation
     return metrics
 
 
@@ -228,36 +222,18 @@ def evaluation_dir(checkpoint_path: Path, state: dict, run: RunConfig) -> Path:
     )
 
 
-def compose_on(saved: dict, overrides: list[str]) -> DictConfig:
-    """A run's saved config with Hydra command-line ``overrides`` applied through Hydra's compose
-    API: its override grammar, its types, and its refusal of a key the config does not have."""
-    from hydra import compose, initialize_config_dir
-
-    with tempfile.TemporaryDirectory() as tmp:
-        (Path(tmp) / "run.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(saved)))
-        with initialize_config_dir(config_dir=tmp, version_base=None, job_name="evaluate"):
-            return compose("run", overrides=list(overrides))
-
-
 def prepare_evaluation(
     checkpoint_path: str | Path, overrides: dict | list[str] | None = None, out: str | Path | None = None
-) -> tuple[dict, RunConfig, Path]:
-    """(the checkpoint, the run config to evaluate it with, where the evaluation goes), or the
+) -> tuple[LoadedPolicy, Path]:
+    """(the saved policy with the run config to evaluate it with, where the evaluation goes), or the
     refusal: an unreadable checkpoint, a bad override, a finished evaluation at ``out``."""
-    checkpoint_path = Path(checkpoint_path)
-    state = load_checkpoint(checkpoint_path)
-    state["config"] = upgrade_config(state["config"])  # a run saved before the trainer/actor/critic groups
-    if isinstance(overrides, (list, tuple)):
-        config = compose_on(state["config"], overrides)
-    else:
-        config = OmegaConf.merge(OmegaConf.create(state["config"]), OmegaConf.create(overrides or {}))
-    run = to_run_config(config)
-    target = Path(out) if out is not None else evaluation_dir(checkpoint_path, state, run)
-    if is_finished(target):  # refused before anything is built
+    loaded = load_policy(checkpoint_path, overrides=overrides)
+    target = Path(out) if out is not None else evaluation_dir(loaded.path, loaded.state, loaded.run)
+    if is_finished(target):  # refused before any episode is played
         raise FileExistsError(
             f"{target / METRICS} exists already; choose another out=<dir> (results are never overwritten)"
         )
-    return state, run, target
+    return loaded, target
 
 
 def evaluate_checkpoint(
@@ -270,17 +246,12 @@ def evaluate_checkpoint(
     return _evaluate_prepared(*prepare_evaluation(checkpoint_path, overrides, out))
 
 
-def _evaluate_prepared(state: dict, run: RunConfig, target: Path) -> tuple[dict, Path]:
-    from uam_torchrl.algorithms import build_algorithm
-
-    env = UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed)
-    algo = build_algorithm(run, env)
-    algo.load_state_dict(state["algo"])
-    return evaluate_to(target, algo.policy, run), target
+def _evaluate_prepared(loaded: LoadedPolicy, target: Path) -> tuple[dict, Path]:
+    return evaluate_to(target, loaded.policy, loaded.run), target
 
 
 def main(argv: list[str]) -> None:
-    from uam_torchrl.cli import full_errors, one_line
+    from uam_torchrl.errors import full_errors, one_line
 
     # checkpoint= and out= say what to evaluate and where; every other argument is a Hydra
     # override of the run's own config.

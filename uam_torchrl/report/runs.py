@@ -17,7 +17,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from uam_torchrl.components import is_trainable
+from uam_torchrl.config import is_trainable
+from uam_torchrl.eval_agents import AGENTS_CSV, read_agents_csv
+from uam_torchrl.legacy import upgrade_config
 from uam_torchrl.rundir import EPISODES_CSV, ERROR, METRICS, NOT_RUNS, STEPS_CSV, TRAIN_LOG, is_run_dir, saved_config
 
 # Config keys that may differ between runs of one table row: the seed, and what does not change results.
@@ -83,7 +85,7 @@ class Run:
     @cached_property
     def config(self) -> dict:
         path = saved_config(self.path)
-        return (yaml.safe_load(path.read_text()) or {}) if path is not None else {}
+        return upgrade_config((yaml.safe_load(path.read_text()) or {}) if path is not None else {})
 
     @cached_property
     def train_log(self) -> dict[str, np.ndarray]:
@@ -177,6 +179,12 @@ def _read_metrics(path: Path) -> dict:
         ) from None
     if not isinstance(metrics, dict):
         raise ReportError(f"{path} holds {type(metrics).__name__}, expected a JSON object of metrics")
+    agents_csv = path.parent / AGENTS_CSV  # the per-agent arrays (an earlier evaluation kept them in metrics.json)
+    if agents_csv.is_file():
+        try:
+            metrics.update(read_agents_csv(agents_csv))
+        except (OSError, UnicodeDecodeError, ValueError, StopIteration) as error:
+            raise ReportError(f"{agents_csv} cannot be read ({error}); evaluate the run again or remove it") from None
     missing = [key for key in REQUIRED_METRICS if key not in metrics]
     if missing:
         raise ReportError(f"{path} lacks {', '.join(missing)}; it was not written by uam_torchrl.evaluate")

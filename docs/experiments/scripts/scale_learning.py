@@ -82,24 +82,16 @@ def _validated(run_dir: Path, window: int, seed: int, log: list[dict], own: dict
     """The checkpoint among those at ``window``, 2·``window``, … whose policy serves most on the
     validation episodes of ``seed`` (what `train.keep_best=<window> train.keep_best_by=validation
     train.validation_seed=<seed>` picks, by the same function), evaluated like the last one."""
-    from omegaconf import OmegaConf
-
-    from uam_torchrl.algorithms import build_algorithm
-    from uam_torchrl.checkpoint import load_checkpoint
-    from uam_torchrl.config import to_run_config
-    from uam_torchrl.env import UAMEnv
-    from uam_torchrl.legacy import upgrade_config
+    from uam_torchrl.policy import load_policy
     from uam_torchrl.train import keep_best
 
     selection = {"keep_best": window, "keep_best_by": "validation", "validation_seed": seed}
     if all(own.get(key) == value for key, value in selection.items()):  # the run chose so itself
         chosen, metrics = own, own
     else:
-        saved = upgrade_config(load_checkpoint(run_dir)["config"])
         # checkpoint_every: the run is not trained again, and its checkpoints are what they are
-        run = to_run_config(OmegaConf.merge(saved, {"train": {**selection, "checkpoint_every": window}}))
-        algo = build_algorithm(run, UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed))
-        chosen = keep_best(run, algo, run_dir, len(log))
+        loaded = load_policy(run_dir, overrides={"train": {**selection, "checkpoint_every": window}})
+        chosen = keep_best(loaded.run, loaded.algo, run_dir, len(log))
         if not chosen["validation_services"]:  # no checkpoint ends a window
             return None
         metrics = _evaluation(

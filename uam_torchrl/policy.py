@@ -1,0 +1,89 @@
+"""A saved policy, loaded once for every caller: the evaluator, the video renderer and the study
+scripts all get a run's config and its algorithm with the checkpoint's weights from
+:func:`load_policy`.
+
+Below ``evaluate`` and ``render`` in the import graph (it imports neither): both use it.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from uam_torchrl.checkpoint import load_checkpoint
+from uam_torchrl.config import RunConfig, to_run_config
+from uam_torchrl.rundir import checkpoints_dir, iteration_file
+
+
+@dataclass
+class LoadedPolicy:
+    """What a saved policy is: the run config it is built and evaluated with (the saved one, with
+    any overrides), the algorithm holding the checkpoint's weights, and the checkpoint itself."""
+
+    run: RunConfig
+    algo: "Algorithm"  # noqa: F821 (uam_torchrl.algorithms, imported when the policy is built)
+    state: dict
+    path: Path  # what was loaded from: a run directory, a checkpoints folder or a .pt file
+
+    @property
+    def policy(self):
+        """The algorithm's policy module (evaluation runs it with deterministic exploration)."""
+        return self.algo.policy
+
+
+def compose_on(saved: dict, overrides: list[str]) -> DictConfig:
+    """A run's saved config with Hydra command-line ``overrides`` applied through Hydra's compose
+    API: its override grammar, its types, and its refusal of a key the config does not have."""
+    from hydra import compose, initialize_config_dir
+
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / "run.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(saved)))
+        with initialize_config_dir(config_dir=tmp, version_base=None, job_name="evaluate"):
+            return compose("run", overrides=list(overrides))
+
+
+def checkpoint_path(source: str | Path, iteration: int | None = None) -> Path:
+    """The file or folder :func:`load_policy` loads: ``source`` itself, or with ``iteration`` that
+    iteration's iter_XXXXXX.pt of the run directory (or checkpoints folder) ``source``."""
+    source = Path(source)
+    if iteration is None:
+        return source
+    if isinstance(iteration, bool) or not isinstance(iteration, int) or iteration < 0:
+        raise ValueError(f"iteration = {iteration!r} is not allowed; expected an integer >= 0")
+    if source.is_file():
+        raise ValueError(f"iteration = {iteration} names a checkpoint of a run; {source} is one file already")
+    return iteration_file(checkpoints_dir(source), iteration)
+
+
+def run_config(state: dict, overrides: dict | list[str] | None = None) -> RunConfig:
+    """The run config of checkpoint ``state``: its saved config, with ``overrides`` (Hydra overrides
+    as on the command line, ["eval.episodes=100"], or a dict merged into it)."""
+    if isinstance(overrides, (list, tuple)):
+        config = compose_on(state["config"], overrides)
+    else:
+        config = OmegaConf.merge(OmegaConf.create(state["config"]), OmegaConf.create(overrides or {}))
+    return to_run_config(config)
+
+
+def load_policy(
+    run_dir_or_checkpoint: str | Path,
+    iteration: int | None = None,
+    *,
+    overrides: dict | list[str] | None = None,
+) -> LoadedPolicy:
+    """Load a saved policy: the checkpoint (a .pt file, or a run directory's or checkpoints folder's
+    newest that loads, see ``load_checkpoint``; ``iteration``: that iteration's file of the run
+    instead), its run config (``run_config``, with ``overrides``) and the algorithm built for that
+    config on an evaluation env (``eval.seed``, one env), holding the checkpoint's weights."""
+    from uam_torchrl.algorithms import build_algorithm
+    from uam_torchrl.env import UAMEnv
+
+    path = checkpoint_path(run_dir_or_checkpoint, iteration)
+    state = load_checkpoint(path)
+    run = run_config(state, overrides)
+    algo = build_algorithm(run, UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed))
+    algo.load_state_dict(state["algo"])
+    return LoadedPolicy(run=run, algo=algo, state=state, path=path)

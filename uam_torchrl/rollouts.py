@@ -1,0 +1,24 @@
+"""The evaluation's episodes, played: one module below ``evaluate`` (the metrics and files) and
+``render`` (the videos), which both replay them; it imports neither."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from uam_torchrl.config import EvalConfig
+from uam_torchrl.env import EnvConfig, UAMEnv
+
+
+@torch.no_grad()
+def evaluation_rollouts(policy, env_config: EnvConfig, eval_config: EvalConfig, device: str = "cpu"):
+    """Yield (env, rollout) per round: ``eval_config.num_envs`` episodes at a time (at most
+    ``episodes``) on one env seeded with ``eval_config.seed``; the rollouts have shape (num_envs, T).
+    Episode k is environment k % num_envs of round k // num_envs."""
+    num_envs = min(eval_config.num_envs, eval_config.episodes)
+    env = UAMEnv(env_config, num_envs=num_envs, device=device, seed=eval_config.seed)
+    with set_exploration_type(ExplorationType[eval_config.exploration.upper()]):
+        for _ in range(math.ceil(eval_config.episodes / num_envs)):
+            yield env, env.rollout(env.num_steps, policy=policy, break_when_any_done=False)
