@@ -14,14 +14,8 @@ from tensordict import TensorDict
 from uam_torchrl.algorithms import build_algorithm
 from uam_torchrl.checkpoint import load_checkpoint, save_checkpoint
 from uam_torchrl.cli import algorithm_presets
-from uam_torchrl.config import (
-    CentralizedCriticConfig,
-    Components,
-    MLPActorConfig,
-    TDActorCriticConfig,
-    register_configs,
-    to_run_config,
-)
+from uam_torchrl.components import CentralizedCriticConfig, Components, MLPActorConfig, TDActorCriticConfig
+from uam_torchrl.config import register_configs, to_run_config
 from uam_torchrl.env import EnvConfig, UAMEnv
 from uam_torchrl.eval_agents import read_evaluation
 from uam_torchrl.evaluate import run_episodes

@@ -17,9 +17,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from uam_torchrl.config import is_trainable
+from uam_torchrl.components import is_trainable
 from uam_torchrl.eval_agents import AGENTS_CSV, read_agents_csv
-from uam_torchrl.legacy import upgrade_config
 from uam_torchrl.rundir import EPISODES_CSV, ERROR, METRICS, NOT_RUNS, STEPS_CSV, TRAIN_LOG, is_run_dir, saved_config
 
 # Config keys that may differ between runs of one table row: the seed, and what does not change results.
@@ -85,7 +84,7 @@ class Run:
     @cached_property
     def config(self) -> dict:
         path = saved_config(self.path)
-        return upgrade_config((yaml.safe_load(path.read_text()) or {}) if path is not None else {})
+        return (yaml.safe_load(path.read_text()) or {}) if path is not None else {}
 
     @cached_property
     def train_log(self) -> dict[str, np.ndarray]:
