@@ -114,3 +114,16 @@ def test_frames_of_two_different_steps_differ():
 def test_write_video_refuses_bad_frames_rate(tmp_path):
     with pytest.raises(ValueError, match="fps = 2.5 is not allowed"):
         write_video(tmp_path / "x.gif", [np.zeros((8, 8, 3), np.uint8)], fps=2.5)
+
+
+def test_a_large_fleet_is_drawn_without_a_label_per_aircraft():
+    from uam_torchrl.render import LABELLED_AIRCRAFT
+
+    env = UAMEnv(EnvConfig(episode_length_s=EPISODE_S, num_agents=LABELLED_AIRCRAFT + 1), num_envs=1, seed=0)
+    renderer = FrameRenderer(env)
+    assert renderer.seat_labels == [] and len(renderer.queue_labels) == env.num_vertiports  # 5 pads: labelled
+    frame = renderer.frame(snapshot(env, env.reset()))
+    assert frame.dtype == np.uint8 and frame.shape[-1] == 3
+    assert "seats taken" in renderer.title.get_text() and "waiting" not in renderer.title.get_text()
+    small = FrameRenderer(UAMEnv(EnvConfig(episode_length_s=EPISODE_S), num_envs=1, seed=0))
+    assert len(small.seat_labels) == 10 and "seats taken" not in small.title.get_text()

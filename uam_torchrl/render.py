@@ -9,6 +9,14 @@ deterministic exploration it is exactly the episode whose numbers ``eval_episode
 frame shows the pads with their queues, each aircraft coloured by state of charge with its seats
 taken, a red ring where separation was lost in that step, and lost aircraft as grey crosses.
 A GIF needs nothing beyond Pillow; an MP4 uses the ffmpeg that ``imageio-ffmpeg`` ships.
+
+The video's rule, so that it costs about the same at any fleet size (:class:`FrameRenderer`):
+every step is a frame (T + 1 of them), the aircraft are one scatter artist per kind moved each
+frame, and text, which costs ~1-5 ms per label per frame, is drawn per aircraft (its seats) only in
+fleets of at most ``LABELLED_AIRCRAFT`` and per pad (its queue) only on maps of at most
+``LABELLED_VERTIPORTS`` pads; beyond them the title gives the totals. Measured on 2 shared cores
+(threads=1), 121 frames: 10 aircraft on the Dallas map ~3 s, 1 000 aircraft on 100 pads ~2 s (it
+was 218 s with a label per aircraft and pad, 90 % of a 4-minute Monte Carlo run).
 """
 
 from __future__ import annotations
@@ -25,19 +33,27 @@ from uam_torchrl.env import GROUP, UAMEnv
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
 GIF_COLORS = 64
+# Text labels cost ~1-5 ms each per frame (1 000 aircraft on 100 pads: 218 s a video), so each
+# aircraft's "j:seats/capacity" is drawn only in fleets up to this size, and each pad's queue only on
+# maps up to LABELLED_VERTIPORTS pads; bigger ones show the totals in the title.
+LABELLED_AIRCRAFT = 20
+LABELLED_VERTIPORTS = 20
 
 
 def draw_map(ax, vmap) -> None:
     """The vertiports (black squares, labelled by id) on axes in km about the map centre."""
     half = vmap.area_half_width_m / 1000
+    xy_km = np.array([(v.x_m / 1000, v.y_m / 1000) for v in vmap.vertiports]).reshape(-1, 2)
+    ax.scatter(
+        xy_km[:, 0], xy_km[:, 1], marker="s", s=40 if len(xy_km) <= LABELLED_VERTIPORTS else 12, color="black", zorder=3
+    )
     for v in vmap.vertiports:
-        ax.scatter(v.x_m / 1000, v.y_m / 1000, marker="s", s=40, color="black", zorder=3)
         ax.annotate(
             f"{v.id}",
             (v.x_m / 1000, v.y_m / 1000),
             textcoords="offset points",
             xytext=(4, 4),
-            fontsize=8,
+            fontsize=8 if len(xy_km) <= LABELLED_VERTIPORTS else 5,
             weight="bold",
         )
     ax.set_xlim(-half, half)
@@ -87,10 +103,20 @@ def snapshot(env: UAMEnv, out, previous=None, index: int = 0) -> Snapshot:
 
 class FrameRenderer:
     """Draws :class:`Snapshot` s of one env's map as H×W×3 uint8 frames; the artists are made once
-    and moved each frame (a video of 121 frames takes a few seconds)."""
+    and moved each frame (a video of 121 frames takes a few seconds, 10 aircraft or 1 000).
+
+    Aircraft are four scatter artists (flying, parked, lost, lost separation), whatever the fleet;
+    their markers shrink as the fleet grows beyond ``LABELLED_AIRCRAFT`` (area ∝ 1/J, no edges). Text
+    per aircraft (its seats) is drawn only for fleets of at most ``LABELLED_AIRCRAFT``, text per pad
+    (its queue) only on maps of at most ``LABELLED_VERTIPORTS`` pads; otherwise the title gives the
+    seats taken and the passengers waiting in all.
+    """
 
     def __init__(self, env: UAMEnv, *, size_px: int = 480, dpi: int = 100):
         self.env = env
+        self.labelled_aircraft = env.num_agents <= LABELLED_AIRCRAFT
+        self.labelled_vertiports = env.num_vertiports <= LABELLED_VERTIPORTS
+        scale = min(1.0, (LABELLED_AIRCRAFT / env.num_agents) ** 0.5)  # marker area ∝ 1/J beyond the labels
         self.figure = Figure(figsize=(size_px / dpi, size_px / dpi), dpi=dpi)
         self.canvas = FigureCanvasAgg(self.figure)
         ax = self.axes = self.figure.add_axes((0.08, 0.07, 0.78, 0.84))
@@ -101,11 +127,13 @@ class FrameRenderer:
         # Everything that changes is "animated": drawn over a saved background each frame (blitting).
         moving = dict(animated=True, zorder=5)
         colors = dict(c=np.zeros(0), cmap="RdYlGn", vmin=0.0, vmax=1.0, edgecolors="black", linewidths=0.6, **moving)
-        self.flying = ax.scatter([], [], marker="^", s=70, **colors)
-        self.parked = ax.scatter([], [], marker="o", s=35, **colors)
-        self.lost = ax.scatter([], [], marker="x", s=50, color="gray", **moving)
+        if not self.labelled_aircraft:  # small markers: no black edge (half a scatter's drawing time)
+            colors["linewidths"] = 0.0
+        self.flying = ax.scatter([], [], marker="^", s=70 * scale, **colors)
+        self.parked = ax.scatter([], [], marker="o", s=35 * scale, **colors)
+        self.lost = ax.scatter([], [], marker="x", s=50 * scale, color="gray", **moving)
         self.rings = ax.scatter(
-            [], [], marker="o", s=260, facecolors="none", edgecolors="red", linewidths=1.2, **moving
+            [], [], marker="o", s=260 * scale, facecolors="none", edgecolors="red", linewidths=1.2, **moving
         )
         self.queue_labels = [
             ax.annotate(
@@ -117,11 +145,11 @@ class FrameRenderer:
                 color="dimgray",
                 **moving,
             )
-            for v in vmap.vertiports
+            for v in (vmap.vertiports if self.labelled_vertiports else ())
         ]
         self.seat_labels = [
             ax.annotate("", (0, 0), textcoords="offset points", xytext=(5, 3), fontsize=6, **moving)
-            for _ in range(env.num_agents)
+            for _ in range(env.num_agents if self.labelled_aircraft else 0)
         ]
         self.title = self.figure.text(0.47, 0.95, "", ha="center", fontsize=8, **moving)
         colorbar_axes = self.figure.add_axes((0.88, 0.07, 0.025, 0.84))
@@ -151,9 +179,14 @@ class FrameRenderer:
             label.set_text(f"{j}:{snap.seats_taken[j]}/{self.env.num_seats}")
         for label, waiting in zip(self.queue_labels, snap.queue):
             label.set_text(f"{waiting} waiting")
+        totals = ""
+        if not self.labelled_aircraft:
+            totals += f", {int(snap.seats_taken.sum())} seats taken"
+        if not self.labelled_vertiports:
+            totals += f", {int(snap.queue.sum())} waiting"
         self.title.set_text(
             f"step {snap.step}/{self.env.num_steps} ({snap.step * self.env.config.dt_s / 60:.1f} min), "
-            f"{snap.passengers_served} served"
+            f"{snap.passengers_served} served{totals}"
         )
         self.canvas.restore_region(self.background)
         for artist in self.moving:
@@ -198,12 +231,12 @@ def write_video(path: str | Path, frames: list[np.ndarray], fps: int = 4) -> Pat
 
 
 def _write_gif(path: Path, frames: list[np.ndarray], fps: int, colors: int = GIF_COLORS) -> None:
-    """One palette for the whole video, taken from a sample of its frames: a frame is mostly white
+    """One palette for the whole video, taken from a sample of 4-5 of its frames: a frame is mostly white
     map, so 64 colours keep every marker and label, and the file is about a third of a GIF with a
     palette per frame (about 0.4 MB for an hour's 121 frames)."""
     from PIL import Image
 
-    sample = np.concatenate(frames[:: max(1, len(frames) // 8)], axis=0)
+    sample = np.concatenate(frames[:: max(1, len(frames) // 4)][:5], axis=0)
     palette = Image.fromarray(sample).quantize(colors=colors, method=Image.Quantize.MEDIANCUT)
     images = [Image.fromarray(frame).quantize(palette=palette, dither=Image.Dither.NONE) for frame in frames]
     images[0].save(
@@ -230,25 +263,18 @@ def evaluation_episode(checkpoint_path: str | Path, episode: int = 0):
     import math
     from contextlib import closing
 
-    from omegaconf import OmegaConf
+    from uam_torchrl.policy import load_policy
+    from uam_torchrl.rollouts import evaluation_rollouts
 
-    from uam_torchrl.algorithms import build_algorithm
-    from uam_torchrl.checkpoint import load_checkpoint
-    from uam_torchrl.config import to_run_config
-    from uam_torchrl.evaluate import evaluation_rollouts
-
-    state = load_checkpoint(checkpoint_path)
-    run = to_run_config(OmegaConf.create(state["config"]))
+    loaded = load_policy(checkpoint_path)
+    run = loaded.run
     if isinstance(episode, bool) or not isinstance(episode, int) or not 0 <= episode < run.eval.episodes:
         raise ValueError(
             f"episode = {episode!r} is not allowed; the evaluation has episodes 0..{run.eval.episodes - 1}"
         )
-    policy_env = UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed)
-    algo = build_algorithm(run, policy_env)
-    algo.load_state_dict(state["algo"])
     num_envs = min(run.eval.num_envs, run.eval.episodes)
     wanted_round, index = divmod(episode, num_envs)
-    with closing(evaluation_rollouts(algo.policy, run.env, run.eval, run.device)) as rounds:
+    with closing(evaluation_rollouts(loaded.policy, run.env, run.eval, run.device)) as rounds:
         for k, (env, rollout) in enumerate(rounds):
             if k == wanted_round:
                 return env, episode_snapshots(env, rollout, index)
