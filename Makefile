@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 TORCH_VERSION ?= 2.13.0
 STAMP := $(VENV)/.installed
 
-.PHONY: install install-browser run test lint bench paper soak clean
+.PHONY: install install-browser run test test-quick lint bench paper soak clean
 
 install: $(STAMP)
 
@@ -23,6 +23,10 @@ run: $(STAMP)
 
 test: lint
 	$(BIN)/python -m pytest -q
+
+# The inner loop, in under 2 minutes: the suite without its `slow` tests (whole runs, sweeps, benches).
+test-quick: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not slow"
 
 # Style is checked, not argued: `ruff check --fix . && ruff format .` repairs what this finds.
 lint: $(STAMP)
