@@ -1,7 +1,8 @@
 """How the simulator scales with the fleet J and the network N: agent-steps/s and peak memory.
 
     python bench/scale.py [--agents 10 30 100 300 1000] [--vertiports 5 20 100] [--agent-slots 40960]
-                          [--seconds 3] [--train-agents 10 100 1000] [--out bench/results/scale.json]
+                          [--seconds 3] [--train-agents 10 100 1000] [--train-slots 2000]
+                          [--out bench/results/scale.json]
 
 Each point runs in its own process (so its peak memory is its own): J aircraft on a map of N
 vertiports (N = 5: the Dallas map; otherwise a generated city, seed 0), num_envs = agent-slots / J
@@ -11,7 +12,8 @@ actions + step_and_maybe_reset), best of 3 runs of about --seconds each; the mem
 resident set minus the process's size before the environment was built. A log-log fit of time per
 step against J and N gives the exponents; the peak memory's fit gives where 24 GiB runs out.
 Then the training side: commnet_mappo's agent-frames/s at --train-agents on the 20-site city with
-the k-nearest observation. Writes bench/results/scale.json, scale.md and scale.png.
+the k-nearest observation, num_envs = train-slots / J (at least 2). Writes bench/results/scale.json,
+scale.md and scale.png.
 """
 
 from __future__ import annotations
@@ -106,8 +108,9 @@ def measure_point(agents: int, vertiports: int, num_envs: int, nearest: bool, se
     }
 
 
-def measure_training(agents: int, maps: Path, iterations: int = 2) -> dict:
-    """commnet_mappo on the 20-site city with the k-nearest observation: agent-frames/s of training."""
+def measure_training(agents: int, maps: Path, iterations: int = 2, slots: int = 2_000) -> dict:
+    """commnet_mappo on the 20-site city with the k-nearest observation: agent-frames/s of training,
+    num_envs = slots / agents (at least 2)."""
     import csv
 
     import torch
@@ -116,7 +119,7 @@ def measure_training(agents: int, maps: Path, iterations: int = 2) -> dict:
     from uam_torchrl.train import train
 
     torch.set_num_threads(2)
-    num_envs = max(2, 2_000 // agents)
+    num_envs = max(2, slots // agents)
     run = to_run_config(
         {
             "algo": {"name": "commnet_mappo"},
@@ -272,7 +275,7 @@ def _measure_all(args) -> tuple[list[dict], list[dict]]:
                         f"J={j:5d} N={n:4d} envs={b:5d} {'k-nearest' if nearest else 'paper    '}: {shown}", flush=True
                     )
         for j in args.train_agents:
-            row = _subprocess(["--train-point", str(j), maps])
+            row = _subprocess(["--train-point", str(j), maps, "--train-slots", str(args.train_slots)])
             row.setdefault("agents", j)
             training.append(row)
             print(
@@ -290,6 +293,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--agent-slots", type=int, default=40_960, help="num_envs × J at every point")
     parser.add_argument("--seconds", type=float, default=3.0)
     parser.add_argument("--train-agents", type=int, nargs="*", default=[10, 100, 1000])
+    parser.add_argument("--train-slots", type=int, default=2_000, help="num_envs × J of each training row")
     parser.add_argument("--out", type=Path, default=RESULTS / "scale.json")
     summarize_help = "rewrite the fits, table and figure of an earlier --out JSON without measuring"
     parser.add_argument("--summarize", type=Path, default=None, help=summarize_help)
@@ -301,7 +305,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(measure_point(int(j), int(n), int(b), nearest == "1", args.seconds, Path(maps))))
         return 0
     if args.train_point:
-        print(json.dumps(measure_training(int(args.train_point[0]), Path(args.train_point[1]))))
+        j, maps = args.train_point
+        print(json.dumps(measure_training(int(j), Path(maps), slots=args.train_slots)))
         return 0
     for name in ("agents", "vertiports", "train_agents"):
         bad = [v for v in getattr(args, name) if v < (2 if name == "vertiports" else 1)]
