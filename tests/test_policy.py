@@ -10,7 +10,6 @@ import torch
 
 from uam_torchrl.checkpoint import load_checkpoint
 from uam_torchrl.eval_agents import (
-    AGENTS_CSV,
     PER_AGENT_KEYS,
     read_agents_csv,
     read_evaluation,
@@ -18,7 +17,7 @@ from uam_torchrl.eval_agents import (
     write_agents_csv,
 )
 from uam_torchrl.policy import load_policy
-from uam_torchrl.rundir import CHECKPOINTS, METRICS, iteration_file
+from uam_torchrl.rundir import AGENTS_CSV, CHECKPOINTS, METRICS, iteration_file
 
 
 def _same_weights(a: dict, b: dict) -> bool:

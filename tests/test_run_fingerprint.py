@@ -1,26 +1,30 @@
-"""A seeded smoke run of `run.py`, fingerprinted: its metrics.json and the per-episode columns of its
-train_log.csv. Refactors of training, evaluation and logging (issue #11) must leave them as they
-are; a deliberate change of what a run computes regenerates the fingerprint with
+"""A seeded smoke run of `run.py` against a stored reference: its metrics.json and the per-episode
+columns of its train_log.csv. Refactors of training, evaluation and logging must leave them as they
+are; a deliberate change of what a run computes regenerates the reference with
 
     python tests/test_run_fingerprint.py
 
-and says so in its commit. Floats are rounded to 6 significant digits (a run's own bits are fixed
-on one machine; the rounding keeps the fingerprint from hanging on the last bit of a printed float).
+and says so in its commit. Integers, booleans and strings compare exactly, floats to ``RTOL``
+(relative; the last bits of a float may differ with a CPU's vector width or BLAS, never a count).
+The reference (tests/data/run_reference.json) was taken from the same values the earlier hash of
+floats rounded to 6 digits covered. tests/test_cpu_independence.py runs this file again with
+torch's and MKL's narrowest kernels.
 """
 
 from __future__ import annotations
 
 import csv
-import hashlib
 import json
+import math
 import sys
 import tempfile
 from pathlib import Path
 
 from uam_torchrl import rundir
+from uam_torchrl.eval_agents import read_evaluation
 
-# Taken on the code before training's and evaluation's episode metrics became one function.
-FINGERPRINT = "fc81d024579bb6dafa82c306a502e00c669c0de5cfce06d52b8bfa07bcff0889"
+REFERENCE = Path(__file__).parent / "data" / "run_reference.json"
+RTOL = 1e-5
 # train_log.csv columns that describe the collected episodes (not losses, not timings).
 EPISODE_COLUMNS = (
     "iteration",
@@ -40,26 +44,43 @@ EPISODE_COLUMNS = (
 )
 
 
-def _canonical(value):
-    if isinstance(value, float):
-        return float(f"{value:.6g}")
-    if isinstance(value, dict):
-        return {k: _canonical(v) for k, v in sorted(value.items())}
-    if isinstance(value, list):
-        return [_canonical(v) for v in value]
-    return value
-
-
-def fingerprint(run_dir: Path) -> str:
-    metrics = json.loads((run_dir / rundir.METRICS).read_text())
+def run_values(run_dir: Path) -> dict:
+    """What the reference holds of a run: its evaluation and its train_log's episode columns."""
+    metrics = read_evaluation(run_dir)  # metrics.json with eval_agents.csv's per-agent arrays
     with open(run_dir / rundir.TRAIN_LOG) as f:
-        log = [[_canonical(float(row[name])) for name in EPISODE_COLUMNS] for row in csv.DictReader(f)]
-    text = json.dumps({"metrics": _canonical(metrics), "train_log": log}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()
+        log = [{name: float(row[name]) for name in EPISODE_COLUMNS} for row in csv.DictReader(f)]
+    return {"metrics": metrics, "train_log": log}
 
 
-def test_a_seeded_smoke_run_keeps_its_fingerprint(finished_run):
-    assert fingerprint(finished_run) == FINGERPRINT
+def differences(found, expected, where: str = "", *, rtol: float = RTOL) -> list[str]:
+    """Where two values differ, one line each (empty: they match)."""
+    if isinstance(expected, dict) and isinstance(found, dict):
+        if set(found) != set(expected):
+            return [f"{where or '<root>'}: keys differ by {sorted(set(found) ^ set(expected))}"]
+        return [line for key in sorted(expected) for line in differences(found[key], expected[key], f"{where}.{key}")]
+    if isinstance(expected, list) and isinstance(found, list):
+        if len(found) != len(expected):
+            return [f"{where}: {len(found)} items, expected {len(expected)}"]
+        return [line for i, (f, e) in enumerate(zip(found, expected)) for line in differences(f, e, f"{where}[{i}]")]
+    if isinstance(expected, float) and isinstance(found, (int, float)) and not isinstance(found, bool):
+        if math.isclose(found, expected, rel_tol=rtol, abs_tol=1e-9) or (math.isnan(found) and math.isnan(expected)):
+            return []
+    elif type(found) is type(expected) and found == expected:
+        return []
+    return [f"{where}: {found!r} != {expected!r}"]
+
+
+def test_a_changed_value_is_found():
+    expected = {"services": 3, "reward": [1.5, 2.0], "name": "commnet_ctde"}
+    assert differences({"services": 3, "reward": [1.5 * (1 + 1e-7), 2.0], "name": "commnet_ctde"}, expected) == []
+    assert differences({"services": 4, "reward": [1.5, 2.0], "name": "commnet_ctde"}, expected) == [".services: 4 != 3"]
+    assert len(differences({"services": 3, "reward": [1.5, 2.1], "name": "commnet_ctde"}, expected)) == 1
+    assert len(differences({"services": 3, "reward": [1.5], "name": "commnet_ctde"}, expected)) == 1
+    assert len(differences({"services": 3, "reward": [1.5, 2.0]}, expected)) == 1
+
+
+def test_a_seeded_smoke_run_matches_its_reference(finished_run):
+    assert differences(run_values(finished_run), json.loads(REFERENCE.read_text())) == []
 
 
 if __name__ == "__main__":
@@ -70,4 +91,5 @@ if __name__ == "__main__":
         run_dir = Path(tmp) / "run"
         done = run_py(Path(tmp), *FOUR_ITERATIONS, f"hydra.run.dir={run_dir}")
         assert done.returncode == 0, done.stderr[-3000:]
-        print(fingerprint(run_dir))
+        REFERENCE.write_text(json.dumps(run_values(run_dir), indent=1, sort_keys=True) + "\n")
+        print(f"wrote {REFERENCE}")

@@ -38,7 +38,8 @@ def compose_run(*overrides: str):
 
 def check_metrics(path: Path, algo: str, obs: str, episodes: int = 2):
     """metrics.json at ``path`` (summaries only) with its per-agent arrays from eval_agents.csv."""
-    from uam_torchrl.eval_agents import AGENTS_CSV, PER_AGENT_KEYS
+    from uam_torchrl.eval_agents import PER_AGENT_KEYS
+    from uam_torchrl.rundir import AGENTS_CSV
 
     assert not PER_AGENT_KEYS & json.loads(path.read_text()).keys()  # they are in eval_agents.csv
     assert (path.parent / AGENTS_CSV).read_text().count("\n") == 1 + 10  # header + one row per agent

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import os
 import sys
 import traceback
 from dataclasses import dataclass
@@ -31,10 +30,10 @@ from typing import Callable
 
 from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf, read_write
-from omegaconf.errors import OmegaConfBaseException
 
 from uam_torchrl import rundir
 from uam_torchrl.components import GROUPS
+from uam_torchrl.errors import full_errors, one_line
 
 REFUSED, FAILED = 2, 1
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
@@ -45,38 +44,6 @@ RESUME_KEEPS = ("threads",)
 def algorithm_presets() -> list[str]:
     """The algorithms by name: conf/algo/<name>.yaml, each a trainer, an actor and a critic."""
     return sorted(path.stem for path in (CONF_DIR / "algo").glob("*.yaml"))
-
-
-def full_errors() -> bool:
-    return os.environ.get("HYDRA_FULL_ERROR", "").strip() not in ("", "0")
-
-
-def one_line(error: BaseException) -> str:
-    """An exception as one line: its message (a Hydra/OmegaConf error with its cause), lists that
-    Hydra prints one per line joined by commas, OmegaConf's ``object_type=`` lines dropped."""
-    parts = [error.args[0] if isinstance(error, KeyError) and error.args else str(error)]
-    cause = error.__cause__
-    if cause is not None and type(cause).__module__.startswith("omegaconf") and str(cause) not in parts[0]:
-        parts.append(str(cause))
-    parts.extend(getattr(error, "__notes__", []))
-    pieces: list[str] = []
-    listing = False
-    for line in "\n".join(parts).splitlines():
-        text = line.strip()
-        if text.startswith("Config search path:"):  # Hydra's own search path: not the user's mistake
-            break
-        if not text or text.startswith("object_type="):
-            continue
-        if listing and " " not in text:
-            if text != "schema":  # each group's schema is stored as an option; it is not a choice
-                pieces[-1] += (" " if pieces[-1].endswith(":") else ", ") + text
-            continue
-        listing = text.endswith(":")
-        pieces.append(text)
-    message = " ".join(pieces) or type(error).__name__
-    if not isinstance(error, (ValueError, TypeError, KeyError, OSError, HydraException, OmegaConfBaseException)):
-        message = f"{type(error).__name__}: {message} (HYDRA_FULL_ERROR=1 shows the traceback)"
-    return message
 
 
 def _hydra_flags(argv: list[str]) -> bool:

@@ -139,9 +139,9 @@ class ActorCriticTrainerConfig(TrainerConfig):
 @dataclass
 class TDActorCriticConfig(ActorCriticTrainerConfig):
     """The paper's TD actor-critic (Sec. IV-C, Table IV) with Algorithm 1's schedule and the fewest
-    stabilisers that make it learn (docs/experiments/2026-12-16-stabilizers.md): truncated importance weights on the replayed
-    actor step and an actor learning rate of 1e-4. ``algo=commnet_ctde_literal`` is the paper read
-    literally (lr 1e-2, no importance weights)."""
+    stabilisers that make it learn (docs/experiments/2026-12-16-stabilizers.md): truncated
+    importance weights on the replayed actor step and an actor learning rate of 1e-4.
+    ``algo=commnet_ctde_literal`` is the paper read literally (lr 1e-2, no importance weights)."""
 
     name: str = "td_ac"
     # Table IV: 1e-2, which collapses the policy within one iteration here.

@@ -24,9 +24,8 @@ import csv
 import json
 from pathlib import Path
 
-from uam_torchrl.rundir import METRICS, write_rows_atomic
+from uam_torchrl.rundir import AGENTS_CSV, METRICS, write_rows_atomic
 
-AGENTS_CSV = "eval_agents.csv"
 # The evaluation summary's keys whose values are per agent: {name: [agent]} or [agent][step].
 PER_AGENT_KEYS = ("per_agent", "per_agent_std_over_episodes", "energy_kwh_over_time")
 

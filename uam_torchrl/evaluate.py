@@ -29,11 +29,12 @@ from omegaconf.errors import OmegaConfBaseException
 from uam_torchrl.checkpoint import CheckpointError
 from uam_torchrl.config import EvalConfig, RunConfig
 from uam_torchrl.env import EnvConfig
-from uam_torchrl.eval_agents import AGENTS_CSV, split_per_agent, write_agents_csv
+from uam_torchrl.eval_agents import split_per_agent, write_agents_csv
 from uam_torchrl.metrics import episode_values
 from uam_torchrl.policy import LoadedPolicy, load_policy
 from uam_torchrl.rollouts import evaluation_rollouts
 from uam_torchrl.rundir import (
+    AGENTS_CSV,
     EPISODES_CSV,
     EVALUATIONS,
     METRICS,

@@ -8,6 +8,7 @@
       eval_episodes.csv        one row per (evaluation episode, agent)
       eval_steps.csv.gz        one row per (episode, step, agent)
       eval_episode0.gif        evaluation episode 0, drawn
+      eval_agents.csv          one row per agent: its per-agent means, spreads and battery energy over time
       metrics.json             the evaluation's summary, written last: a run that has it is finished
       error.txt                the traceback of a run that failed
       evaluations/<name>/      later evaluations of its checkpoints (the same files as above)
@@ -39,6 +40,7 @@ CHECKPOINTS = "checkpoints"
 LATEST_CHECKPOINT = "latest.pt"
 EPISODES_CSV = "eval_episodes.csv"
 STEPS_CSV = "eval_steps.csv.gz"
+AGENTS_CSV = "eval_agents.csv"
 VIDEO_GIF = "eval_episode0.gif"
 METRICS = "metrics.json"
 ERROR = "error.txt"

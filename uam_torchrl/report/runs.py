@@ -18,8 +18,18 @@ import numpy as np
 import yaml
 
 from uam_torchrl.components import is_trainable
-from uam_torchrl.eval_agents import AGENTS_CSV, read_agents_csv
-from uam_torchrl.rundir import EPISODES_CSV, ERROR, METRICS, NOT_RUNS, STEPS_CSV, TRAIN_LOG, is_run_dir, saved_config
+from uam_torchrl.eval_agents import read_agents_csv
+from uam_torchrl.rundir import (
+    AGENTS_CSV,
+    EPISODES_CSV,
+    ERROR,
+    METRICS,
+    NOT_RUNS,
+    STEPS_CSV,
+    TRAIN_LOG,
+    is_run_dir,
+    saved_config,
+)
 
 # Config keys that may differ between runs of one table row: the seed, and what does not change results.
 _NOT_SETTING = ("seed", "threads", "device", "resume", "hydra", "logger", "eval.num_envs", "train.checkpoint_every")
