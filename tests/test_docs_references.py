@@ -35,11 +35,6 @@ ROOT = Path(__file__).resolve().parents[1]
 GENERATED = ("docs/experiments/results/",)
 # Modules outside the project that the docs run with `python -m`.
 INSTALLED_MODULES = {"pytest", "pip", "venv", "tensorboard", "wandb"}
-# Quoted where another change is under way; each entry says why, and goes once it lands.
-PENDING = {
-    # make test-quick: the inner-loop target another change adds to the Makefile.
-    ("README.md", "make test-quick"),
-}
 
 FENCE = re.compile(r"^(\s*)(```|~~~)")
 SPAN = re.compile(r"`([^`\n]+)`")
@@ -149,7 +144,7 @@ def problems(text: str, page: Path, root: Path = ROOT) -> list[str]:
 @pytest.mark.parametrize("page", docs(), ids=lambda p: p.relative_to(ROOT).as_posix())
 def test_every_quoted_path_target_and_script_exists(page):
     name = page.relative_to(ROOT).as_posix()
-    missing = [p for p in problems(page.read_text(), page) if not any(p.endswith(q) for n, q in PENDING if n == name)]
+    missing = problems(page.read_text(), page)
     assert not missing, f"{name} quotes what does not exist: {missing}"
 
 
