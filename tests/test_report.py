@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from uam_torchrl.report import ReportError, build_report
+from uam_torchrl.report.__main__ import main as report_main
 from uam_torchrl.report.compact import compact_report
 from uam_torchrl.report.compact import main as compact_main
 from uam_torchrl.report.paper import display_name
@@ -22,7 +23,9 @@ from uam_torchrl.report.runs import discover, group_settings
 from uam_torchrl.report.stats import Estimate
 
 ROOT = Path(__file__).resolve().parents[1]
-SMOKE = ["train=smoke", "logger=csv", "eval.episodes=3", "eval.num_envs=3"]
+# 20-step episodes (600 s, not the paper's 120 steps): every table, figure, page and GIF of the report is
+# still drawn from real runs, for a sixth of the simulation and of the GIF frames.
+SMOKE = ["train=smoke", "logger=csv", "eval.episodes=3", "eval.num_envs=3", "env.episode_length_s=600"]
 T_975_ONE_DOF = 12.706  # Student's t, two-sided 95 %, 1 degree of freedom (two seeds)
 
 
@@ -242,6 +245,7 @@ def test_dashboard_opens_in_a_headless_browser(report, tmp_path):
     assert "step 0 / " in dom, "the episode viewer's script did not run"
 
 
+@pytest.mark.slow
 def test_a_failed_job_is_named_and_the_others_reported(tmp_path):
     directory = tmp_path / "sweep"
     done = sweep(directory, "algo=monte_carlo", "env.battery.initial_soc=1.0,1.5", "obs=pomdp")
@@ -254,8 +258,8 @@ def test_a_failed_job_is_named_and_the_others_reported(tmp_path):
     runs, failed = discover(directory)
     assert len(runs) == 1 and len(failed) == 1
     assert "initial_soc" in failed[0].reason and (failed[0].path / "error.txt").is_file()
-    cli = subprocess.run(
-        [sys.executable, "-m", "uam_torchrl.report", str(directory), "--out", str(tmp_path / "r")],
+    cli = subprocess.run(  # --compact: the same results.md and index.html, without the PDFs and run pages
+        [sys.executable, "-m", "uam_torchrl.report", str(directory), "--out", str(tmp_path / "r"), "--compact"],
         capture_output=True,
         text=True,
     )
@@ -266,12 +270,14 @@ def test_a_failed_job_is_named_and_the_others_reported(tmp_path):
     assert failed[0].name in (tmp_path / "r" / "index.html").read_text()
 
 
+@pytest.mark.slow
 def test_submitit_local_launcher_runs_a_smoke_sweep(tmp_path):
     directory = tmp_path / "submitit"
     done = sweep(
         directory,
         "hydra/launcher=submitit_local",
         "hydra.launcher.timeout_min=10",
+        "eval.video=false",  # the launcher is what this checks, not the GIF
         "algo=monte_carlo",
         "seed=0,1",
         "obs=pomdp",
@@ -282,13 +288,14 @@ def test_submitit_local_launcher_runs_a_smoke_sweep(tmp_path):
     assert (directory / ".submitit").is_dir()
 
 
-def test_an_empty_directory_is_a_clear_error(tmp_path):
+def test_an_empty_directory_is_a_clear_error(tmp_path, capsys):
+    """The command's main() in this process: its exit status 2 and the message naming the directory
+    (that `python -m uam_torchrl.report` exits with main()'s status, test_a_failed_job_... checks)."""
     with pytest.raises(ReportError, match=f"no finished runs under {tmp_path}"):
         build_report(tmp_path)
     with pytest.raises(ReportError, match="does not exist"):
         build_report(tmp_path / "nowhere")
-    cli = subprocess.run([sys.executable, "-m", "uam_torchrl.report", str(tmp_path)], capture_output=True, text=True)
-    assert cli.returncode == 2 and str(tmp_path) in cli.stderr
+    assert report_main([str(tmp_path)]) == 2 and str(tmp_path) in capsys.readouterr().err
 
 
 def test_a_corrupt_metrics_file_is_named(smoke_sweep, tmp_path):
@@ -328,24 +335,28 @@ def test_runs_of_different_settings_never_share_a_row(smoke_sweep, tmp_path):
 
 
 def test_overlapping_sources_read_each_run_once(smoke_sweep, tmp_path):
-    report = build_report([smoke_sweep, next(smoke_sweep.glob("*_monte_carlo_pomdp_seed0"))], tmp_path / "r")
+    """compact: which runs are read is decided before any figure; the PDFs and run pages add nothing here."""
+    sources = [smoke_sweep, next(smoke_sweep.glob("*_monte_carlo_pomdp_seed0"))]
+    report = build_report(sources, tmp_path / "r", compact=True)
     assert len(report.runs) == 8 and len({run.path for run in report.runs}) == 8
 
 
 def test_relative_sources_are_named_from_their_common_parent(smoke_sweep, tmp_path, monkeypatch):
-    """`python -m uam_torchrl.report multirun/x/a multirun/x/b`: relative paths, as users type them."""
+    """`python -m uam_torchrl.report multirun/x/a multirun/x/b`: relative paths, as users type them
+    (compact: the names are given before any figure is drawn)."""
     monkeypatch.chdir(smoke_sweep.parent)
     runs = sorted(smoke_sweep.glob("*_seed0"))[:2]
-    report = build_report([Path(smoke_sweep.name) / run.name for run in runs], tmp_path / "r")
+    report = build_report([Path(smoke_sweep.name) / run.name for run in runs], tmp_path / "r", compact=True)
     assert sorted(run.name for run in report.runs) == sorted(run.name for run in runs)  # relative to the sweep
 
 
 def test_a_missing_step_file_leaves_a_placeholder_and_a_note(smoke_sweep, tmp_path):
+    """compact: every figure is still drawn (as PNG), the missing file's placeholder among them."""
     copy = tmp_path / "sweep"
     shutil.copytree(smoke_sweep, copy)
     for steps in copy.glob("*_commnet_ctde_pomdp_seed0/eval_steps.csv.gz"):
         steps.unlink()
-    report = build_report(copy, tmp_path / "r")
+    report = build_report(copy, tmp_path / "r", compact=True)
     assert any("Fig. 7" in note and "eval_steps.csv.gz is missing" in note for note in report.notes)
     assert all(figure.png.is_file() for figure in report.figures)
     assert "eval_steps.csv.gz is missing" in report.results_md.read_text()
@@ -363,11 +374,12 @@ def test_the_directory_of_a_resume_call_is_not_a_run(tmp_path):
 
 
 def test_a_trained_setting_beyond_the_paper_gets_its_own_trajectories(smoke_sweep, tmp_path):
+    """compact: the figure keys and results.md are those of the full report, without its PDFs and pages."""
     copy = tmp_path / "sweep"
     shutil.copytree(smoke_sweep, copy)
     for path in copy.glob("*_commnet_ctde_*/metrics.json"):
         metrics = json.loads(path.read_text())
         path.write_text(json.dumps({**metrics, "label": "commnet_ctde (variant)"}))
-    report = build_report(copy, tmp_path / "r")
+    report = build_report(copy, tmp_path / "r", compact=True)
     assert "fig07x_trajectories_commnet_ctde_variant" in {figure.key for figure in report.figures}
     assert "| CommNet + CTDE (proposed) (variant) |" in report.results_md.read_text()
