@@ -22,6 +22,7 @@ from torchrl.envs.utils import check_env_specs
 from uam_torchrl.algorithms import build_algorithm
 from uam_torchrl.components import Components, PPOConfig
 from uam_torchrl.env import GROUP, NUM_ACTIONS, Action, EnvConfig, UAMEnv
+from uam_torchrl.env.actions import random_valid_action
 from uam_torchrl.pettingzoo import parallel_env
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,12 +68,30 @@ def test_spaces_names_and_metadata():
     assert np.isfinite(low).all() and np.isfinite(high).all() and (low < high).all()  # real bounds, not ±inf
 
 
-@pytest.mark.parametrize("obs_mode,steps", [("pomdp", 10_000), ("fomdp", 2_000)])
-def test_every_observation_and_state_lies_in_its_space_over_10000_random_steps(obs_mode, steps):
-    env = parallel_env(EnvConfig(episode_length_s=600.0, obs_mode=obs_mode))
+@pytest.fixture
+def one_thread():
+    """Single-environment stepping, one small tensor at a time: a second intra-op thread only waits,
+    and on busy cores it made each step several times slower."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("obs_mode", ["pomdp", "fomdp"])
+def test_every_observation_and_state_lies_in_its_space_over_10000_random_steps(obs_mode, one_thread):
+    """The adapter's spaces hold what it hands out: 1 000 random steps through the adapter (50
+    episodes, so 49 resets), each agent's observation dict checked by Space.contains (shape, float32,
+    the bounds, the int8 mask in {0, 1}) and the state by the state space; then 10 240 more random
+    steps of the simulator it wraps (64 environments x 160 steps, 8 episodes each), every observation
+    (as the adapter casts it) and state checked against the same spaces' bounds as arrays. Was 10 000
+    (POMDP) and 2 000 (FOMDP) adapter steps one at a time: fewer states for far more time."""
+    config = EnvConfig(episode_length_s=600.0, obs_mode=obs_mode)
+    env = parallel_env(config)
     rng = np.random.default_rng(0)
     observations, _ = env.reset(seed=1)
-    for _ in range(steps):
+    for _ in range(1_000):
         if not env.agents:
             observations, _ = env.reset()
         for agent, observation in observations.items():
@@ -80,6 +99,20 @@ def test_every_observation_and_state_lies_in_its_space_over_10000_random_steps(o
             assert env.observation_space(agent).contains(observation), (agent, observation)
         assert env.state_space.contains(env.state())
         observations, *_ = env.step(_random_actions(env, observations, rng))
+
+    space = env.observation_space("uam_0")["observation"]
+    native, generator = UAMEnv(config, num_envs=64, seed=1), torch.Generator().manual_seed(0)
+    td, episodes = native.reset(), 0
+    for _ in range(160):
+        observation = td[GROUP, "observation"].numpy().astype(np.float32)
+        state = td["state"].numpy().astype(np.float32)
+        assert ((observation >= space.low) & (observation <= space.high)).all()
+        assert ((state >= env.state_space.low) & (state <= env.state_space.high)).all()
+        assert np.isin(td[GROUP, "action_mask"].numpy(), (0, 1)).all()
+        td[GROUP, "action"] = random_valid_action(td[GROUP, "action_mask"], generator)
+        stepped, td = native.step_and_maybe_reset(td)
+        episodes += int(stepped["next", "done"].sum())
+    assert episodes == 64 * 8  # resets crossed: every environment ran 8 whole episodes
 
 
 def test_a_seed_reproduces_an_episode_exactly():
