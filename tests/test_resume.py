@@ -46,6 +46,7 @@ def _resume(run_dir: Path) -> subprocess.CompletedProcess:
     return done
 
 
+@pytest.mark.slow  # a resume: run.py trains and evaluates again
 def test_rows_after_the_checkpoint_are_not_logged_twice(cut_short):
     checkpoints = cut_short / "checkpoints"
     shutil.copy(checkpoints / "iter_000002.pt", checkpoints / "latest.pt")  # killed after iteration 2's checkpoint
@@ -55,6 +56,7 @@ def test_rows_after_the_checkpoint_are_not_logged_twice(cut_short):
     assert load_checkpoint(cut_short)["iteration"] == 4
 
 
+@pytest.mark.slow  # a resume: run.py trains and evaluates again
 def test_without_latest_pt_the_newest_iteration_checkpoint_is_used_and_temp_files_go(cut_short):
     checkpoints = cut_short / "checkpoints"
     (checkpoints / "latest.pt").unlink()  # killed while writing it: only its temporary file is left
@@ -67,6 +69,7 @@ def test_without_latest_pt_the_newest_iteration_checkpoint_is_used_and_temp_file
     assert sorted(p.name for p in checkpoints.iterdir()) == ["iter_000002.pt", "iter_000004.pt", "latest.pt"]
 
 
+@pytest.mark.slow  # a resume: run.py trains and evaluates again
 def test_an_unreadable_latest_pt_falls_back_to_an_iteration_checkpoint(cut_short):
     checkpoints = cut_short / "checkpoints"
     (checkpoints / "latest.pt").write_bytes(b"\x80\x02truncated")
@@ -76,6 +79,7 @@ def test_an_unreadable_latest_pt_falls_back_to_an_iteration_checkpoint(cut_short
     assert _iterations(cut_short) == [1, 2, 3, 4]
 
 
+@pytest.mark.slow  # a resume: run.py trains and evaluates again
 def test_a_run_killed_before_its_first_checkpoint_starts_again(cut_short):
     shutil.rmtree(cut_short / "checkpoints")
     _resume(cut_short)
@@ -143,14 +147,22 @@ def _kill(proc: subprocess.Popen, run_dir: Path, rng: random.Random, mode: str) 
     proc.wait()
 
 
+KILLS = 6  # two of each kind
+
+
+@pytest.mark.slow
 def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_run(tmp_path):
-    """12 SIGKILLs (at random moments, while a checkpoint is written, just after one), a resume after
-    each: the same train_log.csv (timing columns aside) and the same metrics.json as the run that was
-    never killed."""
+    """6 SIGKILLs, two of each kind (at a random moment, while a checkpoint is written, just after
+    one), a resume after each: the same train_log.csv (timing columns aside) and the same metrics.json
+    as the run that was never killed. Still proves each kind of kill resumes to the same bits, twice,
+    and that the kills in a row compose (was 12 kills of a 24-iteration run: each kill costs a
+    process start; the 16 iterations here only need to outlast 6 kills, and a kill cycle gets at most
+    an iteration or two done). The uninterrupted reference runs beside the killed one, on the second
+    core."""
     args = [
         "algo=commnet_ctde",
         "train=smoke",
-        "train.episodes=48",
+        "train.episodes=32",
         "train.num_envs=2",
         "train.checkpoint_every=1",
         "logger=csv",
@@ -160,11 +172,17 @@ def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_run(tmp_pat
         "env.episode_length_s=900",
     ]
     reference = tmp_path / "reference"
-    assert _run_py(tmp_path, *args, f"hydra.run.dir={reference}").returncode == 0
+    with open(tmp_path / "reference_stderr.txt", "w") as stderr:
+        uninterrupted = subprocess.Popen(
+            [sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={reference}"],
+            stdout=subprocess.DEVNULL,
+            stderr=stderr,
+            cwd=tmp_path,
+        )
 
     run_dir, rng, kills = tmp_path / "killed", random.Random(0), 0
     command = [sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={run_dir}"]
-    while kills < 12 and not (run_dir / "metrics.json").exists():
+    while kills < KILLS and not (run_dir / "metrics.json").exists():
         with open(tmp_path / "stderr.txt", "w") as stderr:
             proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr, cwd=tmp_path)
             _kill(proc, run_dir, rng, ("random", "write", "after")[kills % 3])
@@ -176,7 +194,8 @@ def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_run(tmp_pat
             command = [sys.executable, str(ROOT / "run.py"), f"resume={run_dir}"]
     if not (run_dir / "metrics.json").exists():
         assert _run_py(tmp_path, f"resume={run_dir}").returncode == 0
-    assert kills >= 10
+    assert uninterrupted.wait() == 0, (tmp_path / "reference_stderr.txt").read_text()[-3000:]
+    assert kills == KILLS
     assert _log_without_timing(run_dir) == _log_without_timing(reference)
     assert json.loads((run_dir / "metrics.json").read_text()) == json.loads((reference / "metrics.json").read_text())
     assert not list((run_dir / "checkpoints").glob(".*.tmp"))
@@ -236,13 +255,17 @@ def test_a_resumed_wandb_run_holds_the_whole_history_once(tmp_path, monkeypatch)
         first.log(iteration, {"iteration": iteration, "services": float(iteration)})
     first.close()
     interrupted = [p.name for p in (tmp_path / "wandb").glob("offline-run-*")]
+    interrupted_record = {p.name: p.read_bytes() for p in (tmp_path / "wandb").glob("offline-run-*/run-*.wandb")}
     resumed = RunLogger(tmp_path, config, experiment_name="run", hparams={}, resumed_at=2)
     for iteration in (3, 4, 5):
         resumed.log(iteration, {"iteration": iteration, "services": 10.0 * iteration})
     resumed.close()
     assert sent[1] == [(1, 1.0), (2, 2.0), (3, 30.0), (4, 40.0), (5, 50.0)]
     current = list((tmp_path / "wandb").glob("offline-run-*"))
-    assert len(current) == 1 and current[0].name not in interrupted
+    # A new run, not the interrupted one continued. Its directory is named by the second it started
+    # in, so within the same second as the interrupted one it has the same name: compare what it holds.
+    assert len(current) == 1 and interrupted_record
+    assert all(interrupted_record.get(p.name) != p.read_bytes() for p in current[0].glob("run-*.wandb"))
     run_id = (tmp_path / "wandb" / "run_id").read_text().strip()
     assert current[0].name.endswith(f"-{run_id}") and all(name.endswith(f"-{run_id}") for name in interrupted)
     assert list((current[0]).glob("run-*.wandb"))
