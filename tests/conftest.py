@@ -98,7 +98,8 @@ SLOW_ELSEWHERE = {
     "test_cpu_independence.py": ("test_the_fingerprints_hold_with_the_narrowest_kernels",),
     "test_compile.py": ("test_compiled_step_gives_the_eager_bits",),
     "test_calibration.py": ("test_each_first_rule_alone_breaks_the_calibration",),
-    "test_map.py": ("test_the_generator_cli_writes_a_map_the_env_loads",),
+    "test_map.py": ("test_the_generator_cli_",),  # a process each; run.py's refusals stay quick (test_cli_errors)
+    "test_rundir.py": ("test_the_report_does_not_import_training_evaluation_or_loggers_for_file_names",),
     "test_nearest_observation.py": ("test_commnet_mappo_trains_on_the_k_nearest_observation",),
 }
 

@@ -239,6 +239,7 @@ def test_commnet_mappo_trains_a_few_iterations_on_the_wrapped_env():
     assert any(not torch.equal(a, b) for a, b in zip(before, algo.policy.parameters()))
 
 
+@pytest.mark.slow  # a process of its own
 def test_the_example_runs():
     done = subprocess.run(
         [sys.executable, str(ROOT / "examples" / "pettingzoo_random.py")], capture_output=True, text=True, cwd=ROOT

@@ -92,10 +92,10 @@ def test_a_directory_that_is_no_run_is_refused(tmp_path):
     assert done.returncode != 0 and f"resume={tmp_path}: no checkpoint and no config.yaml" in done.stderr
 
 
-@pytest.mark.parametrize(
-    "content,reason",
-    [(b"", "EOFError"), (b"not a checkpoint", "UnpicklingError"), (b"PK\x03\x04broken zip", "RuntimeError")],
-)
+UNREADABLE = [(b"", "EOFError"), (b"not a checkpoint", "UnpicklingError"), (b"PK\x03\x04broken zip", "RuntimeError")]
+
+
+@pytest.mark.parametrize("content,reason", UNREADABLE)
 def test_an_unreadable_checkpoint_file_is_named(tmp_path, content, reason):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(content)
@@ -104,16 +104,24 @@ def test_an_unreadable_checkpoint_file_is_named(tmp_path, content, reason):
     (tmp_path / "latest.pt").write_bytes(content)
     with pytest.raises(CheckpointError, match=rf"no checkpoint in {tmp_path} loads: .*latest.pt: not a readable"):
         load_checkpoint(tmp_path)
-    done = subprocess.run(
-        [sys.executable, "-m", "uam_torchrl.evaluate", f"checkpoint={bad}"],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-    )
-    assert done.returncode != 0 and done.stderr.strip().splitlines() == [
-        f"python -m uam_torchrl.evaluate: error: {bad}: not a readable checkpoint "
-        + done.stderr.strip().split("not a readable checkpoint ", 1)[1]
-    ]
+
+
+def test_the_evaluate_cli_names_each_unreadable_checkpoint_in_one_line(tmp_path):
+    """`python -m uam_torchrl.evaluate checkpoint=<bad>` for each kind of unreadable file, the three
+    commands at once (one start-up's time on two cores): one line on stderr naming the file and why."""
+    runs = []
+    for k, (content, _) in enumerate(UNREADABLE):
+        bad = tmp_path / f"bad{k}.pt"
+        bad.write_bytes(content)
+        command = [sys.executable, "-m", "uam_torchrl.evaluate", f"checkpoint={bad}"]
+        runs.append((bad, subprocess.Popen(command, stderr=subprocess.PIPE, text=True, cwd=tmp_path)))
+    for (bad, proc), (_, reason) in zip(runs, UNREADABLE):
+        stderr = proc.communicate()[1]
+        assert proc.returncode != 0 and stderr.strip().splitlines() == [
+            f"python -m uam_torchrl.evaluate: error: {bad}: not a readable checkpoint "
+            + stderr.strip().split("not a readable checkpoint ", 1)[1]
+        ]
+        assert f"not a readable checkpoint ({reason}" in stderr
 
 
 TIMING = ("agent_frames_per_s", "collect_s", "update_s")
