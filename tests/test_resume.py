@@ -5,7 +5,6 @@ unreadable checkpoints are named."""
 from __future__ import annotations
 
 import csv
-import json
 import random
 import shutil
 import subprocess
@@ -18,6 +17,7 @@ from conftest import ROOT
 from conftest import run_py as _run_py
 
 from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
+from uam_torchrl.eval_agents import read_evaluation
 
 
 @pytest.fixture
@@ -205,7 +205,7 @@ def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_run(tmp_pat
     assert uninterrupted.wait() == 0, (tmp_path / "reference_stderr.txt").read_text()[-3000:]
     assert kills == KILLS
     assert _log_without_timing(run_dir) == _log_without_timing(reference)
-    assert json.loads((run_dir / "metrics.json").read_text()) == json.loads((reference / "metrics.json").read_text())
+    assert read_evaluation(run_dir) == read_evaluation(reference)  # metrics.json and eval_agents.csv
     assert not list((run_dir / "checkpoints").glob(".*.tmp"))
 
 

@@ -38,6 +38,7 @@ def test_a_finished_run_holds_only_what_the_contract_names(finished_run):
         rundir.CHECKPOINTS,
         rundir.EPISODES_CSV,
         rundir.STEPS_CSV,
+        rundir.AGENTS_CSV,
         rundir.VIDEO_GIF,
         rundir.METRICS,
         rundir.ERROR,
@@ -47,7 +48,14 @@ def test_a_finished_run_holds_only_what_the_contract_names(finished_run):
     }
     held = {p.name for p in finished_run.iterdir()}
     assert held <= named, held - named
-    assert {rundir.CONFIG, rundir.TRAIN_LOG, rundir.CHECKPOINTS, rundir.METRICS, rundir.EPISODES_CSV} <= held
+    assert {
+        rundir.CONFIG,
+        rundir.TRAIN_LOG,
+        rundir.CHECKPOINTS,
+        rundir.METRICS,
+        rundir.EPISODES_CSV,
+        rundir.AGENTS_CSV,
+    } <= held
     assert (finished_run / rundir.CHECKPOINTS / rundir.LATEST_CHECKPOINT).is_file()
     assert rundir.is_finished(finished_run) and rundir.is_run_dir(finished_run)
     assert rundir.saved_config(finished_run) == finished_run / rundir.CONFIG
