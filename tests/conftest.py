@@ -76,36 +76,15 @@ def finished_run(tmp_path_factory) -> Path:
 
 
 # `make test-quick` is `pytest -m "not slow"`: the inner loop, without whole runs, sweeps and
-# subprocess benches (`make test` and CI run everything). A test is slow when marked so in its file,
-# when it uses a module fixture that trains runs for its tests alone (below: the report's sweep of 8
-# runs, test_render's run), or when it is named in SLOW_ELSEWHERE: tests of other files that train,
-# sweep or compile for seconds each, until their files mark them. finished_run is not slow: one short
-# run, shared by the quick loop's CLI refusals (test_cli_errors) and run-directory checks.
+# subprocess benches (`make test` and CI run everything). A test is slow when marked so in its file
+# (@pytest.mark.slow: it trains, sweeps or compiles for seconds), or when it uses a module fixture
+# that trains runs for its tests alone (below: the report's sweep of 8 runs, test_render's run).
+# finished_run is not slow: one short run, shared by the quick loop's CLI refusals (test_cli_errors)
+# and run-directory checks.
 WHOLE_RUN_FIXTURES = {"trained_run", "smoke_sweep"}
-SLOW_ELSEWHERE = {
-    "test_training.py": (
-        "test_every_algorithm_trains_and_evaluates_through_run_py",
-        "test_run_py_never_overwrites_and_names_config_errors",
-        "test_a_composed_algorithm_trains_under_its_own_name",
-        "test_checkpoint_round_trip_and_resume",
-        "test_evaluate_cli_writes_metrics_next_to_the_run",
-        "test_offline_loggers_write_their_files",
-        "test_evaluation_files_agree_with_each_other",
-        "test_keep_best_",
-    ),
-    "test_scale_learning.py": ("test_the_scale_sweep_runs_and_is_summarised_against_monte_carlo",),
-    "test_soak.py": ("test_a_short_soak_breaks_no_invariant",),
-    "test_cpu_independence.py": ("test_the_fingerprints_hold_with_the_narrowest_kernels",),
-    "test_compile.py": ("test_compiled_step_gives_the_eager_bits",),
-    "test_calibration.py": ("test_each_first_rule_alone_breaks_the_calibration",),
-    "test_map.py": ("test_the_generator_cli_",),  # a process each; run.py's refusals stay quick (test_cli_errors)
-    "test_rundir.py": ("test_the_report_does_not_import_training_evaluation_or_loggers_for_file_names",),
-    "test_nearest_observation.py": ("test_commnet_mappo_trains_on_the_k_nearest_observation",),
-}
 
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
-        named = SLOW_ELSEWHERE.get(item.path.name, ())
-        if WHOLE_RUN_FIXTURES & set(getattr(item, "fixturenames", ())) or item.name.startswith(named):
+        if WHOLE_RUN_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)

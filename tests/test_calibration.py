@@ -24,6 +24,7 @@ def test_default_rules_reproduce_the_papers_monte_carlo_row():
 
 
 # Hover in the air is not among them: with it allowed Monte Carlo still fits (docs/environment.md §12).
+@pytest.mark.slow
 @pytest.mark.parametrize("rule", ["depletion", "land_at_departure", "landing_radius_m"])
 def test_each_first_rule_alone_breaks_the_calibration(rule):
     """A broken rule fails the check: the calibration is not loose enough to pass anything."""

@@ -58,6 +58,7 @@ def assert_same_bits(eager: list, compiled: list) -> None:
     ],
     ids=["default", "spec_v1_fomdp_nearest"],
 )
+@pytest.mark.slow
 def test_compiled_step_gives_the_eager_bits(rules):
     eager_env, eager = rollout(EnvConfig(**rules, compile=False))
     compiled_env, compiled = rollout(EnvConfig(**rules, compile=True))

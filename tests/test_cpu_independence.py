@@ -10,11 +10,13 @@ import os
 import subprocess
 import sys
 
+import pytest
 from conftest import ROOT
 
 NARROW = {"ATEN_CPU_CAPABILITY": "default", "MKL_ENABLE_INSTRUCTIONS": "SSE4_2"}
 
 
+@pytest.mark.slow
 def test_the_fingerprints_hold_with_the_narrowest_kernels():
     done = subprocess.run(
         [

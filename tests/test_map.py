@@ -184,6 +184,7 @@ def test_a_generated_city_loads_is_reproducible_and_reachable(tmp_path):
         write_map(raw, out, command="test")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args,message",
     [
@@ -206,6 +207,7 @@ def test_the_generator_cli_names_bad_values(tmp_path, args, message):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_the_generator_cli_writes_a_map_the_env_loads(tmp_path):
     import subprocess
     import sys

@@ -98,6 +98,7 @@ def test_a_fleet_of_300_on_the_metro_map_keeps_a_fixed_observation():
     assert frames[-1]["agents", "observation"].shape == (2, 300, env.obs_layout.size)
 
 
+@pytest.mark.slow
 def test_commnet_mappo_trains_on_the_k_nearest_observation(tmp_path):
     from uam_torchrl.train import train
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from uam_torchrl.cli import algorithm_presets
+from uam_torchrl.cli import algorithm_presets, preset_components, untrained_presets
 from uam_torchrl.components import REGISTRY, choices
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,9 +44,7 @@ NOT_ALGORITHMS = {
 
 def test_every_preset_is_three_registered_components():
     for name in PRESETS:
-        raw = yaml.safe_load((ROOT / "conf" / "algo" / f"{name}.yaml").read_text())
-        picked = {next(iter(entry)).lstrip("/"): next(iter(entry.values())) for entry in raw["defaults"]}
-        for group, choice in picked.items():
+        for group, choice in preset_components(name).items():
             assert choice in choices(group), f"conf/algo/{name}.yaml picks {group}={choice}, not registered"
 
 
@@ -92,6 +90,10 @@ def test_the_makefile_names_only_presets():
     text = (ROOT / "Makefile").read_text()
     named = set(re.findall(r"algo=(\w+)", text))
     assert named <= PRESETS
+
+
+def test_the_baselines_are_the_presets_that_train_nothing():
+    assert set(untrained_presets()) == {"monte_carlo", "greedy"}
 
 
 def test_a_misspelt_name_is_found():

@@ -24,6 +24,7 @@ def test_the_contract_module_imports_neither_torch_nor_torchrl():
     assert not {"torch", "torchrl", "tensordict"} & modules
 
 
+@pytest.mark.slow
 def test_the_report_does_not_import_training_evaluation_or_loggers_for_file_names():
     modules = _imported_after("import uam_torchrl.report")
     assert not {"uam_torchrl.train", "uam_torchrl.evaluate", "uam_torchrl.loggers", "torchrl.collectors"} & modules

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ROOT / "docs" / "experiments" / "scripts"
 sys.path.insert(0, str(SCRIPTS))
@@ -55,6 +57,7 @@ def test_a_best_window_the_run_evaluated_itself_is_read_not_evaluated_again(tmp_
     assert not (run_dir / rundir.EVALUATIONS).exists()
 
 
+@pytest.mark.slow
 def test_the_scale_sweep_runs_and_is_summarised_against_monte_carlo(tmp_path):
     sweep = tmp_path / "scale"
     done = subprocess.run(

@@ -21,6 +21,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 from soak import soak  # noqa: E402
 
 
+@pytest.mark.slow
 def test_a_short_soak_breaks_no_invariant(tmp_path):
     out = tmp_path / "soak.json"
     done = subprocess.run(

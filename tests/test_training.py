@@ -1,6 +1,7 @@
 """Training, evaluation, checkpoints and the Hydra entry point, on tiny presets."""
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -60,25 +61,29 @@ def run_py(cwd: Path, *args: str) -> subprocess.CompletedProcess:
 PRESET_NAME_AND_LABEL = {"commnet_ctde_literal": ("commnet_ctde", "commnet_ctde (literal)")}
 
 
-@pytest.mark.parametrize("algo,obs", [(a, "pomdp") for a in algorithm_presets()] + [("commnet_ctde", "fomdp")])
-def test_every_algorithm_trains_and_evaluates_through_run_py(tmp_path, algo, obs):
-    run_dir = tmp_path / "run"
-    video = algo == "commnet_ctde" and obs == "pomdp"  # one run draws its video (tests/test_render.py: the rest)
-    done = run_py(
-        tmp_path,
-        f"algo={algo}",
-        f"obs={obs}",
-        "train=smoke",
-        "logger=csv",
-        "eval.episodes=2",
-        "eval.num_envs=2",
-        f"eval.video={str(video).lower()}",
-        f"hydra.run.dir={run_dir}",
-    )
-    assert done.returncode == 0, done.stderr[-3000:]
+EVERY_SETTING = [(a, "pomdp") for a in algorithm_presets()] + [("commnet_ctde", "fomdp")]
+
+
+@pytest.fixture(scope="module")
+def every_setting(tmp_path_factory) -> Path:
+    """Every preset in POMDP and the proposed method in FOMDP, each a smoke run of `run.py -m` (one
+    process per observability: the start-up is paid twice, not 14 times). Videos: tests/test_render.py."""
+    sweep = tmp_path_factory.mktemp("every_setting")
+    common = ["train=smoke", "logger=csv", "eval.episodes=2", "eval.num_envs=2", "eval.video=false"]
+    subdir = "hydra.sweep.subdir=${hydra:runtime.choices.algo}_${env.obs_mode}"
+    for obs, algos in (("pomdp", algorithm_presets()), ("fomdp", ["commnet_ctde"])):
+        done = run_py(sweep, "-m", f"algo={','.join(algos)}", f"obs={obs}", *common, f"hydra.sweep.dir={sweep}", subdir)
+        assert done.returncode == 0, done.stderr[-3000:]
+    return sweep
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo,obs", EVERY_SETTING)
+def test_every_algorithm_trains_and_evaluates_through_run_py(every_setting, algo, obs):
+    run_dir = every_setting / f"{algo}_{obs}"
     name, label = PRESET_NAME_AND_LABEL.get(algo, (algo, algo))
     assert check_metrics(run_dir / "metrics.json", name, obs)["label"] == label
-    assert (run_dir / "eval_episode0.gif").is_file() == video
+    assert not (run_dir / "eval_episode0.gif").exists()  # eval.video=false
     assert (run_dir / "checkpoints" / "latest.pt").is_file()
     assert (run_dir / "eval_episodes.csv").read_text().count("\n") == 1 + 2 * 10
     learned = {"dqn": ("loss_q", "grad_norm_q", "epsilon"), "monte_carlo": None, "greedy": None}.get(
@@ -97,23 +102,19 @@ def test_every_algorithm_trains_and_evaluates_through_run_py(tmp_path, algo, obs
             assert column in log[0].split(",")
 
 
-def test_run_py_never_overwrites_and_names_config_errors(tmp_path):
-    def run(*args):
-        return run_py(tmp_path, *args, f"hydra.run.dir={tmp_path / 'run'}")
-
-    done = run("train=smoke", "logger=csv", "eval.episodes=2", "eval.num_envs=2")
-    assert done.returncode == 0, done.stderr[-2000:]
-    again = run("train=smoke", "logger=csv", "eval.episodes=2")  # same directory: refused, nothing overwritten
+@pytest.mark.slow
+def test_run_py_never_overwrites_a_finished_run(tmp_path, finished_run):
+    """From the shell, a finished run's directory is refused and left as it was (the other refusals
+    from the shell and in-process: tests/test_cli_errors.py)."""
+    run_dir = tmp_path / "run"
+    shutil.copytree(finished_run, run_dir)
+    before = {p: p.stat().st_mtime_ns for p in run_dir.rglob("*")}
+    again = run_py(tmp_path, "train=smoke", "logger=csv", "eval.episodes=2", f"hydra.run.dir={run_dir}")
     assert again.returncode == 2 and "results are never overwritten" in again.stderr
-    unknown = run("algo=ppo_magic")
-    assert unknown.returncode != 0 and "Could not find 'algo/ppo_magic'" in unknown.stderr
-    assert "commnet_ctde" in unknown.stderr  # the allowed choices are listed
-    typo = run("trainer.lr_actr=0.1")
-    assert typo.returncode != 0 and "lr_actr" in typo.stderr
-    bad = run_py(tmp_path, "train=smoke", "trainer.gamma=1.5", f"hydra.run.dir={tmp_path / 'bad'}")
-    assert bad.returncode != 0 and "trainer.gamma = 1.5 is not allowed" in bad.stderr
+    assert {p: p.stat().st_mtime_ns for p in run_dir.rglob("*")} == before
 
 
+@pytest.mark.slow
 def test_a_composed_algorithm_trains_under_its_own_name(tmp_path):
     """Hybrid actors under PPO: a command line, not a file; the run says what it is."""
     done = run_py(
@@ -208,6 +209,7 @@ def test_td_actor_critic_update_has_the_right_target_and_sign():
     assert algo.update(terminal)["td_error_mean"] == pytest.approx(1.0 - value_c, abs=1e-5)
 
 
+@pytest.mark.slow
 def test_checkpoint_round_trip_and_resume(tmp_path):
     run = compose_run("algo=commnet_ctde", "train.episodes=4", "train.checkpoint_every=1")
     first = train(run, tmp_path)
@@ -253,6 +255,7 @@ def test_checkpoints_are_written_atomically(tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["iter_000001.pt", "latest.pt"]  # no temp files left
 
 
+@pytest.mark.slow
 def test_evaluate_cli_writes_metrics_next_to_the_run(tmp_path):
     run = compose_run("algo=dnn")
     train(run, tmp_path)
@@ -261,11 +264,17 @@ def test_evaluate_cli_writes_metrics_next_to_the_run(tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     out = tmp_path / "evaluations" / "iter000002_seed2023_episodes3" / "metrics.json"
     metrics = check_metrics(out, "dnn", "pomdp", episodes=3)
-    again = subprocess.run(cmd, capture_output=True, text=True)
-    assert again.returncode != 0 and "never overwritten" in again.stderr
-    # Overrides are Hydra's: a key the run's config does not have is refused by name, before anything runs.
-    typo = subprocess.run([*cmd[:4], "eval.episodez=3"], capture_output=True, text=True)
-    assert typo.returncode != 0 and "Could not override 'eval.episodez'" in typo.stderr
+    # The same command again is refused (its metrics are never overwritten), and overrides are Hydra's:
+    # a key the run's config does not have is refused by name, before anything runs. In-process: the
+    # CLI's exit with its one line, as `python -m` gives it (the command itself ran above).
+    from uam_torchrl.evaluate import main as evaluate_main
+
+    for argv, message in (
+        (cmd[3:], "never overwritten"),
+        ([cmd[3], "eval.episodez=3"], "Could not override 'eval.episodez'"),
+    ):
+        with pytest.raises(SystemExit, match=message):
+            evaluate_main(argv)
     assert read_evaluation(out.parent) == metrics
     assert metrics["eval_exploration"] == "deterministic"
     # Sampled actions, as in training: a directory of their own beside the first evaluation.
@@ -281,6 +290,7 @@ def test_evaluate_cli_writes_metrics_next_to_the_run(tmp_path):
         evaluate_checkpoint(tmp_path, {"eval": {"exploration": "greedy"}})
 
 
+@pytest.mark.slow
 def test_offline_loggers_write_their_files(tmp_path, monkeypatch):
     monkeypatch.setenv("WANDB_SILENT", "true")
     run = compose_run("algo=dnn", "logger=[wandb,tensorboard]")
@@ -300,6 +310,7 @@ def test_offline_loggers_write_their_files(tmp_path, monkeypatch):
     assert [e.step for e in accumulator.Scalars("eval/services_per_episode")] == [2]  # once, at the last one
 
 
+@pytest.mark.slow
 def test_evaluation_files_agree_with_each_other(tmp_path):
     import csv
     import gzip
@@ -341,6 +352,7 @@ def test_best_window_iteration_picks_the_best_window_that_ends_on_a_checkpoint(t
     assert best_window_iteration(services, 8, tmp_path) is None  # shorter than one window
 
 
+@pytest.mark.slow
 def test_keep_best_evaluates_the_checkpoint_of_the_best_training_window(tmp_path, monkeypatch):
     import csv
 
@@ -379,6 +391,7 @@ def test_keep_best_evaluates_the_checkpoint_of_the_best_training_window(tmp_path
     assert all(torch.equal(evaluated[1][name], value) for name, value in last_actor.items())
 
 
+@pytest.mark.slow
 def test_keep_best_by_validation_evaluates_the_checkpoint_that_serves_most_on_validation_episodes(
     tmp_path, monkeypatch
 ):

@@ -46,6 +46,21 @@ def algorithm_presets() -> list[str]:
     return sorted(path.stem for path in (CONF_DIR / "algo").glob("*.yaml"))
 
 
+def preset_components(name: str) -> dict[str, str]:
+    """The trainer, actor and critic choices preset ``name`` picks (its defaults list)."""
+    import yaml
+
+    raw = yaml.safe_load((CONF_DIR / "algo" / f"{name}.yaml").read_text())
+    return {next(iter(entry)).lstrip("/"): next(iter(entry.values())) for entry in raw["defaults"]}
+
+
+def untrained_presets() -> tuple[str, ...]:
+    """The presets that learn nothing (their trainer does not train): the baselines."""
+    from uam_torchrl.components import is_trainable
+
+    return tuple(name for name in algorithm_presets() if not is_trainable(preset_components(name)["trainer"]))
+
+
 def _hydra_flags(argv: list[str]) -> bool:
     """Anything Hydra's own parser handles (-m, --cfg, --help, ...): not a plain single run."""
     return any(arg.startswith("-") for arg in argv) or any(
@@ -297,8 +312,9 @@ def sweep_job(cfg: DictConfig) -> object:
         run = to_run_config(cfg)
         refuse_used_run_dir(run_dir, key="run directory", made_by_hydra=rundir.MADE_BY_HYDRA)
     except Exception as error:
-        (run_dir / rundir.ERROR).write_text(traceback.format_exc())
-        error.add_note(f"(traceback in {run_dir / rundir.ERROR})")
+        if not rundir.is_finished(run_dir):  # never touch a finished run's directory
+            (run_dir / rundir.ERROR).write_text(traceback.format_exc())
+            error.add_note(f"(traceback in {run_dir / rundir.ERROR})")
         return error
     return _job_returning_errors(run_checked, Prepared(cfg, run, run_dir, threads=run.threads), cfg)
 

@@ -22,11 +22,12 @@ import statistics
 import sys
 from pathlib import Path
 
+from uam_torchrl.cli import untrained_presets
 from uam_torchrl.rundir import CHECKPOINTS, EVALUATIONS, METRICS, TRAIN_LOG, is_finished, iteration_file
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 TARGET_MULTIPLE, TARGET_MINUTES = 5.0, 30.0
-BASELINES = ("monte_carlo", "greedy")
+BASELINES = untrained_presets()  # monte_carlo and greedy
 
 
 def _train_log(run_dir: Path) -> list[dict]:
