@@ -55,7 +55,8 @@ soak: $(STAMP)
 #   paper_fomdp    FOMDP, 3 seeds: every learner of the paper and PPO's CommNet
 #   paper_learners POMDP, 3 seeds: the architectural claims under PPO
 # (each sweep's algorithms are listed once, in conf/experiment/<sweep>.yaml)
-# docs/results.md says how long each took on 2 CPU cores. A failed job does not stop the others; the
+# A stopped `make paper` continues with PAPER_DIR=multirun/paper-<its date> make paper: finished jobs
+# are skipped and cut ones resumed. docs/results.md says how long each took on 2 CPU cores. A failed job does not stop the others; the
 # report names it and make still exits non-zero. One sweep alone: PAPER_SWEEPS=paper_fomdp make paper.
 PAPER_STAMP := $(shell date +%Y%m%d-%H%M%S)
 PAPER_DIR ?= multirun/paper-$(PAPER_STAMP)

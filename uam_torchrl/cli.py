@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import json
 import sys
 import traceback
 from dataclasses import dataclass
@@ -300,9 +301,13 @@ def launch(prepared: Prepared, job: Callable[[Prepared], object] = run_checked) 
 
 
 def sweep_job(cfg: DictConfig) -> object:
-    """One job of a multirun, composed by Hydra's sweeper: checked past what Hydra itself just
-    wrote in its directory, then run. Returns the exception it failed with (see
+    """One job of a multirun, composed by Hydra's sweeper and checked on its own. A sweep run again
+    on its directory continues: a job whose run finished is skipped (its results untouched), a job
+    whose run was cut (or failed) resumes it, provided it holds this job's config; anything else of a
+    used directory is refused. Returns the job's services, or the exception it failed with (see
     :func:`_job_returning_errors`)."""
+    import dataclasses
+
     from hydra.core.hydra_config import HydraConfig
 
     from uam_torchrl.config import to_run_config
@@ -310,13 +315,32 @@ def sweep_job(cfg: DictConfig) -> object:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
         run = to_run_config(cfg)
-        refuse_used_run_dir(run_dir, key="run directory", made_by_hydra=rundir.MADE_BY_HYDRA)
+        held = [p.name for p in run_dir.iterdir() if p.name not in rundir.MADE_BY_HYDRA]
+        if not rundir.run_records(run_dir, held):
+            refuse_used_run_dir(run_dir, key="run directory", made_by_hydra=rundir.MADE_BY_HYDRA)
+            prepared = Prepared(cfg, run, run_dir, threads=run.threads)
+        else:
+            checkpoint, saved = (
+                (None, OmegaConf.load(rundir.saved_config(run_dir)))
+                if rundir.is_finished(run_dir)
+                else resume_config(run_dir)
+            )
+            used = to_run_config(saved)
+            if dataclasses.replace(used, threads=run.threads) != run:
+                raise FileExistsError(
+                    f"run directory = {str(run_dir)!r} holds a run of another config than this job's; it is "
+                    "never overwritten: continue the sweep with its own overrides, or use a new hydra.sweep.dir"
+                )
+            if rundir.is_finished(run_dir):
+                print(f"{run.algo.name} ({run.env.obs_mode}, seed {run.seed}): finished in {run_dir}, skipped")
+                return float(json.loads((run_dir / rundir.METRICS).read_text())["services_per_episode"])
+            prepared = Prepared(cfg, used, run_dir, checkpoint=checkpoint, resumed=True, threads=run.threads)
     except Exception as error:
         if not rundir.is_finished(run_dir):  # never touch a finished run's directory
             (run_dir / rundir.ERROR).write_text(traceback.format_exc())
             error.add_note(f"(traceback in {run_dir / rundir.ERROR})")
         return error
-    return _job_returning_errors(run_checked, Prepared(cfg, run, run_dir, threads=run.threads), cfg)
+    return _job_returning_errors(run_checked, prepared, cfg)
 
 
 def _sweep(args) -> None:
