@@ -52,6 +52,26 @@ def report(smoke_sweep, tmp_path_factory):
     return build_report(smoke_sweep, tmp_path_factory.mktemp("report"))
 
 
+def test_the_evaluations_are_written_in_marl_evals_layout(report):
+    """environment -> task -> algorithm -> run -> step -> metric lists, as marl-eval reads them."""
+    data = json.loads((report.out_dir / "marl_eval.json").read_text())
+    assert list(data) == ["uam_torchrl"]
+    tasks = data["uam_torchrl"]
+    assert sorted(tasks) == ["dallas_fomdp", "dallas_pomdp"]
+    assert sorted(tasks["dallas_pomdp"]) == ["commnet_ctde", "monte_carlo"]
+    for run in report.runs:
+        entry = tasks[f"dallas_{run.obs}"][run.label][f"seed_{run.seed}"]
+        assert set(entry) == {"step_0", "absolute_metrics"}
+        step = entry["step_0"]
+        assert isinstance(step["step_count"], int) and (step["step_count"] > 0) == (run.algo != "monte_carlo")
+        assert entry["absolute_metrics"]["services"] == step["services"]
+        assert len(step["services"]) == run.metrics["episodes"]
+        for metric in ("return", "services", "share_of_demand_served"):
+            assert len(step[metric]) == len(step["services"])
+        # one value: the episodes' services average to the run's services per episode
+        assert abs(sum(step["services"]) / len(step["services"]) - run.metrics["services_per_episode"]) < 1e-6
+
+
 def test_report_writes_every_table_and_figure(report, smoke_sweep):
     text = report.results_md.read_text()
     for title in ("Table ①", "Table ②", "Table ③", "Table ④", "Table ⑤", "Table ⑥", "## Claims"):

@@ -1,5 +1,6 @@
 """The report of a sweep: results.md (Tables ①–④ beside the paper's, claims checked), figures
-(PNG + PDF) and an offline dashboard (index.html), from the run directories' files alone.
+(PNG + PDF), an offline dashboard (index.html) and the evaluations in marl-eval's layout
+(marl_eval.json), from the run directories' files alone.
 
     python -m uam_torchrl.report <multirun dir> [<more dirs> ...] [--out <dir>] [--compact]
 """
@@ -13,6 +14,7 @@ from pathlib import Path
 from uam_torchrl.report.claims import Claim, check_claims
 from uam_torchrl.report.dashboard import RUN_PAGES, write_dashboard
 from uam_torchrl.report.figures import Figure, all_figures
+from uam_torchrl.report.marl_eval import write_marl_eval
 from uam_torchrl.report.runs import FailedRun, ReportError, Run, discover, group_settings
 from uam_torchrl.report.tables import Table, all_tables, claims_table, final_rewards
 
@@ -87,6 +89,7 @@ def build_report(
     if (out_dir / RUN_PAGES).is_dir() and not any((out_dir / RUN_PAGES).iterdir()):
         (out_dir / RUN_PAGES).rmdir()
     tables = all_tables(settings)
+    write_marl_eval(settings, out_dir)
     claims = check_claims(settings, final_rewards)
     figures, figure_notes = all_figures(settings, out_dir / "figures", pdf=not compact)
     notes = notes + figure_notes
