@@ -65,6 +65,8 @@ CASES = [
     (["actor.hidden=big"], r"actor.hidden=big .*could not be converted to Integer"),
     (["eval.video=maybe"], r"eval.video=maybe .*Value 'maybe' is not a valid bool"),
     (["seed=0,1"], r"Ambiguous value for argument 'seed=0,1'.*--multirun"),
+    (["-cd", "{workspace}"], r"--config-dir is not allowed: run.py composes conf/config.yaml"),
+    (["--config-name", "other"], r"--config-name is not allowed"),
     # Run-level values and the device.
     (["threads=0"], r"threads = 0 is not allowed; expected an integer >= 1"),
     (["label='  '"], r"label = '  ' is not allowed"),

@@ -91,13 +91,15 @@ def test_report_writes_every_table_and_figure(report, smoke_sweep):
     assert report.index_html.is_file()
 
 
-def test_a_compact_report_holds_results_md_index_html_and_pngs_only(report, smoke_sweep, tmp_path):
+def test_a_compact_report_holds_results_md_index_html_marl_eval_json_and_pngs_only(report, smoke_sweep, tmp_path):
     out = tmp_path / "compact"
     (out / "runs").mkdir(parents=True)
     (out / "runs" / "old_run.html").write_text("from an earlier full report")
     compact = build_report(smoke_sweep, out, compact=True)
     held = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
-    assert held == sorted(["results.md", "index.html", *(f"figures/{f.png.name}" for f in compact.figures)])
+    assert held == sorted(
+        ["results.md", "index.html", "marl_eval.json", *(f"figures/{f.png.name}" for f in compact.figures)]
+    )
     assert all(f.pdf is None for f in compact.figures) and "PDF" not in compact.results_md.read_text()
     assert "href='runs/" not in compact.index_html.read_text() and not (out / "runs").exists()
     # the same tables as the full report, and every run still listed

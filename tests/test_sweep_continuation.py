@@ -44,7 +44,8 @@ def _episode_columns(run_dir: Path) -> list[dict]:
 
 
 def _files(run_dir: Path) -> dict[str, int]:
-    return {str(p.relative_to(run_dir)): p.stat().st_mtime_ns for p in run_dir.rglob("*") if ".hydra" not in p.parts}
+    """Every file and folder of a job directory, Hydra's .hydra/ record and run.log included."""
+    return {str(p.relative_to(run_dir)): p.stat().st_mtime_ns for p in run_dir.rglob("*")}
 
 
 @pytest.mark.slow
@@ -83,3 +84,25 @@ def test_a_killed_sweep_run_again_skips_finished_jobs_and_resumes_the_cut_one(tm
     out, err = other.communicate(timeout=300)
     assert other.returncode == 1 and "holds a run of another config than this job's" in err.strip().splitlines()[-1]
     assert {job.name: _files(job) for job in cut.iterdir() if job.is_dir()} == everything
+
+
+@pytest.mark.slow
+def test_a_job_refused_at_its_check_runs_when_the_sweep_is_continued_with_a_value_that_fits(tmp_path):
+    def sweep(soc: str) -> subprocess.CompletedProcess:
+        command = [sys.executable, str(ROOT / "run.py"), "-m", "algo=monte_carlo", f"env.battery.initial_soc={soc}"]
+        command += [
+            "logger=csv",
+            "eval.episodes=2",
+            "eval.num_envs=2",
+            "eval.video=false",
+            f"hydra.sweep.dir={tmp_path}",
+        ]
+        return subprocess.run(command, capture_output=True, text=True)
+
+    job = tmp_path / "0_monte_carlo_pomdp_seed0"
+    refused = sweep("1.5")
+    assert refused.returncode == 1 and "initial_soc = 1.5 is not allowed" in refused.stderr.strip().splitlines()[-1]
+    assert (job / "error.txt").is_file() and not (job / "metrics.json").exists()
+    done = sweep("1.0")
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (job / "metrics.json").is_file() and not (job / "error.txt").exists()

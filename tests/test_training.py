@@ -407,7 +407,8 @@ def test_keep_best_by_validation_evaluates_the_checkpoint_that_serves_most_on_va
         "eval.video=false",
     )
     # The scores of the real validation: one per checkpoint (iterations 1-4), each what an evaluation of
-    # that checkpoint on the validation seed gives (the path bench/scale_learning.py takes for old runs).
+    # that checkpoint on the validation seed gives (the path docs/experiments/scripts/scale_learning.py
+    # takes for old runs).
     for name in ("real", "designed"):
         (tmp_path / name).mkdir()
     metrics = train(compose_run(*overrides), tmp_path / "real")

@@ -62,13 +62,6 @@ def untrained_presets() -> tuple[str, ...]:
     return tuple(name for name in algorithm_presets() if not is_trainable(preset_components(name)["trainer"]))
 
 
-def _hydra_flags(argv: list[str]) -> bool:
-    """Anything Hydra's own parser handles (-m, --cfg, --help, ...): not a plain single run."""
-    return any(arg.startswith("-") for arg in argv) or any(
-        arg.replace(" ", "").lower() == "hydra.mode=multirun" for arg in argv
-    )
-
-
 def _quote(value: str) -> str:
     return "'" + value.replace("\\", "\\\\").replace("'", "\\'") + "'"
 
@@ -232,7 +225,8 @@ def prepare(argv: list[str]) -> Prepared:
     checkpoint, saved = resume_config(run_dir)
     run = to_run_config(saved)
     _check_buildable(run)
-    return Prepared(cfg, run, run_dir, checkpoint=checkpoint, resumed=True, threads=given.threads)
+    threads = given.threads if given.threads is not None else run.threads  # the run's own, unless given
+    return Prepared(cfg, run, run_dir, checkpoint=checkpoint, resumed=True, threads=threads)
 
 
 def run_checked(prepared: Prepared) -> float:
@@ -254,6 +248,7 @@ def run_checked(prepared: Prepared) -> float:
         else:
             rundir.write_text_atomic(run_dir / rundir.CONFIG, OmegaConf.to_yaml(OmegaConf.structured(run)))
             metrics = train(run, run_dir)
+            (run_dir / rundir.ERROR).unlink(missing_ok=True)  # a sweep job's earlier refusal, now outdated
     except BaseException as error:
         # Sweeps go on past a failed job; the report names it and quotes this file.
         if run_dir.is_dir() and not rundir.is_finished(run_dir):
@@ -302,10 +297,11 @@ def launch(prepared: Prepared, job: Callable[[Prepared], object] = run_checked) 
 
 def sweep_job(cfg: DictConfig) -> object:
     """One job of a multirun, composed by Hydra's sweeper and checked on its own. A sweep run again
-    on its directory continues: a job whose run finished is skipped (its results untouched), a job
-    whose run was cut (or failed) resumes it, provided it holds this job's config; anything else of a
-    used directory is refused. Returns the job's services, or the exception it failed with (see
-    :func:`_job_returning_errors`)."""
+    on its directory continues: a job whose run finished is skipped (its directory untouched), a job
+    whose run was cut (or failed) resumes it, provided it holds this job's config; a directory that
+    holds another config's run, or anything else, is refused and left as it is. Hydra's ``.hydra/``
+    record is written here, for a new run only (the sweep runs with ``hydra.output_subdir=null``).
+    Returns the job's services, or the exception it failed with (see :func:`_job_returning_errors`)."""
     import dataclasses
 
     from hydra.core.hydra_config import HydraConfig
@@ -313,40 +309,61 @@ def sweep_job(cfg: DictConfig) -> object:
     from uam_torchrl.config import to_run_config
 
     run_dir = Path(HydraConfig.get().runtime.output_dir)
+    # A run started there once it wrote config.yaml; an earlier attempt refused at its check (or
+    # killed before) left only Hydra's record and error.txt, and the job starts anew.
+    held = [p.name for p in run_dir.iterdir() if p.name not in (*rundir.MADE_BY_HYDRA, rundir.ERROR)]
+    fresh = not rundir.run_records(run_dir, held)
     try:
+        if fresh:
+            refuse_used_run_dir(run_dir, key="run directory", made_by_hydra=(*rundir.MADE_BY_HYDRA, rundir.ERROR))
+            _write_hydra_record(cfg, run_dir)  # before the check: a refused job is a failed run for the report
+            run = to_run_config(cfg)
+            return _job_returning_errors(run_checked, Prepared(cfg, run, run_dir, threads=run.threads), cfg)
         run = to_run_config(cfg)
-        held = [p.name for p in run_dir.iterdir() if p.name not in rundir.MADE_BY_HYDRA]
-        if not rundir.run_records(run_dir, held):
-            refuse_used_run_dir(run_dir, key="run directory", made_by_hydra=rundir.MADE_BY_HYDRA)
-            prepared = Prepared(cfg, run, run_dir, threads=run.threads)
-        else:
-            checkpoint, saved = (
-                (None, OmegaConf.load(rundir.saved_config(run_dir)))
-                if rundir.is_finished(run_dir)
-                else resume_config(run_dir)
-            )
-            used = to_run_config(saved)
-            if dataclasses.replace(used, threads=run.threads) != run:
-                raise FileExistsError(
-                    f"run directory = {str(run_dir)!r} holds a run of another config than this job's; it is "
-                    "never overwritten: continue the sweep with its own overrides, or use a new hydra.sweep.dir"
-                )
-            if rundir.is_finished(run_dir):
-                print(f"{run.algo.name} ({run.env.obs_mode}, seed {run.seed}): finished in {run_dir}, skipped")
-                return float(json.loads((run_dir / rundir.METRICS).read_text())["services_per_episode"])
-            prepared = Prepared(cfg, used, run_dir, checkpoint=checkpoint, resumed=True, threads=run.threads)
+        checkpoint, saved = (
+            (None, OmegaConf.load(rundir.saved_config(run_dir)))
+            if rundir.is_finished(run_dir)
+            else resume_config(run_dir)
+        )
+        used = to_run_config(saved)
     except Exception as error:
-        if not rundir.is_finished(run_dir):  # never touch a finished run's directory
+        if fresh:
             (run_dir / rundir.ERROR).write_text(traceback.format_exc())
             error.add_note(f"(traceback in {run_dir / rundir.ERROR})")
         return error
+    if dataclasses.replace(used, threads=run.threads) != run:
+        return FileExistsError(
+            f"run directory = {str(run_dir)!r} holds a run of another config than this job's; it is never "
+            "overwritten: continue the sweep with its own overrides, or use a new hydra.sweep.dir"
+        )
+    if rundir.is_finished(run_dir):
+        print(f"{run.algo.name} ({run.env.obs_mode}, seed {run.seed}): finished in {run_dir}, skipped")
+        return float(json.loads((run_dir / rundir.METRICS).read_text())["services_per_episode"])
+    prepared = Prepared(cfg, used, run_dir, checkpoint=checkpoint, resumed=True, threads=run.threads)
     return _job_returning_errors(run_checked, prepared, cfg)
+
+
+def _write_hydra_record(cfg: DictConfig, run_dir: Path) -> None:
+    """What Hydra's job runner writes into ``.hydra/`` (the job's config, Hydra's, the overrides)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    hydra_cfg = HydraConfig.get()
+    record = run_dir / rundir.HYDRA_DIR
+    record.mkdir(exist_ok=True)
+    for name, node in (
+        (rundir.CONFIG, cfg),
+        ("hydra.yaml", OmegaConf.create({"hydra": hydra_cfg})),
+        ("overrides.yaml", hydra_cfg.overrides.task),
+    ):
+        rundir.write_text_atomic(record / name, OmegaConf.to_yaml(node))
 
 
 def _sweep(args) -> None:
     """A multirun: every job runs; the first that failed is raised afterwards."""
     with _hydra() as hydra:
-        returns = hydra.multirun("config", sweep_job, [*args.overrides, "hydra.mode=MULTIRUN"])
+        # .hydra/ is sweep_job's to write: never into a finished run's or another config's directory
+        overrides = [*args.overrides, "hydra.mode=MULTIRUN", "hydra.output_subdir=null"]
+        returns = hydra.multirun("config", sweep_job, overrides)
     for batch in returns:
         for job in batch:
             if isinstance(job.return_value, BaseException):
@@ -364,9 +381,8 @@ def main(argv: list[str] | None = None, *, job: Callable[[Prepared], object] = r
         argv = name_composition(argv)
         parser = get_args_parser()
         args = parser.parse_args(argv)
-        multirun = args.multirun or any(a.replace(" ", "").lower() == "hydra.mode=multirun" for a in args.overrides)
-        if not multirun and _hydra_flags(argv):
-            # --cfg, --help, --info, ...: Hydra's own command line; nothing runs.
+        if args.cfg is not None or args.help or args.hydra_help or args.info is not None or args.shell_completion:
+            # --cfg, --help, --info, ...: Hydra's own command line prints; nothing runs.
             from uam_torchrl.config import register_configs
 
             register_configs()
@@ -374,6 +390,15 @@ def main(argv: list[str] | None = None, *, job: Callable[[Prepared], object] = r
             args.overrides.append("hydra.job.name=run")  # as run.py's jobs are named, not after this module
             _run_hydra(args=args, args_parser=parser, task_function=sweep_job, config_path=None, config_name="config")
             return 0
+        other = {"--config-path": args.config_path, "--config-name": args.config_name, "--config-dir": args.config_dir}
+        other["--experimental-rerun"] = args.experimental_rerun
+        given = [flag for flag, value in other.items() if value]
+        if given:
+            raise ValueError(
+                f"{given[0]} is not allowed: run.py composes conf/config.yaml; choose presets and values with "
+                "overrides (algo=<name>, +experiment=<name>, key=value)"
+            )
+        multirun = args.multirun or any(a.replace(" ", "").lower() == "hydra.mode=multirun" for a in args.overrides)
         prepared = None if multirun else prepare(args.overrides)
     except Exception as error:
         if show_tracebacks:

@@ -26,12 +26,12 @@ import torch
 from hydra.errors import HydraException
 from omegaconf.errors import OmegaConfBaseException
 
-from uam_torchrl.checkpoint import CheckpointError
+from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
 from uam_torchrl.config import EvalConfig, RunConfig
 from uam_torchrl.env import EnvConfig
 from uam_torchrl.eval_agents import split_per_agent, write_agents_csv
 from uam_torchrl.metrics import episode_values
-from uam_torchrl.policy import LoadedPolicy, load_policy
+from uam_torchrl.policy import LoadedPolicy, built_policy, run_config
 from uam_torchrl.rollouts import evaluation_rollouts
 from uam_torchrl.rundir import (
     AGENTS_CSV,
@@ -228,13 +228,14 @@ def prepare_evaluation(
 ) -> tuple[LoadedPolicy, Path]:
     """(the saved policy with the run config to evaluate it with, where the evaluation goes), or the
     refusal: an unreadable checkpoint, a bad override, a finished evaluation at ``out``."""
-    loaded = load_policy(checkpoint_path, overrides=overrides)
-    target = Path(out) if out is not None else evaluation_dir(loaded.path, loaded.state, loaded.run)
-    if is_finished(target):  # refused before any episode is played
+    state = load_checkpoint(checkpoint_path)
+    run = run_config(state, overrides)
+    target = Path(out) if out is not None else evaluation_dir(Path(checkpoint_path), state, run)
+    if is_finished(target):  # refused before anything is built or played
         raise FileExistsError(
             f"{target / METRICS} exists already; choose another out=<dir> (results are never overwritten)"
         )
-    return loaded, target
+    return built_policy(run, state, checkpoint_path), target
 
 
 def evaluate_checkpoint(

@@ -78,12 +78,17 @@ def load_policy(
     newest that loads, see ``load_checkpoint``; ``iteration``: that iteration's file of the run
     instead), its run config (``run_config``, with ``overrides``) and the algorithm built for that
     config on an evaluation env (``eval.seed``, one env), holding the checkpoint's weights."""
+    path = checkpoint_path(run_dir_or_checkpoint, iteration)
+    state = load_checkpoint(path)
+    return built_policy(run_config(state, overrides), state, path)
+
+
+def built_policy(run: RunConfig, state: dict, path: Path) -> LoadedPolicy:
+    """The algorithm of ``run`` built on an evaluation env (``eval.seed``, one env) with the weights
+    of checkpoint ``state`` (loaded from ``path``)."""
     from uam_torchrl.algorithms import build_algorithm
     from uam_torchrl.env import UAMEnv
 
-    path = checkpoint_path(run_dir_or_checkpoint, iteration)
-    state = load_checkpoint(path)
-    run = run_config(state, overrides)
     algo = build_algorithm(run, UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed))
     algo.load_state_dict(state["algo"])
-    return LoadedPolicy(run=run, algo=algo, state=state, path=path)
+    return LoadedPolicy(run=run, algo=algo, state=state, path=Path(path))
