@@ -45,6 +45,18 @@ def make_env(num_envs: int = 2, seed: int = 0, **overrides) -> UAMEnv:
 
 
 ROOT = Path(__file__).resolve().parents[1]
+# 16 smoke iterations with a checkpoint after each: long enough to be killed mid-training, with the
+# smallest evaluation (tests/test_resume.py, tests/test_sweep_continuation.py).
+KILLABLE_RUN = [
+    "train=smoke",
+    "train.episodes=32",
+    "train.num_envs=2",
+    "train.checkpoint_every=1",
+    "logger=csv",
+    "eval.episodes=2",
+    "eval.num_envs=2",
+    "eval.video=false",
+]
 # A 4-iteration commnet_ctde run with checkpoints at iterations 2 and 4: a few seconds.
 FOUR_ITERATIONS = [
     "algo=commnet_ctde",

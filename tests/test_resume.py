@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import ROOT
+from conftest import KILLABLE_RUN, ROOT
 from conftest import run_py as _run_py
 
 from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
@@ -167,18 +167,7 @@ def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_run(tmp_pat
     process start; the 16 iterations here only need to outlast 6 kills, and a kill cycle gets at most
     an iteration or two done). The uninterrupted reference runs beside the killed one, on the second
     core."""
-    args = [
-        "algo=commnet_ctde",
-        "train=smoke",
-        "train.episodes=32",
-        "train.num_envs=2",
-        "train.checkpoint_every=1",
-        "logger=csv",
-        "eval.episodes=2",
-        "eval.num_envs=2",
-        "eval.video=false",
-        "env.episode_length_s=900",
-    ]
+    args = ["algo=commnet_ctde", *KILLABLE_RUN, "env.episode_length_s=900"]
     reference = tmp_path / "reference"
     with open(tmp_path / "reference_stderr.txt", "w") as stderr:
         uninterrupted = subprocess.Popen(

@@ -12,25 +12,13 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import ROOT
+from conftest import KILLABLE_RUN, ROOT
 from test_run_fingerprint import EPISODE_COLUMNS
 
 from uam_torchrl.eval_agents import read_evaluation
 from uam_torchrl.loggers import CSVLog
 
-SWEEP = [
-    "-m",
-    "algo=monte_carlo,commnet_ctde",
-    "train=smoke",
-    "train.episodes=32",
-    "train.num_envs=2",
-    "train.checkpoint_every=1",
-    "logger=csv",
-    "eval.episodes=2",
-    "eval.num_envs=2",
-    "eval.video=false",
-    "threads=1",
-]
+SWEEP = ["-m", "algo=monte_carlo,commnet_ctde", *KILLABLE_RUN, "threads=1"]
 CUT_JOB = "1_commnet_ctde_pomdp_seed0"
 
 

@@ -276,13 +276,23 @@ class ActorConfig:
         check_int("actor.hidden", self.hidden, low=1)
 
 
+@dataclass
+class TalkingActorConfig(ActorConfig):
+    """Actors whose agents (some or all) talk: CommNet's communication steps."""
+
+    comm_steps: int = 2
+
+    def validate(self) -> None:
+        super().validate()
+        check_int("actor.comm_steps", self.comm_steps, low=0)
+
+
 @register("actor", build="uam_torchrl.algorithms.networks:commnet_actor")
 @dataclass
-class CommNetActorConfig(ActorConfig):
+class CommNetActorConfig(TalkingActorConfig):
     """Agents talk by averaging hidden states (paper Sec. IV-B)."""
 
     name: str = "commnet"
-    comm_steps: int = 2
     comm_range_m: Optional[float] = None  # None: everyone talks to everyone, as the paper
 
     @property
@@ -291,22 +301,16 @@ class CommNetActorConfig(ActorConfig):
 
     def validate(self) -> None:
         super().validate()
-        check_int("actor.comm_steps", self.comm_steps, low=0)
         if self.comm_range_m is not None:
             check_number("actor.comm_range_m", self.comm_range_m, low=0.0)
 
 
 @register("actor", build="uam_torchrl.algorithms.networks:hybrid_actor")
 @dataclass
-class HybridActorConfig(ActorConfig):
+class HybridActorConfig(TalkingActorConfig):
     """Half CommNet, half MLP actors (the paper's Hybrid baseline)."""
 
     name: str = "hybrid"
-    comm_steps: int = 2
-
-    def validate(self) -> None:
-        super().validate()
-        check_int("actor.comm_steps", self.comm_steps, low=0)
 
 
 @register("actor", build="uam_torchrl.algorithms.networks:mlp_actor")
