@@ -9,6 +9,7 @@ defaults:
   - _self_
 
 seed: 0
+seeds: null  # seeds=[0,...,9]: the seeds trained together in one process, one run directory each
 device: cpu
 resume: null
 eval:
@@ -19,7 +20,7 @@ eval:
 
 hydra:
   run:
-    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}_${algo.name}_${env.obs_mode}_seed${seed}
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}_${algo.name}_${env.obs_mode}_${seeds_name:${seed},${seeds}}
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}
-    subdir: ${hydra.job.num}_${algo.name}_${env.obs_mode}_seed${seed}
+    subdir: ${hydra.job.num}_${algo.name}_${env.obs_mode}_${seeds_name:${seed},${seeds}}

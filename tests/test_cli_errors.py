@@ -179,6 +179,13 @@ CASES = [
     (["resume={foreign}"], r"foreign/checkpoints/latest.pt: not a checkpoint of this project \(no 'iteration' entry\)"),
     # an old checkpoint's flat algo node (the layout before the trainer/actor/critic groups)
     (["resume={impossible}"], r"Key 'gamma' not in 'AlgoConfig'"),
+    # Seeds trained together (seeds=[...]).
+    (["seeds=[]"], r"seeds = \[\] is not allowed; expected a list of one or more seeds"),
+    (["seeds=[0,1,0]"], r"seeds = \[0, 1, 0\] is not allowed: seed 0 is repeated"),
+    (["seeds=[0,-1]"], r"seeds\[1\] = -1 is not allowed; expected an integer >= 0"),
+    (["seeds=3"], r"override seeds=3 Invalid value assigned: int is not a ListConfig"),
+    (["seed=2", "seeds=[0,1]"], r"seed beside seeds is not allowed: seeds=\[...\] trains each of its seeds"),
+    (["resume={cut}", "seeds=[0,1]"], r"seeds beside resume=.*cut is not allowed: a resumed run continues"),
 ]
 
 

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 from conftest import KILLABLE_RUN, ROOT
 from conftest import run_py as _run_py
 
@@ -137,17 +138,30 @@ def _newest_checkpoint(run_dir: Path) -> int:
     return int(names[-1].stem[5:]) if names else 0
 
 
+def _checkpoint_dirs(run_dir: Path) -> list[Path]:
+    """Where a run (or each seed of a run of seeds) writes its checkpoints."""
+    return [run_dir / "checkpoints", *sorted(run_dir.glob("seed_*/checkpoints"))]
+
+
+def _writing(run_dir: Path, pattern: str) -> bool:
+    return any(d.is_dir() and any(d.glob(pattern)) for d in _checkpoint_dirs(run_dir))
+
+
 def _kill(proc: subprocess.Popen, run_dir: Path, rng: random.Random, mode: str) -> None:
     """SIGKILL ``proc``: at a random moment ("random"), while it writes a checkpoint ("write": a
-    temporary file exists), or just after its next checkpoint ("after")."""
-    start, done_before = time.monotonic(), _newest_checkpoint(run_dir)
+    temporary file exists), just after its next checkpoint ("after"), or in a run of seeds between
+    staging the seeds' checkpoints and making them their latest ("commit")."""
+    start = time.monotonic()
+    done_before = max(_newest_checkpoint(d.parent) for d in _checkpoint_dirs(run_dir))
     deadline = start + rng.uniform(0.3, 4.0)
     while proc.poll() is None and time.monotonic() < start + 60:
         if mode == "random" and time.monotonic() >= deadline:
             break
-        if mode == "write" and (run_dir / "checkpoints").is_dir() and any((run_dir / "checkpoints").glob(".*.tmp")):
+        if mode == "write" and _writing(run_dir, ".*.tmp"):
             break
-        if mode == "after" and _newest_checkpoint(run_dir) > done_before:
+        if mode == "commit" and _writing(run_dir, "latest.pt.staged"):
+            break
+        if mode == "after" and max(_newest_checkpoint(d.parent) for d in _checkpoint_dirs(run_dir)) > done_before:
             time.sleep(rng.uniform(0.0, 0.2))
             break
         time.sleep(0.002)
@@ -156,6 +170,56 @@ def _kill(proc: subprocess.Popen, run_dir: Path, rng: random.Random, mode: str) 
 
 
 KILLS = 6  # two of each kind
+
+
+def _killed_and_resumed(tmp_path: Path, args: list[str], modes: tuple[str, ...], kills_wanted: int):
+    """The run of ``args`` killed ``kills_wanted`` times (cycling through ``modes``) and resumed after
+    each, beside the same run uninterrupted; returns (the killed run's directory, the reference's)."""
+    reference = tmp_path / "reference"
+    with open(tmp_path / "reference_stderr.txt", "w") as stderr:
+        uninterrupted = subprocess.Popen(
+            [sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={reference}"],
+            stdout=subprocess.DEVNULL,
+            stderr=stderr,
+            cwd=tmp_path,
+        )
+    run_dir, rng, kills = tmp_path / "killed", random.Random(0), 0
+    command = [sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={run_dir}"]
+    while kills < kills_wanted and not (run_dir / "metrics.json").exists() and not _seeds_finished(run_dir):
+        with open(tmp_path / "stderr.txt", "w") as stderr:
+            proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr, cwd=tmp_path)
+            _kill(proc, run_dir, rng, modes[kills % len(modes)])
+        assert proc.returncode in (0, -9), (tmp_path / "stderr.txt").read_text()[-3000:]
+        kills += proc.returncode == -9
+        if (run_dir / "config.yaml").is_file() or (run_dir / ".hydra" / "config.yaml").is_file():
+            command = [sys.executable, str(ROOT / "run.py"), f"resume={run_dir}"]
+    if not (run_dir / "metrics.json").exists() and not _seeds_finished(run_dir):
+        done = _run_py(tmp_path, f"resume={run_dir}")
+        assert done.returncode == 0, done.stderr[-3000:]
+    assert uninterrupted.wait() == 0, (tmp_path / "reference_stderr.txt").read_text()[-3000:]
+    assert kills == kills_wanted
+    return run_dir, reference
+
+
+def _seeds_finished(run_dir: Path) -> bool:
+    seeds = sorted(run_dir.glob("seed_*"))
+    return bool(seeds) and all((d / "metrics.json").is_file() for d in seeds)
+
+
+@pytest.mark.slow
+def test_a_run_of_seeds_killed_at_random_moments_resumes_to_the_uninterrupted_one(tmp_path):
+    """Two seeds trained together (commnet_ctde, stacked updates), killed 4 times (at a random moment,
+    while a checkpoint is written, between staging the seeds' checkpoints and committing them, just
+    after a commit) and resumed after each: every seed's train_log.csv (timing aside), evaluation
+    and final parameters are the uninterrupted run's, bit for bit."""
+    args = ["algo=commnet_ctde", *KILLABLE_RUN, "env.episode_length_s=900", "seeds=[0,1]"]
+    run_dir, reference = _killed_and_resumed(tmp_path, args, ("random", "write", "commit", "after"), 4)
+    for seed in ("seed_0", "seed_1"):
+        assert _log_without_timing(run_dir / seed) == _log_without_timing(reference / seed)
+        assert read_evaluation(run_dir / seed) == read_evaluation(reference / seed)
+        mine, theirs = load_checkpoint(run_dir / seed)["algo"], load_checkpoint(reference / seed)["algo"]
+        assert all(torch.equal(mine["actor"][k], theirs["actor"][k]) for k in theirs["actor"])
+        assert not list((run_dir / seed / "checkpoints").glob("latest.pt.staged"))
 
 
 @pytest.mark.slow

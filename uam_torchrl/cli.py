@@ -137,6 +137,16 @@ def resume_config(run_dir: Path) -> tuple[dict | None, DictConfig | dict]:
         return None, OmegaConf.load(saved)
 
 
+def refuse_seed_beside_seeds(keys: list[str]) -> None:
+    """``seed=`` names one run and ``seeds=[...]`` the runs trained together: one or the other."""
+    given = {key.lstrip("+~") for key in keys}
+    if {"seed", "seeds"} <= given:
+        raise ValueError(
+            "seed beside seeds is not allowed: seeds=[...] trains each of its seeds (seed=<k> is one run); "
+            "give one of them"
+        )
+
+
 def refuse_used_run_dir(run_dir: Path, *, key: str, made_by_hydra: tuple[str, ...] = ()) -> None:
     """A new run needs a new or empty directory (``made_by_hydra``: what Hydra itself wrote there
     before the task started); raises FileExistsError naming what is there."""
@@ -191,6 +201,7 @@ def prepare(argv: list[str]) -> Prepared:
 
     parsed = OverridesParser.create().parse_overrides(argv)
     keys = [o.key_or_group for o in parsed]
+    refuse_seed_beside_seeds(keys)
     resume = next((o.value() for o in parsed if o.key_or_group == "resume"), None)
     if resume is None:
         cfg = compose_config(argv)
@@ -255,10 +266,17 @@ def run_checked(prepared: Prepared) -> float:
             (run_dir / rundir.ERROR).write_text(traceback.format_exc())
             error.add_note(f"(traceback in {run_dir / rundir.ERROR})")
         raise
-    print(
-        f"{run.algo.name} ({run.env.obs_mode}, seed {run.seed}): {metrics['services_per_episode']:.2f} "
-        f"services per episode over {metrics['episodes']} evaluation episodes -> {run_dir / rundir.METRICS}"
-    )
+    if run.seeds is None:
+        print(
+            f"{run.algo.name} ({run.env.obs_mode}, seed {run.seed}): {metrics['services_per_episode']:.2f} "
+            f"services per episode over {metrics['episodes']} evaluation episodes -> {run_dir / rundir.METRICS}"
+        )
+    else:
+        for seed, seed_metrics in metrics["seeds"].items():
+            print(
+                f"{run.algo.name} ({run.env.obs_mode}, seed {seed}): {seed_metrics['services_per_episode']:.2f} "
+                f"services per episode -> {rundir.seed_dir(run_dir, seed) / rundir.METRICS}"
+            )
     return metrics["services_per_episode"]
 
 
@@ -317,8 +335,10 @@ def sweep_job(cfg: DictConfig) -> object:
         if fresh:
             refuse_used_run_dir(run_dir, key="run directory", made_by_hydra=(*rundir.MADE_BY_HYDRA, rundir.ERROR))
             _write_hydra_record(cfg, run_dir)  # before the check: a refused job is a failed run for the report
+            refuse_seed_beside_seeds([str(o).split("=", 1)[0] for o in HydraConfig.get().overrides.task])
             run = to_run_config(cfg)
             return _job_returning_errors(run_checked, Prepared(cfg, run, run_dir, threads=run.threads), cfg)
+        refuse_seed_beside_seeds([str(o).split("=", 1)[0] for o in HydraConfig.get().overrides.task])
         run = to_run_config(cfg)
         checkpoint, saved = (
             (None, OmegaConf.load(rundir.saved_config(run_dir)))
@@ -338,9 +358,17 @@ def sweep_job(cfg: DictConfig) -> object:
         )
     if rundir.is_finished(run_dir):
         print(f"{run.algo.name} ({run.env.obs_mode}, seed {run.seed}): finished in {run_dir}, skipped")
-        return float(json.loads((run_dir / rundir.METRICS).read_text())["services_per_episode"])
+        return _finished_services(run_dir)
     prepared = Prepared(cfg, used, run_dir, checkpoint=checkpoint, resumed=True, threads=run.threads)
     return _job_returning_errors(run_checked, prepared, cfg)
+
+
+def _finished_services(run_dir: Path) -> float:
+    """A finished run's services per episode (a run of seeds: its seeds' mean)."""
+    seeds = rundir.run_seeds(run_dir)
+    dirs = [rundir.seed_dir(run_dir, seed) for seed in seeds] if seeds else [run_dir]
+    values = [float(json.loads((d / rundir.METRICS).read_text())["services_per_episode"]) for d in dirs]
+    return sum(values) / len(values)
 
 
 def _write_hydra_record(cfg: DictConfig, run_dir: Path) -> None:

@@ -129,6 +129,9 @@ class RunConfig:
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     seed: int = 0
+    # Seeds trained together in one process (uam_torchrl.train): one run directory per seed under
+    # this run's, seed_<k>/, each as `seed=<k>` alone would write it. None: the one run of `seed`.
+    seeds: Optional[list[int]] = None
     device: str = "cpu"
     resume: Optional[str] = None  # a run directory to continue
     # The name reports give this run's setting (default: the algorithm's); a preset or sweep that
@@ -150,6 +153,8 @@ class RunConfig:
         self.logger.validate()
         if self.threads is not None:
             check_int("threads", self.threads, low=1)
+        if self.seeds is not None:
+            check_seeds(self.seeds)
         check_device(self.device)
         if self.label is not None and not str(self.label).strip():
             raise ValueError(f"label = {self.label!r} is not allowed; expected a non-empty name or null")
@@ -161,6 +166,20 @@ class RunConfig:
                 f"train.validation_seed = {self.train.validation_seed} is not allowed: it is eval.seed, the "
                 "held-out evaluation episodes; expected another seed"
             )
+
+
+def check_seeds(seeds) -> None:
+    """``seeds=[...]``: at least one, each an integer >= 0, none twice."""
+    if not len(seeds):
+        raise ValueError("seeds = [] is not allowed; expected a list of one or more seeds, e.g. seeds=[0,1,2]")
+    for k, seed in enumerate(seeds):
+        check_int(f"seeds[{k}]", seed, low=0)
+    repeated = sorted({seed for seed in seeds if list(seeds).count(seed) > 1})
+    if repeated:
+        raise ValueError(
+            f"seeds = {list(seeds)} is not allowed: seed {repeated[0]} is repeated; each seed is its own "
+            "run, give it once"
+        )
 
 
 def check_device(device: str) -> None:
@@ -190,10 +209,22 @@ def check_device(device: str) -> None:
         raise ValueError(f"device = {device!r} is not allowed; expected 'cpu', 'cuda', 'cuda:<index>' or 'mps'")
 
 
+def seeds_name(seed, seeds) -> str:
+    """How run directories name the seeds: seed3 (one run), seeds0-9 (a range trained together),
+    seeds2_0_7 (any other list)."""
+    if not seeds:
+        return f"seed{seed}"
+    seeds = list(seeds)
+    if len(seeds) > 1 and seeds == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"seeds{seeds[0]}-{seeds[-1]}"
+    return "seeds" + "_".join(str(s) for s in seeds)
+
+
 def register_configs() -> None:
     """The whole run's schema (conf/config.yaml starts from it), each group's, and every component
     as a group choice (trainer=ppo, actor=hybrid, critic=independent): the dataclasses are the
-    defaults, conf/ holds only what a preset changes."""
+    defaults, conf/ holds only what a preset changes; and the ``seeds_name`` resolver directories use."""
+    OmegaConf.register_new_resolver("seeds_name", seeds_name, replace=True)
     cs = ConfigStore.instance()
     cs.store(name="run_schema", node=RunConfig)
     for group, schema in (

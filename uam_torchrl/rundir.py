@@ -14,6 +14,10 @@
       evaluations/<name>/      later evaluations of its checkpoints (the same files as above)
       tensorboard/, wandb/     the logger backends' files (wandb/run_id: the run's wandb id)
 
+    A run of seeds=[...] (seeds trained together) holds .hydra/, run.log, config.yaml (with its
+    seeds), checkpoints/seeds_commit.json (the iteration its seeds' checkpoints were committed at)
+    and one run directory per seed, seed_<k>/, laid out as above; error.txt when one did not finish.
+
 Every module that reads or writes one of these asks this one, which imports neither torch nor
 TorchRL (a script that only needs a run's file names stays light). Files are written through
 :func:`atomic_write`: a kill mid-write leaves the old file or the new one, never half of one.
@@ -57,17 +61,44 @@ RUN_RECORDS = (CHECKPOINTS, METRICS, TRAIN_LOG, CONFIG, HYDRA_DIR)
 NOT_RUNS = frozenset({CHECKPOINTS, WANDB, TENSORBOARD, EVALUATIONS, ".submitit", HYDRA_DIR, "report"})
 
 
+SEED_DIR_PREFIX = "seed_"  # a run of seeds=[...] holds one run directory per seed: seed_<k>/
+
+
+def seed_dir(run_dir: str | Path, seed: int) -> Path:
+    """The run directory of seed ``seed`` in a run of seeds."""
+    return Path(run_dir) / f"{SEED_DIR_PREFIX}{seed}"
+
+
+def run_seeds(run_dir: str | Path) -> list[int] | None:
+    """The seeds of a run of seeds=[...] in ``run_dir`` (its config says), None for any other."""
+    saved = saved_config(run_dir)
+    if saved is None:
+        return None
+    seeds = (yaml.safe_load(saved.read_text()) or {}).get("seeds")
+    return list(seeds) if seeds else None
+
+
 def is_finished(run_dir: str | Path) -> bool:
-    """Whether the run in ``run_dir`` finished: its evaluation wrote metrics.json (always last)."""
-    return (Path(run_dir) / METRICS).is_file()
+    """Whether the run in ``run_dir`` finished: its evaluation wrote metrics.json (always last); a
+    run of seeds, when every seed's run has."""
+    run_dir = Path(run_dir)
+    if (run_dir / METRICS).is_file():
+        return True
+    seeds = run_seeds(run_dir)
+    return bool(seeds) and all((seed_dir(run_dir, seed) / METRICS).is_file() for seed in seeds)
 
 
 def is_run_dir(path: str | Path) -> bool:
-    """A directory Hydra made for a job (it has .hydra/) or one holding a metrics.json; not the
+    """A directory Hydra made for a job (it has .hydra/), one holding a metrics.json, or a seed's
+    directory in a run of seeds; not a run of seeds itself (its seeds' are the runs), nor the
     directory Hydra made for a ``run.py resume=<dir>`` call, which continues in <dir>."""
     path = Path(path)
-    if is_finished(path):
+    if (path / METRICS).is_file():
         return True
+    if run_seeds(path):  # its seeds' directories are the runs
+        return False
+    if path.name.startswith(SEED_DIR_PREFIX) and run_seeds(path.parent):
+        return (path / CONFIG).is_file()
     if not (path / HYDRA_DIR).is_dir():
         return False
     overrides = path / HYDRA_DIR / "overrides.yaml"

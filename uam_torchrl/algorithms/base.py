@@ -13,6 +13,17 @@ from torchrl.envs.transforms import DoneTransform
 
 from uam_torchrl.env import GROUP, UAMEnv
 
+# Diagnostics a loss may output, logged as train/<name> beside the losses (mean over a batch's
+# mini-batches): the policy's entropy; PPO's share of clipped ratios and approximate KL between the
+# behaviour and the current policy (TorchRL's kl_approx, the mean of log π_old − log π); the
+# critic's explained variance of its targets (``explained_variance``).
+DIAGNOSTICS = {
+    "entropy": "entropy",
+    "clip_fraction": "clip_fraction",
+    "kl_approx": "approx_kl",
+    "explained_variance": "explained_variance",
+}
+
 
 class Algorithm(abc.ABC):
     """``policy`` acts in the collector (stochastic); evaluation runs it with deterministic
@@ -41,6 +52,12 @@ class Algorithm(abc.ABC):
     @abc.abstractmethod
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         """One learning step on a batch of shape (num_envs, T); returns scalars to log."""
+
+    @classmethod
+    def together(cls, algos: list[Algorithm]):
+        """An update of several seeds' algorithms of this class at once (``update(batches, streams)``,
+        see algorithms/stacked_td.py), or None: each seed updates on its own (uam_torchrl/seeds.py)."""
+        return None
 
     def state_dict(self) -> dict:
         return {}

@@ -15,6 +15,8 @@ import math
 
 import torch
 
+from uam_torchrl.env.streams import Streams
+
 EMPTY_SEAT = -1
 
 
@@ -75,17 +77,19 @@ class PassengerQueues:
         self.recent_arrivals.masked_fill_(env_mask[:, None], 0)
         self.recent_total.masked_fill_(env_mask[:, None], 0)
 
-    def arrive(self, step: torch.Tensor, generator: torch.Generator, env_mask: torch.Tensor | None = None):
-        """Poisson arrivals at ``step`` (B,) with gravity-model destinations.
+    def arrive(self, step: torch.Tensor, streams: Streams | torch.Generator, env_mask: torch.Tensor | None = None):
+        """Poisson arrivals at ``step`` (B,) with gravity-model destinations, drawn from ``streams``
+        (one generator, or one per block of sub-environments).
 
         Returns (arrived, turned_away) per env, (B,). Steps must come in increasing order, one call
         per step (``expire`` relies on it); envs outside ``env_mask`` are left untouched.
         """
-        new = torch.poisson(self.rate, generator=generator).long()
+        streams = Streams.of(streams)
+        new = streams.poisson(self.rate).long()
         if env_mask is not None:
             new = new * env_mask[:, None]
         cell = torch.repeat_interleave(self._cells, new.flatten())  # one entry per arriving passenger
-        u = torch.rand(cell.numel(), generator=generator, device=self.device)
+        u = streams.rand_per_env(new.sum(-1), total=cell.numel())
         origin = cell % self.num_vertiports
         destination = (u[:, None] > self.destination_cdf[origin]).sum(-1).clamp_max(self.num_vertiports - 1)
         turned_away = self.enqueue(step, new, destination, env_mask, cell=cell)

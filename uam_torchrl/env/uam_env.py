@@ -7,6 +7,7 @@ batched tensor operations: no Python loop runs over environments, agents, passen
 from __future__ import annotations
 
 import warnings
+from typing import Sequence
 
 import torch
 from tensordict import TensorDictBase
@@ -23,6 +24,7 @@ from uam_torchrl.env.map import load_map
 from uam_torchrl.env.observation import GROUP
 from uam_torchrl.env.passengers import EMPTY_SEAT, PassengerQueues, gravity_probabilities
 from uam_torchrl.env.routes import route_steps
+from uam_torchrl.env.streams import Streams
 
 EXACT_CDIST = "donot_use_mm_for_euclid_dist"
 # Action indices as plain ints: torch.compile does not compare tensors with IntEnum members.
@@ -81,7 +83,7 @@ class UAMEnv(EnvBase):
         *,
         num_envs: int = 1,
         device: str | torch.device = "cpu",
-        seed: int | None = None,
+        seed: int | Sequence[int] | None = None,
     ):
         if config is None:
             config = EnvConfig()
@@ -109,10 +111,16 @@ class UAMEnv(EnvBase):
         self._setup_constants()
         self._make_specs()
         self._allocate_state()
-        self._generator = torch.Generator(device=self.device)
+        # ``seed`` a list: one random stream per seed, each over its block of num_envs / len(seed)
+        # sub-environments (the seeds of ``run.py seeds=[...]``; env/streams.py).
+        seeds = [seed] if seed is None or isinstance(seed, int) else [int(s) for s in seed]
+        self._streams = Streams(num_envs, [0 if s is None else s for s in seeds], self.device)
         # The tensor phases of a step compiled (env.compile; auto: on a CPU from 1 024 environments).
         self.compiled = step_compile.resolve(config.compile, self.device, num_envs)
-        self.set_seed(seed if seed is not None else int(torch.empty((), dtype=torch.int64).random_()))
+        self.set_seed(seeds[0] if seeds[0] is not None else int(torch.empty((), dtype=torch.int64).random_()))
+        if len(seeds) > 1:
+            self._streams.manual_seed(seeds)
+            self.rng_state_before_last_reset = self._streams.get_state()
 
     # ------------------------------------------------------------------ set-up
     def _setup_constants(self) -> None:
@@ -257,24 +265,36 @@ class UAMEnv(EnvBase):
         self.nearest_pad = torch.zeros(b, j, dtype=torch.long, device=dev)
 
     def _set_seed(self, seed: int | None) -> None:
+        """TorchRL's ``set_seed``: every stream from ``seed`` (an env of several seeds: use the
+        constructor's ``seed=[...]`` to give each block its own)."""
         if seed is None:
             seed = int(torch.empty((), dtype=torch.int64).random_())
-        self._generator.manual_seed(int(seed) % (2**63))
-        self.rng_state_before_last_reset = self._generator.get_state()
+        self._streams.manual_seed([seed] * self._streams.count)
+        self.rng_state_before_last_reset = self._rng_state()
 
-    def rng_state(self) -> torch.Tensor:
+    @property
+    def seed_count(self) -> int:
+        """How many seeds' random streams the batch holds (blocks of num_envs / seed_count)."""
+        return self._streams.count
+
+    def _rng_state(self):
+        states = self._streams.get_state()
+        return states[0] if len(states) == 1 else states
+
+    def rng_state(self) -> torch.Tensor | list[torch.Tensor]:
         """The state of the simulator's own random stream (passenger arrivals, start pads), apart from
-        torch's global one; ``set_rng_state`` restores it. ``rng_state_before_last_reset`` is the
-        state as it was before the last reset, which a checkpoint keeps (a resumed collector resets
-        first, and must draw what the uninterrupted run drew)."""
-        return self._generator.get_state()
+        torch's global one, or the list of its streams' states for an env of several seeds;
+        ``set_rng_state`` restores it. ``rng_state_before_last_reset`` is the state as it was before
+        the last reset, which a checkpoint keeps (a resumed collector resets first, and must draw
+        what the uninterrupted run drew)."""
+        return self._rng_state()
 
-    def set_rng_state(self, state: torch.Tensor) -> None:
-        self._generator.set_state(state)
+    def set_rng_state(self, state: torch.Tensor | Sequence[torch.Tensor]) -> None:
+        self._streams.set_state([state] if isinstance(state, torch.Tensor) else list(state))
 
     # ------------------------------------------------------------------ reset
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        self.rng_state_before_last_reset = self._generator.get_state()  # for exact resumes (train.py)
+        self.rng_state_before_last_reset = self._rng_state()  # for exact resumes (train.py)
         reset = None if tensordict is None else tensordict.get("_reset", None)
         if reset is None:
             mask = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
@@ -304,7 +324,7 @@ class UAMEnv(EnvBase):
         if self.config.initial_pads == "round_robin":
             pads = (torch.arange(j, device=self.device) % n).expand(b, j)
         else:
-            pads = torch.randint(n, (b, j), generator=self._generator, device=self.device)
+            pads = self._streams.randint(n, (b, j))
         self.pad = torch.where(m2, pads, self.pad)
         start = torch.nn.functional.pad(self.vertiport_xy[pads], (0, 1))
         self.position_m = torch.where(m2[..., None], start, self.position_m)
@@ -322,7 +342,7 @@ class UAMEnv(EnvBase):
         # The initial queue is what `initial_queue_s` of ordinary arrivals before t = 0 leave behind.
         for k in range(self.initial_queue_steps):
             stamp = torch.full_like(self.t, k + 1 - self.initial_queue_steps)  # ... -1, 0: no gap before t = 1
-            arrived, turned_away = self.queues.arrive(stamp, self._generator, mask)
+            arrived, turned_away = self.queues.arrive(stamp, self._streams, mask)
             self.episode["passengers_arrived"] = self.episode["passengers_arrived"] + arrived
             self.episode["passengers_lost"] = self.episode["passengers_lost"] + turned_away
         self.seats, _ = self.queues.board(self.pad, self.seats, self._standing() & m2)
@@ -348,7 +368,7 @@ class UAMEnv(EnvBase):
         allowed = self.allowed_actions if given_mask is None else self.allowed_actions & given_mask
         outcome = self._phase("_fly", action, allowed, self.nearest_pad)
         # Passengers: arrive (a data-dependent number of draws: never compiled), give up, board.
-        arrived, turned_away = self.queues.arrive(self.t, self._generator)
+        arrived, turned_away = self.queues.arrive(self.t, self._streams)
         outcome.update(arrived=arrived, turned_away=turned_away, gave_up=self.queues.expire())
         return observation.pack(self, self._observed(self._phase("_finish", outcome)))
 

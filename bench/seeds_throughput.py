@@ -1,0 +1,134 @@
+"""Seeds per core-hour when S seeds train together in one process (`run.py seeds=[...]`), against
+one seed per process, for every trainer:
+
+    python bench/seeds_throughput.py [--algos commnet_ctde,hybrid,dnn,iac,commnet_mappo,dqn]
+                                     [--seeds 1,2,5,10] [--iterations 3] [--threads 1]
+
+Each point trains through the same code path as run.py (train(), CSV logger, no evaluation video)
+for ``--iterations`` of the paper's iterations (64 episodes each; Algorithm 1's 640 gradient
+steps for the TD learners), S = 1 as `run.py seed=0` runs and S > 1 as `seeds=[0..S-1]`, and
+times the iterations after the first (train_log.csv's collect_s and update_s: the collection of
+every seed's episodes and the update of every seed). seed-iterations per second = S × iterations /
+time; the gain is that over S = 1's, measured in the same process one point after the other. With
+``--threads 1`` (as make paper runs each job) a process is one core, so the gain is the gain in
+seeds per core-hour. Run it with nothing else on the machine. Prints the table and writes
+bench/results/seeds_throughput.{json,md}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+from _presets import run_preset
+
+from uam_torchrl.config import EvalConfig, LoggerConfig, TrainConfig
+from uam_torchrl.rundir import TRAIN_LOG, seed_dir
+from uam_torchrl.train import train
+
+RESULTS = Path(__file__).parent / "results"
+TARGET = {"commnet_ctde": 2.5, "hybrid": 2.5, "dnn": 2.5}  # issue #27: seeds per core-hour at S = 10
+
+
+def measure(algo: str, seeds: int, iterations: int, num_envs: int) -> dict:
+    """Seconds per iteration (collection and update) of ``seeds`` seeds of ``algo``, after the first."""
+    overrides = (
+        [f"algo={algo}", "seed=0"] if seeds == 1 else [f"algo={algo}", f"seeds=[{','.join(map(str, range(seeds)))}]"]
+    )
+    run = run_preset(overrides)
+    run.train = TrainConfig(episodes=iterations * num_envs, num_envs=num_envs, checkpoint_every=10_000)
+    run.logger, run.eval = LoggerConfig(), EvalConfig(episodes=2, num_envs=2, video=False)
+    with tempfile.TemporaryDirectory() as run_dir:
+        train(run, run_dir)
+        log = Path(run_dir) / TRAIN_LOG if seeds == 1 else seed_dir(run_dir, 0) / TRAIN_LOG
+        with open(log) as f:
+            rows = list(csv.DictReader(f))[1:]  # the first iteration warms up
+    collect = sum(float(r["collect_s"]) for r in rows) / len(rows)
+    update = sum(float(r["update_s"]) for r in rows) / len(rows)
+    return {
+        "seeds": seeds,
+        "collect_s_per_iteration": collect,
+        "update_s_per_iteration": update,
+        "seed_iterations_per_s": seeds / (collect + update),
+        "updates_per_iteration": int(rows[-1]["updates"]) // (len(rows) + 1),
+    }
+
+
+def table(report: dict) -> str:
+    lines = [
+        f"Seeds trained together (`python bench/seeds_throughput.py`, {report['date']}, torch {report['torch']}, "
+        f"{report['threads']} thread(s), {report['iterations']} iterations of {report['num_envs']} episodes per point, "
+        "the first not timed):",
+        "",
+        "| trainer | S | s per iteration (collect + update) | collect share | seed-iterations per s | "
+        "seeds per core-hour vs S = 1 |",
+        "|---|---|---|---|---|---|",
+    ]
+    for algo, points in report["algorithms"].items():
+        base = points[0]["seed_iterations_per_s"]
+        for point in points:
+            total = point["collect_s_per_iteration"] + point["update_s_per_iteration"]
+            lines.append(
+                f"| {algo} | {point['seeds']} | {total:.2f} ({point['collect_s_per_iteration']:.2f} + "
+                f"{point['update_s_per_iteration']:.2f}) | {point['collect_s_per_iteration'] / total:.0%} | "
+                f"{point['seed_iterations_per_s']:.3f} | {point['seed_iterations_per_s'] / base:.2f}× |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--algos", default="commnet_ctde,hybrid,dnn,iac,commnet_mappo,dqn")
+    parser.add_argument("--seeds", default="1,2,5,10")
+    parser.add_argument("--iterations", type=int, default=3, help="per point; the first is not timed")
+    parser.add_argument("--num-envs", type=int, default=64)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--out", default=str(RESULTS / "seeds_throughput"))
+    args = parser.parse_args()
+    if args.iterations < 2:
+        raise SystemExit(f"--iterations {args.iterations} is not allowed: the first is not timed; expected >= 2")
+    torch.set_num_threads(args.threads)
+    counts = [int(s) for s in args.seeds.split(",")]
+    if counts[0] != 1:
+        raise SystemExit(f"--seeds {args.seeds} is not allowed: the gain is against S = 1, which must come first")
+    report = {
+        "benchmark": "seeds_throughput",
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "torch": torch.__version__,
+        "threads": args.threads,
+        "iterations": args.iterations,
+        "num_envs": args.num_envs,
+        "algorithms": {},
+    }
+    for algo in args.algos.split(","):
+        points = []
+        for seeds in counts:
+            point = measure(algo, seeds, args.iterations, args.num_envs)
+            points.append(point)
+            gain = point["seed_iterations_per_s"] / points[0]["seed_iterations_per_s"]
+            print(
+                f"{algo} S={seeds}: {point['collect_s_per_iteration']:.2f} s collect + "
+                f"{point['update_s_per_iteration']:.2f} s update per iteration, {gain:.2f}x seeds per core-hour",
+                flush=True,
+            )
+        report["algorithms"][algo] = points
+        if algo in TARGET and counts[-1] == 10:
+            report.setdefault("targets", {})[algo] = {
+                "target": TARGET[algo],
+                "measured": points[-1]["seed_iterations_per_s"] / points[0]["seed_iterations_per_s"],
+            }
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
+    out.with_suffix(".md").write_text(table(report))
+    print(table(report))
+    print(f"-> {out.with_suffix('.json')}, {out.with_suffix('.md')}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,239 @@
+"""Seeds trained together (`run.py seeds=[...]`): each seed starts from the parameters of its single
+run, one stacked update equals the seeds' single updates to 1e-6, a stacked run reproduces itself
+bit for bit, a seed that goes NaN leaves the others as they were, and every trainer runs stacked."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from conftest import FOUR_ITERATIONS, run_py
+from omegaconf import OmegaConf
+
+from uam_torchrl import train as train_module
+from uam_torchrl.algorithms import build_algorithm
+from uam_torchrl.algorithms.stacked_td import StackedTD
+from uam_torchrl.checkpoint import load_checkpoint
+from uam_torchrl.cli import compose_config
+from uam_torchrl.config import to_run_config
+from uam_torchrl.env import UAMEnv
+from uam_torchrl.eval_agents import read_evaluation
+from uam_torchrl.rundir import is_finished, is_run_dir
+from uam_torchrl.seeds import Stream
+from uam_torchrl.train import seed_run, train
+
+TINY = [o for o in FOUR_ITERATIONS if not o.startswith("algo=")]
+TIMING = {"agent_frames_per_s", "collect_s", "update_s"}
+
+
+def _run(*overrides: str):
+    cfg = compose_config([*TINY, *overrides])
+    return to_run_config(OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"]))
+
+
+def _log(run_dir: Path) -> list[dict]:
+    with open(run_dir / "train_log.csv") as f:
+        return [{k: v for k, v in row.items() if k not in TIMING | {"seeds_together"}} for row in csv.DictReader(f)]
+
+
+@pytest.mark.parametrize("algo", ["commnet_ctde", "hybrid", "dnn", "iac", "dqn", "commnet_mappo"])
+def test_each_seed_starts_from_its_single_runs_parameters(algo, tmp_path):
+    """Zero training episodes: the checkpoint holds the initial parameters, the stacked seeds' equal
+    to the last bit those of `run.py seed=<k>`."""
+    train(_run(f"algo={algo}", "train.episodes=0", "seeds=[3,1]"), tmp_path / "stacked")
+    train(_run(f"algo={algo}", "train.episodes=0", "seed=1"), tmp_path / "single")
+    stacked = load_checkpoint(tmp_path / "stacked" / "seed_1")["algo"]
+    single = load_checkpoint(tmp_path / "single")["algo"]
+    other = load_checkpoint(tmp_path / "stacked" / "seed_3")["algo"]
+    flat = [(k, v) for part in single.values() for k, v in part.items() if isinstance(v, torch.Tensor)]
+    assert flat, "no parameters compared"
+    for part, values in single.items():
+        for key, value in values.items():
+            if isinstance(value, torch.Tensor):
+                assert torch.equal(stacked[part][key], value), (part, key)
+    assert any(
+        isinstance(v, torch.Tensor) and v.is_floating_point() and not torch.equal(other[p][k], v)
+        for p, values in single.items()
+        for k, v in values.items()
+    ), "seed 3 drew seed 1's parameters"
+
+
+EPISODE_COLUMNS = ("episode_reward", "services", "landings", "passengers_served", "passengers_lost", "aircraft_lost")
+
+
+@pytest.mark.parametrize("algo", ["commnet_ctde", "dqn", "commnet_mappo", "monte_carlo"])
+def test_each_seeds_first_episodes_are_its_single_runs(algo, tmp_path):
+    """Before any update, a seed in a stack acts and is simulated exactly as its single run: the
+    first iteration's episodes (its own env stream, its own policy on its block, its own torch
+    stream) equal `run.py seed=<k>`'s, every agent's reward included."""
+    overrides = [f"algo={algo}", "train.episodes=2", "train.num_envs=2"]
+    train(_run(*overrides, "seeds=[3,1]"), tmp_path / "stacked")
+    train(_run(*overrides, "seed=1"), tmp_path / "single")
+    if algo == "monte_carlo":  # nothing trains: the evaluation is the seed's own
+        assert read_evaluation(tmp_path / "stacked" / "seed_1") == read_evaluation(tmp_path / "single")
+        return
+    stacked, single = _log(tmp_path / "stacked" / "seed_1")[0], _log(tmp_path / "single")[0]
+    columns = [c for c in single if c in EPISODE_COLUMNS or c.startswith("agent")]
+    assert len(columns) >= 16
+    assert {c: stacked[c] for c in columns} == {c: single[c] for c in columns}
+    assert _log(tmp_path / "stacked" / "seed_3")[0]["episode_reward"] != single["episode_reward"]
+
+
+@pytest.mark.parametrize("algo", ["dqn", "commnet_mappo"])
+def test_a_seed_updated_on_its_own_is_its_single_run_bit_for_bit(algo, tmp_path):
+    """PPO and DQN update seed by seed, with the single run's code on the seed's own batch and
+    stream: the whole run of a seed in a stack (every train_log row, losses included, and the
+    evaluation) is `run.py seed=<k>`'s."""
+    overrides = [f"algo={algo}", "train.episodes=6", "train.num_envs=2"]
+    train(_run(*overrides, "seeds=[3,1]"), tmp_path / "stacked")
+    train(_run(*overrides, "seed=1"), tmp_path / "single")
+    stacked, single = _log(tmp_path / "stacked" / "seed_1"), _log(tmp_path / "single")
+    assert len(single) == 3 and stacked == single
+    assert read_evaluation(tmp_path / "stacked" / "seed_1") == read_evaluation(tmp_path / "single")
+
+
+def _seed_algos(algo: str, seeds: list[int], **trainer):
+    """The seeds' algorithms and streams as a stacked run builds them, the same built again as
+    their single runs build them, and a 1-env episode each."""
+    run = _run(f"algo={algo}", *[f"trainer.{k}={v}" for k, v in trainer.items()])
+    env = UAMEnv(run.env, num_envs=len(seeds), seed=seeds)
+    built = {"stacked": ([], []), "single": ([], [])}
+    for algos, streams in built.values():
+        for seed in seeds:
+            torch.manual_seed(seed)
+            algos.append(build_algorithm(seed_run(run, seed), env))
+            streams.append(Stream(torch.get_rng_state()))
+    torch.manual_seed(0)
+    batch = env.rollout(env.num_steps, policy=built["stacked"][0][0].policy, break_when_any_done=False)
+    return built["stacked"], built["single"], batch.split(1)
+
+
+@pytest.mark.parametrize("algo", ["commnet_ctde", "hybrid", "dnn", "iac"])
+def test_a_stacked_step_gives_each_seed_the_gradients_of_its_own_step(algo):
+    """On the same mini-batch, the stacked losses and gradients are each seed's own, to 1e-6."""
+    (algos, streams), (singles, _), batches = _seed_algos(algo, [0, 1], updates_per_episode=1)
+    stacked = StackedTD(algos)
+    columns = []
+    for algo_k, stream, batch in zip(algos, streams, batches):
+        with stream:
+            columns.append(algo_k.draws(batch))
+    out = stacked.loss(stacked._views(), {key: torch.stack([c[key][0] for c in columns]) for key in columns[0]})
+    (out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)).sum().backward()
+    for k, single in enumerate(singles):
+        own = single.losses({key: c[0] for key, c in columns[k].items()})
+        for name in ("loss_objective", "loss_critic"):
+            assert out[name][k].item() == pytest.approx(own[name].item(), rel=1e-6, abs=1e-9), name
+        (own["loss_objective"] + own["loss_critic"] + own.get("loss_entropy", 0.0)).backward()
+        theirs = dict(_named_parameters(single))
+        for name in stacked.names:
+            grad = stacked._seed_view(name, stacked.params[name].grad)[k]
+            assert torch.allclose(grad, theirs[name].grad, rtol=1e-6, atol=1e-6), name
+
+
+def _named_parameters(algo):
+    """An algorithm's parameters under the stacked template's names (actor.*, critic.*)."""
+    from uam_torchrl.algorithms.stacked_td import _Nets
+
+    return _Nets(algo).named_parameters()
+
+
+@pytest.mark.parametrize("algo", ["commnet_ctde", "hybrid", "dnn", "iac"])
+@pytest.mark.parametrize("steps", [1, 10])
+def test_a_stacked_update_matches_each_seeds_own_update(algo, steps):
+    """The same batch, the same replay draws: one stacked gradient step (and ten) gives each seed
+    the losses and gradient norms of its own update to 1e-6, and its parameters and Adam moments
+    to within 1/500 of a step (lr). Not 1e-6: in its first steps Adam moves an element by about
+    lr · g / (|g| + 1e-8), so where g is ~1e-7 the 1e-9 rounding of a batched matrix product
+    changes the step by a percent: up to 3e-6 for the critic's lr of 2.5e-3 (hybrid, measured)."""
+    (algos, streams), (singles, single_streams), batches = _seed_algos(algo, [0, 1], updates_per_episode=steps)
+    expected = []
+    for single, stream, batch in zip(singles, single_streams, batches):
+        with stream:
+            expected.append(single.update(batch.clone()))
+    stacked = StackedTD(algos)
+    got = stacked.update([b.clone() for b in batches], streams)
+    stacked.write_back()
+    for seed_logs, single_logs in zip(got, expected):
+        assert set(seed_logs) == set(single_logs)
+        for name, value in single_logs.items():
+            assert seed_logs[name] == pytest.approx(value, rel=1e-6, abs=1e-6), name
+    config = algos[0].config
+    step = {"actor": config.lr_actor, "critic": config.lr_critic}
+    for algo_k, single in zip(algos, singles):
+        assert algo_k.updates == single.updates == steps
+        mine, theirs = algo_k.state_dict(), single.state_dict()
+        for part in ("actor", "critic"):
+            for key, value in theirs[part].items():
+                assert torch.allclose(mine[part][key], value, rtol=0, atol=step[part] / 500), (part, key)
+            for index, state in theirs[f"{part}_optimizer"]["state"].items():
+                for key, value in state.items():
+                    scale = value.abs().max().item()
+                    assert torch.allclose(mine[f"{part}_optimizer"]["state"][index][key], value, atol=1e-3 * scale), key
+    for stream, single_stream in zip(streams, single_streams):  # the same replay draws
+        assert torch.equal(stream.get_state(), single_stream.get_state())
+
+
+def test_a_seed_that_goes_nan_leaves_the_others_as_they_were(tmp_path, monkeypatch):
+    """Seed 1's parameters poisoned from the start: it stops with its error.txt, and seed 0 trains,
+    logs and evaluates exactly as beside a healthy seed 1; the run reports the seed that stopped."""
+    train(_run("algo=commnet_ctde", "seeds=[0,1]"), tmp_path / "healthy")
+    build = train_module.build_algorithm
+
+    def poisoned(run, env):
+        algo = build(run, env)
+        if run.seed == 1:
+            with torch.no_grad():
+                next(algo.policy.parameters()).fill_(float("nan"))
+        return algo
+
+    monkeypatch.setattr(train_module, "build_algorithm", poisoned)
+    with pytest.raises(RuntimeError, match=r"seeds \[1\] did not finish"):
+        train(_run("algo=commnet_ctde", "seeds=[0,1]"), tmp_path / "poisoned")
+    poisoned_dir = tmp_path / "poisoned"
+    assert "seed 1 stopped at iteration 1" in (poisoned_dir / "seed_1" / "error.txt").read_text()
+    assert not is_finished(poisoned_dir / "seed_1") and not is_finished(poisoned_dir)
+    assert _log(poisoned_dir / "seed_0") == _log(tmp_path / "healthy" / "seed_0")
+    assert read_evaluation(poisoned_dir / "seed_0") == read_evaluation(tmp_path / "healthy" / "seed_0")
+
+
+@pytest.mark.slow  # three run.py processes: a sweep of every trainer stacked, and a stacked run again
+def test_every_trainer_runs_stacked_and_a_stacked_run_reproduces_itself(tmp_path):
+    sweep = tmp_path / "sweep"
+    done = run_py(
+        tmp_path,
+        "-m",
+        "algo=commnet_ctde,dqn,commnet_mappo,monte_carlo",
+        *TINY,
+        "seeds=[2,0]",
+        f"hydra.sweep.dir={sweep}",
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    jobs = sorted(p for p in sweep.iterdir() if p.is_dir())
+    assert [p.name for p in jobs] == [
+        "0_commnet_ctde_pomdp_seeds2_0",
+        "1_dqn_pomdp_seeds2_0",
+        "2_commnet_mappo_pomdp_seeds2_0",
+        "3_monte_carlo_pomdp_seeds2_0",
+    ]
+    for job in jobs:
+        assert is_finished(job) and not is_run_dir(job), job  # its seeds' directories are the runs
+        for seed in (2, 0):
+            seed_dir = job / f"seed_{seed}"
+            assert is_run_dir(seed_dir)
+            metrics = json.loads((seed_dir / "metrics.json").read_text())
+            assert metrics["seed"] == seed and OmegaConf.load(seed_dir / "config.yaml").seeds is None
+            if "monte_carlo" not in job.name:
+                assert [int(r["iteration"]) for r in _log(seed_dir)] == [1, 2, 3, 4]
+                assert load_checkpoint(seed_dir)["iteration"] == 4
+    again = tmp_path / "again"
+    done = run_py(tmp_path, "algo=commnet_ctde", *TINY, "seeds=[2,0]", f"hydra.run.dir={again}")
+    assert done.returncode == 0, done.stderr[-3000:]
+    for seed in (2, 0):
+        first, second = jobs[0] / f"seed_{seed}", again / f"seed_{seed}"
+        assert _log(first) == _log(second)
+        assert read_evaluation(first) == read_evaluation(second)
+        a, b = load_checkpoint(first)["algo"]["actor"], load_checkpoint(second)["algo"]["actor"]
+        assert all(torch.equal(a[k], b[k]) for k in a)

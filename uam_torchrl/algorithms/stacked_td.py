@@ -1,0 +1,191 @@
+"""The TD actor-critic of several seeds as one gradient step (``run.py seeds=[...]``).
+
+Algorithm 1 takes 55 000 steps of 32 transitions per run, and at that size a step's cost is mostly
+fixed cost per operator, not arithmetic. The seeds' actor and critic parameters are stacked along a
+seed dimension; ``torch.func.vmap`` runs the project's own ``TDActorCritic.losses`` over it, one
+fused Adam per network steps all seeds (Adam is elementwise, so each seed's moments are its own),
+and each seed's gradient norm is clipped on its own. Each seed keeps its replay, draws its
+mini-batches from its own stream, and its algorithm holds its parameters after every update and its
+optimizer state at every checkpoint, in a single run's format.
+
+Not bit-identical to a single run: the batched matrix products sum in another order (the
+difference is of float rounding, 1e-7 relative per step; tests/test_seeds.py bounds one step to
+1e-6), and trajectories that start equal drift apart once a sampled action differs.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Sequence
+
+import torch
+from torch import nn
+from torch.func import functional_call, vmap
+from torchrl.modules.models.multiagent import MultiAgentNetBase
+
+from uam_torchrl.algorithms.base import DIAGNOSTICS
+
+
+def _plain(net: nn.Module) -> nn.Module:
+    """A shared-parameter MultiAgentNetBase as its one inner network holding the same parameter
+    objects (functional_call cannot swap the TensorDictParams it keeps them in); other networks as
+    they are."""
+    if isinstance(net, MultiAgentNetBase) and net.share_params:
+        core = copy.deepcopy(net._empty_net)
+        net.params.to_module(core, return_swap=False)
+        return core
+    return net
+
+
+class _Nets(nn.Module):
+    """One seed's actor and critic networks as one module, for functional_call to swap parameters."""
+
+    def __init__(self, algo):
+        super().__init__()
+        self.actor = _plain(algo.actor_net)
+        self.critic = algo.critic.module
+        self._losses = algo.losses
+
+    def forward(self, sample: dict) -> dict[str, torch.Tensor]:
+        return self._losses(sample, nets=(self.actor, self.critic))
+
+
+class StackedTD:
+    """``algos`` (TDActorCritic with replay, one per seed, the same config) updated as one."""
+
+    def __init__(self, algos: Sequence):
+        self.algos = list(algos)
+        first = algos[0]
+        self.config = first.config
+        nets = [_Nets(algo) for algo in self.algos]
+        self.template = nets[0]
+        named = [dict(net.named_parameters()) for net in nets]
+        self.names = list(named[0])
+        # Each seed's own parameter objects (its policy and critic hold them), in self.names' order.
+        self.sources = [[params[name] for name in self.names] for params in named]
+        # A Linear's weight (out, in) is kept as (S, in, out): its forward is then x @ W, and the
+        # backward's weight gradient comes out in that layout too, where (S, out, in) would need a
+        # transposing copy of every gradient on every step (~10 % of a step at S = 10).
+        linear = {f"{name}.weight" for name, module in self.template.named_modules() if isinstance(module, nn.Linear)}
+        self.transposed = linear & set(self.names)
+        self.params = {
+            name: self._layout(name, torch.stack([params[name].detach() for params in named])) for name in self.names
+        }
+        for tensor in self.params.values():
+            tensor.requires_grad_(True)
+        self.parts = {
+            "actor": ([n for n in self.names if n.startswith("actor.")], [a.actor_optimizer for a in self.algos]),
+            "critic": ([n for n in self.names if n.startswith("critic.")], [a.critic_optimizer for a in self.algos]),
+        }
+        lr = {"actor": self.config.lr_actor, "critic": self.config.lr_critic}
+        self.optimizers = {
+            part: torch.optim.Adam([self.params[n] for n in names], lr=lr[part], fused=True)
+            for part, (names, _) in self.parts.items()
+        }
+        self._load_optimizer_states()
+        self.loss = vmap(lambda params, sample: functional_call(self.template, params, (sample,)))
+
+    def _layout(self, name: str, stacked: torch.Tensor) -> torch.Tensor:
+        """A stacked tensor of parameter ``name`` (S, ...) in the layout it is kept in (and back)."""
+        return stacked.transpose(-1, -2).contiguous() if name in self.transposed else stacked
+
+    def _seed_view(self, name: str, stacked: torch.Tensor) -> torch.Tensor:
+        """The stacked tensor of ``name`` (or of its Adam moments) as the seeds' parameters are shaped."""
+        return stacked.transpose(-1, -2) if name in self.transposed else stacked
+
+    def _views(self) -> dict[str, torch.Tensor]:
+        return {name: self._seed_view(name, tensor) for name, tensor in self.params.items()}
+
+    def _load_optimizer_states(self) -> None:
+        """Adam's moments from each seed's optimizer (a resumed run's), stacked like the parameters."""
+        index = {name: k for k, name in enumerate(self.names)}
+        for part, (names, optimizers) in self.parts.items():
+            stacked = self.optimizers[part]
+            for name in names:
+                states = [opt.state.get(self.sources[s][index[name]]) for s, opt in enumerate(optimizers)]
+                if all(state is None or not state for state in states):
+                    continue
+                steps = {float(state["step"]) for state in states}
+                if len(steps) != 1:
+                    raise ValueError(f"the seeds' optimizers are at different steps {sorted(steps)}: not one stack")
+                stacked.state[self.params[name]] = {
+                    "step": states[0]["step"].clone(),
+                    "exp_avg": self._layout(name, torch.stack([state["exp_avg"] for state in states])),
+                    "exp_avg_sq": self._layout(name, torch.stack([state["exp_avg_sq"] for state in states])),
+                }
+
+    def write_back(self) -> None:
+        """Each seed's optimizer state into its own optimizer (a checkpoint saves them from there);
+        parameters are written back after every update already."""
+        index = {name: k for k, name in enumerate(self.names)}
+        for part, (names, optimizers) in self.parts.items():
+            stacked = self.optimizers[part]
+            for name in names:
+                state = stacked.state.get(self.params[name])
+                if not state:
+                    continue
+                exp_avg, exp_avg_sq = (
+                    self._seed_view(name, state["exp_avg"]),
+                    self._seed_view(name, state["exp_avg_sq"]),
+                )
+                for s, optimizer in enumerate(optimizers):
+                    optimizer.state[self.sources[s][index[name]]] = {
+                        "step": state["step"].clone(),
+                        "exp_avg": exp_avg[s].contiguous().clone(),
+                        "exp_avg_sq": exp_avg_sq[s].contiguous().clone(),
+                    }
+
+    @torch.no_grad()
+    def _write_parameters(self) -> None:
+        views = self._views()
+        for s, sources in enumerate(self.sources):
+            torch._foreach_copy_(sources, [views[name][s] for name in self.names])
+
+    def _clip(self, names: list[str]) -> torch.Tensor:
+        """Each seed's gradients scaled as clip_grad_norm_ scales a single run's; returns the norms (S,)."""
+        grads = [self.params[name].grad for name in names]
+        norm = torch.stack([g.flatten(1).norm(dim=1) for g in grads]).norm(dim=0)
+        scale = (self.config.max_grad_norm / (norm + 1e-6)).clamp_max(1.0)
+        for g in grads:
+            g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))
+        return norm
+
+    def _step(self, sample: dict) -> dict[str, torch.Tensor]:
+        for optimizer in self.optimizers.values():
+            optimizer.zero_grad(set_to_none=True)
+        out = self.loss(self._views(), sample)
+        total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)
+        total.sum().backward()  # the seeds' losses share no parameter: each gets its own gradient
+        logs = {
+            "loss_actor": out["loss_objective"].detach(),
+            "loss_critic": out["loss_critic"].detach(),
+            "grad_norm_actor": self._clip(self.parts["actor"][0]),
+            "grad_norm_critic": self._clip(self.parts["critic"][0]),
+        }
+        for optimizer in self.optimizers.values():
+            optimizer.step()
+        for name, logged in DIAGNOSTICS.items():
+            if name in out:
+                logs[logged] = out[name].detach().float().reshape(len(self.algos), -1).mean(1)
+        td_error = out["advantage"].flatten(1)
+        logs.update(td_error_mean=td_error.mean(1), td_error_abs=td_error.abs().mean(1))
+        return logs
+
+    def update(self, batches, streams) -> list[dict[str, float]]:
+        """One iteration's steps for every seed on its batch; returns each seed's logged means."""
+        columns = []
+        for algo, batch, stream in zip(self.algos, batches, streams):
+            with stream:  # the seed's replay draws, as in a run of its own
+                columns.append(algo.draws(batch))
+        steps = len(next(iter(columns[0].values())))
+        # Each step's mini-batches stacked when it runs: all of them at once would be (steps, S, |B|,
+        # ...), 0.7 GB of observations at S = 10, and the steps ~20 % slower for the memory traffic.
+        steps_logs = [
+            self._step({key: torch.stack([c[key][k] for c in columns]) for key in columns[0]}) for k in range(steps)
+        ]
+        self._write_parameters()
+        for algo in self.algos:
+            algo.updates += steps
+        names = list(steps_logs[0])
+        means = torch.stack([torch.stack([logs[name] for logs in steps_logs]).float().mean(0) for name in names])
+        return [dict(zip(names, seed_means)) for seed_means in means.T.tolist()]

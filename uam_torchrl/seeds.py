@@ -1,0 +1,145 @@
+"""What seeds trained together in one process share, and what keeps each its own.
+
+``run.py seeds=[0,...,9]`` trains the seeds of one setting in one process (uam_torchrl.train): one
+batched env whose blocks of sub-environments are the seeds' (each its own random stream,
+env/streams.py), one collector whose policy (:class:`SeedsPolicy`) runs each seed's own policy on
+its block, and per seed its own algorithm (parameters, optimizer, replay, exploration), its own
+torch random stream (:class:`Stream`) and its own run directory. Algorithms that gain from it
+update all seeds at once (``Algorithm.together``); the others update seed by seed.
+
+The seeds' checkpoints of an iteration are committed together (:func:`commit_checkpoints`), so a
+run killed at any moment resumes every seed from the same iteration, as the uninterrupted run had
+them.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Sequence
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+
+from uam_torchrl.checkpoint import _atomic_save, load_checkpoint
+from uam_torchrl.rundir import CHECKPOINTS, LATEST_CHECKPOINT, iteration_file, write_json_atomic
+
+COMMIT = "seeds_commit.json"  # in the run's checkpoints/: the iteration every seed's latest.pt is at
+STAGED = LATEST_CHECKPOINT + ".staged"  # in a seed's checkpoints/: its next latest.pt, before the commit
+
+
+class Stream:
+    """A seed's own torch random stream (action sampling, replay draws, mini-batch order): torch's
+    global generator holds it while the seed's code runs (``with stream:``), so that code draws
+    exactly as it would in a run of its own. ``Stream()`` is the global stream itself (a single run)."""
+
+    def __init__(self, state: torch.Tensor | None = None):
+        self._state = state
+        self._outer = None
+
+    def __enter__(self) -> Stream:
+        if self._state is not None:
+            self._outer = torch.get_rng_state()
+            torch.set_rng_state(self._state)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._state is not None:
+            self._state = torch.get_rng_state()
+            torch.set_rng_state(self._outer)
+
+    def get_state(self) -> torch.Tensor:
+        return torch.get_rng_state() if self._state is None else self._state.clone()
+
+    def set_state(self, state: torch.Tensor) -> None:
+        if self._state is None:
+            torch.set_rng_state(state)
+        else:
+            self._state = state.clone()
+
+
+class SeedsPolicy(TensorDictModuleBase):
+    """The collector's policy over the shared env: seed k's policy acts on its block of
+    sub-environments, drawing from its own stream. A seed whose policy fails (``failed``) acts on
+    as its first valid action, drawing nothing, so the other seeds' streams are untouched."""
+
+    def __init__(self, policies: Sequence[TensorDictModuleBase], streams: Sequence[Stream], mask_key, action_key):
+        super().__init__()
+        self.policies = torch.nn.ModuleList(policies)
+        self.streams = list(streams)
+        self.in_keys = sorted({key for p in policies for key in p.in_keys}, key=str)
+        self.out_keys = sorted({key for p in policies for key in p.out_keys}, key=str)
+        self.mask_key, self.action_key = mask_key, action_key
+        self.failed: dict[int, BaseException] = {}
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        blocks = tensordict.split(tensordict.shape[0] // len(self.policies))
+        outputs: list[TensorDictBase | None] = []
+        for k, (policy, stream, block) in enumerate(zip(self.policies, self.streams, blocks)):
+            out = None
+            if k not in self.failed:
+                try:
+                    with stream:
+                        out = policy(block)
+                except Exception as error:  # noqa: BLE001 - one seed's failure is that seed's
+                    self.failed[k] = error
+            outputs.append(out)
+        healthy = next((out for out in outputs if out is not None), None)
+        if healthy is None:
+            raise RuntimeError(f"every seed's policy failed; the first: {self.failed[min(self.failed)]!r}")
+        # Every key a policy writes, also those the input carries from the last step already.
+        keys = [key for key in healthy.keys(True, True) if key in self.out_keys]
+        for k, out in enumerate(outputs):
+            if out is None:  # zeros, and the first valid action (the env still steps this block)
+                out = healthy.select(*keys).apply(torch.zeros_like)
+                out.set(self.action_key, blocks[k].get(self.mask_key).int().argmax(-1))
+                outputs[k] = out
+        for key in keys:
+            tensordict.set(key, torch.cat([out.get(key) for out in outputs]))
+        return tensordict
+
+
+def stage_checkpoint(directory: Path, state: dict, latest_only: dict) -> None:
+    """A seed's state for the next commit: written beside latest.pt, which it replaces only then."""
+    directory.mkdir(parents=True, exist_ok=True)
+    _atomic_save({**state, **latest_only}, directory / STAGED)
+
+
+def commit_checkpoints(run_dir: Path, seed_dirs: Sequence[Path], states: Sequence[dict], iteration: int) -> None:
+    """Every seed's checkpoint of ``iteration`` (already staged), made their latest.pt together:
+    the commit file is the point of no return, written after every seed's staged file and before
+    any replaces its latest.pt (a resume completes what a kill left half done: :func:`recover`)."""
+    (run_dir / CHECKPOINTS).mkdir(parents=True, exist_ok=True)
+    write_json_atomic(run_dir / CHECKPOINTS / COMMIT, {"iteration": iteration, "seeds": [d.name for d in seed_dirs]})
+    for seed_dir, state in zip(seed_dirs, states):
+        _complete(seed_dir / CHECKPOINTS, state, iteration)
+
+
+def _complete(directory: Path, state: dict, iteration: int) -> None:
+    staged = directory / STAGED
+    if staged.is_file():
+        staged.replace(directory / LATEST_CHECKPOINT)
+    if not iteration_file(directory, iteration).is_file():
+        _atomic_save(state, iteration_file(directory, iteration))
+
+
+def committed_iteration(run_dir: Path) -> int | None:
+    path = run_dir / CHECKPOINTS / COMMIT
+    return json.loads(path.read_text())["iteration"] if path.is_file() else None
+
+
+def recover(run_dir: Path, seed_dirs: Sequence[Path]) -> None:
+    """After a kill: a seed's staged checkpoint of the committed iteration becomes its latest.pt
+    (the commit was made), any other staged one is dropped (it was not)."""
+    committed = committed_iteration(run_dir)
+    for seed_dir in seed_dirs:
+        directory = seed_dir / CHECKPOINTS
+        staged = directory / STAGED
+        if not staged.is_file():
+            continue
+        state = load_checkpoint(staged)
+        if committed is not None and state["iteration"] == committed:
+            _complete(directory, {k: v for k, v in state.items() if k != "replay"}, committed)
+        else:
+            staged.unlink()
