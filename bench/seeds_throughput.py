@@ -36,11 +36,15 @@ TARGET = {"commnet_ctde": 2.5, "hybrid": 2.5, "dnn": 2.5}  # issue #27: seeds pe
 
 
 def measure(algo: str, seeds: int, iterations: int, num_envs: int) -> dict:
-    """Seconds per iteration (collection and update) of ``seeds`` seeds of ``algo``, after the first."""
-    overrides = (
-        [f"algo={algo}", "seed=0"] if seeds == 1 else [f"algo={algo}", f"seeds=[{','.join(map(str, range(seeds)))}]"]
-    )
-    run = run_preset(overrides)
+    """Seconds per iteration (collection and update) of ``seeds`` seeds of ``algo``, after the first,
+    and whether the seeds' update was one stacked step or seed by seed (``Algorithm.together``)."""
+    together = f"seeds=[{','.join(map(str, range(seeds)))}]"
+    run = run_preset([f"algo={algo}", "seed=0" if seeds == 1 else together])
+    from uam_torchrl.algorithms import build_algorithm
+    from uam_torchrl.env import UAMEnv
+
+    probe = [build_algorithm(run, UAMEnv(run.env, num_envs=1, seed=0)) for _ in range(min(seeds, 2))]
+    stacked = seeds > 1 and type(probe[0]).together(probe) is not None
     run.train = TrainConfig(episodes=iterations * num_envs, num_envs=num_envs, checkpoint_every=10_000)
     run.logger, run.eval = LoggerConfig(), EvalConfig(episodes=2, num_envs=2, video=False)
     with tempfile.TemporaryDirectory() as run_dir:
@@ -52,11 +56,85 @@ def measure(algo: str, seeds: int, iterations: int, num_envs: int) -> dict:
     update = sum(float(r["update_s"]) for r in rows) / len(rows)
     return {
         "seeds": seeds,
+        "update": "stacked" if stacked else ("seed by seed" if seeds > 1 else "single run"),
         "collect_s_per_iteration": collect,
         "update_s_per_iteration": update,
         "seed_iterations_per_s": seeds / (collect + update),
         "updates_per_iteration": int(rows[-1]["updates"]) // (len(rows) + 1),
     }
+
+
+def step_phases(algo: str, seeds: int, steps: int = 40) -> dict:
+    """Where a stacked gradient step of ``seeds`` seeds spends its time (ms per step, best of 3
+    rounds of ``steps``): the vmapped forward of the loss, forward and backward, the per-seed
+    clipping and the fused Adam step; beside one seed's own step (forward, forward and backward,
+    optimize: clipping and Adam) on the same mini-batch."""
+    from uam_torchrl.algorithms import build_algorithm
+    from uam_torchrl.algorithms.stacked_td import StackedTD
+    from uam_torchrl.env import UAMEnv
+    from uam_torchrl.seeds import Stream
+    from uam_torchrl.train import seed_run
+
+    run = run_preset([f"algo={algo}"])
+    env = UAMEnv(run.env, num_envs=seeds * 4, seed=list(range(seeds)))
+    algos, streams = [], []
+    for seed in range(seeds):
+        torch.manual_seed(seed)
+        algos.append(build_algorithm(seed_run(run, seed), env))
+        streams.append(Stream(torch.get_rng_state()))
+    batch = env.rollout(env.num_steps, policy=algos[0].policy, break_when_any_done=False)
+    columns = []
+    for algo_k, stream, part in zip(algos, streams, batch.split(4)):
+        with stream:
+            columns.append(algo_k.draws(part))
+    sample = {key: torch.stack([c[key][0] for c in columns]) for key in columns[0]}
+    own = {key: c[0] for key, c in columns[0].items()}
+    stacked = StackedTD(algos)
+
+    def total(out):
+        return (out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)).sum()
+
+    def clear():
+        for tensor in stacked.params.values():
+            tensor.grad = None
+        algos[0].actor_optimizer.zero_grad(set_to_none=True)
+        algos[0].critic_optimizer.zero_grad(set_to_none=True)
+
+    def backward():
+        total(stacked.loss(stacked._views(), sample)).backward()
+
+    def clip():
+        stacked._clip(stacked.parts["actor"][0])
+        stacked._clip(stacked.parts["critic"][0])
+
+    def adam():
+        for optimizer in stacked.optimizers.values():
+            optimizer.step()
+
+    single_losses = algos[0].losses
+    phases = {
+        "stacked forward": lambda: stacked.loss(stacked._views(), sample),
+        "stacked forward + backward": lambda: (clear(), backward()),
+        "stacked clip (per seed)": lambda: clip(),
+        "stacked Adam (fused)": lambda: adam(),
+        "whole stacked step": lambda: stacked._step(sample),
+        "one seed's forward": lambda: single_losses(own),
+        "one seed's forward + backward": lambda: (clear(), total(single_losses(own)).backward()),
+        "one seed's whole step": lambda: algos[0]._step(own),
+    }
+    clear()
+    backward()  # gradients for the clip and Adam timings
+    result = {}
+    for name, phase in phases.items():
+        phase()
+        best = float("inf")
+        for _ in range(3):
+            start = time.perf_counter()
+            for _ in range(steps):
+                phase()
+            best = min(best, (time.perf_counter() - start) / steps * 1e3)
+        result[name] = best
+    return result
 
 
 def table(report: dict) -> str:
@@ -65,19 +143,33 @@ def table(report: dict) -> str:
         f"{report['threads']} thread(s), {report['iterations']} iterations of {report['num_envs']} episodes per point, "
         "the first not timed):",
         "",
-        "| trainer | S | s per iteration (collect + update) | collect share | seed-iterations per s | "
+        "| trainer | S | update | s per iteration (collect + update) | collect share | seed-iterations per s | "
         "seeds per core-hour vs S = 1 |",
-        "|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|",
     ]
     for algo, points in report["algorithms"].items():
         base = points[0]["seed_iterations_per_s"]
         for point in points:
             total = point["collect_s_per_iteration"] + point["update_s_per_iteration"]
             lines.append(
-                f"| {algo} | {point['seeds']} | {total:.2f} ({point['collect_s_per_iteration']:.2f} + "
+                f"| {algo} | {point['seeds']} | {point['update']} | {total:.2f} "
+                f"({point['collect_s_per_iteration']:.2f} + "
                 f"{point['update_s_per_iteration']:.2f}) | {point['collect_s_per_iteration'] / total:.0%} | "
                 f"{point['seed_iterations_per_s']:.3f} | {point['seed_iterations_per_s'] / base:.2f}× |"
             )
+    for algo, phases in report.get("step_phases", {}).items():
+        seeds = report["step_phases_seeds"]
+        lines += [
+            "",
+            f"Where one gradient step of {algo} goes (`--profile`, ms per step, best of 3 rounds of 40 steps, "
+            f"S = {seeds} stacked against one seed's own step on the same mini-batch):",
+            "",
+            "| phase | ms per step | ms per seed-step |",
+            "|---|---|---|",
+        ]
+        for name, ms in phases.items():
+            per_seed = ms / seeds if name.startswith("stacked") or name.startswith("whole") else ms
+            lines.append(f"| {name} | {ms:.2f} | {per_seed:.2f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -89,10 +181,22 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=64)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", default=str(RESULTS / "seeds_throughput"))
+    parser.add_argument(
+        "--force-stacked",
+        action="store_true",
+        help="stack the update of every replayed TD learner, also where its critic says it does not pay (IAC)",
+    )
+    parser.add_argument(
+        "--profile", default="commnet_ctde,iac", help="TD learners whose step is broken down at the largest S ('' none)"
+    )
     args = parser.parse_args()
     if args.iterations < 2:
         raise SystemExit(f"--iterations {args.iterations} is not allowed: the first is not timed; expected >= 2")
     torch.set_num_threads(args.threads)
+    if args.force_stacked:
+        from uam_torchrl.components import CriticConfig, IndependentCriticConfig
+
+        IndependentCriticConfig.stacks = CriticConfig.stacks
     counts = [int(s) for s in args.seeds.split(",")]
     if counts[0] != 1:
         raise SystemExit(f"--seeds {args.seeds} is not allowed: the gain is against S = 1, which must come first")
@@ -103,6 +207,7 @@ def main() -> None:
         "threads": args.threads,
         "iterations": args.iterations,
         "num_envs": args.num_envs,
+        "force_stacked": args.force_stacked,
         "algorithms": {},
     }
     for algo in args.algos.split(","):
@@ -122,6 +227,10 @@ def main() -> None:
                 "target": TARGET[algo],
                 "measured": points[-1]["seed_iterations_per_s"] / points[0]["seed_iterations_per_s"],
             }
+    profiled = [algo for algo in args.profile.split(",") if algo]
+    if profiled:
+        report["step_phases_seeds"] = counts[-1]
+        report["step_phases"] = {algo: step_phases(algo, counts[-1]) for algo in profiled}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")

@@ -3,7 +3,8 @@
     python bench/sweep_times.py multirun/paper-<date> [--out bench/results/sweep_times]
 
 Prints a table by (algorithm, observability) and writes <out>.{json,md}. The times are as the sweep
-ran them (make paper: two jobs side by side, one thread each), not measured alone.
+ran them (make paper: two jobs side by side, one thread each), not measured alone; a seed trained
+together with others (seeds=[...]) counts its share of the stack's time.
 """
 
 from __future__ import annotations
@@ -21,10 +22,11 @@ RESULTS = Path(__file__).parent / "results"
 
 
 def training_seconds(run_dir: Path) -> tuple[float, int, int]:
-    """Seconds collecting + updating, iterations, and gradient updates of one run."""
+    """Seconds collecting + updating, iterations, and gradient updates of one run. A seed trained
+    together with others logs the whole stack's time: its share is that over ``seeds_together``."""
     with open(run_dir / TRAIN_LOG) as f:
         rows = list(csv.DictReader(f))
-    seconds = sum(float(r["collect_s"]) + float(r["update_s"]) for r in rows)
+    seconds = sum((float(r["collect_s"]) + float(r["update_s"])) / float(r.get("seeds_together") or 1) for r in rows)
     updates = int(float(rows[-1]["updates"])) if rows and rows[-1].get("updates") else 0
     return seconds, len(rows), updates
 

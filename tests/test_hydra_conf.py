@@ -35,14 +35,22 @@ def test_mistyped_keys_and_values_are_named():
         env_config_from_mapping({"obs_mode": "full"})
 
 
-# name -> (algorithms, observabilities, seeds)
+# name -> (algorithms, observabilities, seeds: one run each, or lists of seeds trained together)
 EXPERIMENTS = {
-    "paper_commnet": (["commnet_ctde", "hybrid", "dnn", "monte_carlo"], ["pomdp", "fomdp"], 3),
-    "paper_ctde": (["commnet_ctde", "iac", "dqn", "monte_carlo"], ["pomdp", "fomdp"], 3),
-    # make paper: the headline comparisons in POMDP over 5 seeds, the rest over 3 (issue #8)
-    "paper": (["iac", "commnet_ctde", "hybrid", "dnn", "commnet_mappo", "dqn", "greedy", "monte_carlo"], ["pomdp"], 5),
-    "paper_learners": (["commnet_ippo", "hybrid_mappo", "dnn_mappo"], ["pomdp"], 3),
-    "paper_fomdp": (["iac", "commnet_ctde", "hybrid", "dnn", "commnet_mappo", "dqn", "monte_carlo"], ["fomdp"], 3),
+    "paper_commnet": (["commnet_ctde", "hybrid", "dnn", "monte_carlo"], ["pomdp", "fomdp"], [0, 1, 2]),
+    "paper_ctde": (["commnet_ctde", "iac", "dqn", "monte_carlo"], ["pomdp", "fomdp"], [0, 1, 2]),
+    # make paper: POMDP over 10 seeds, two jobs of 5 together; FOMDP and the PPO learners over 3 (issue #27)
+    "paper": (
+        ["iac", "commnet_ctde", "hybrid", "dnn", "commnet_mappo", "dqn", "greedy", "monte_carlo"],
+        ["pomdp"],
+        [[0, 1, 2, 3, 4], [5, 6, 7, 8, 9]],
+    ),
+    "paper_learners": (["commnet_ippo", "hybrid_mappo", "dnn_mappo"], ["pomdp"], [[0, 1, 2]]),
+    "paper_fomdp": (
+        ["iac", "commnet_ctde", "hybrid", "dnn", "commnet_mappo", "dqn", "monte_carlo"],
+        ["fomdp"],
+        [[0, 1, 2]],
+    ),
 }
 
 
@@ -59,7 +67,10 @@ def test_experiment_presets_sweep_the_paper_groups(name):
         params = cfg.hydra.sweeper.params
         assert params.algo.split(",") == algos
         assert str(params.obs).split(",") == observabilities
-        assert str(params.seed).split(",") == [str(seed) for seed in range(seeds)]
+        if isinstance(seeds[0], list):  # seeds=[...] jobs, each its seeds trained together
+            assert "seed" not in params and str(params.seeds) == ",".join(str(s).replace(" ", "") for s in seeds)
+        else:
+            assert "seeds" not in params and str(params.seed).split(",") == [str(seed) for seed in seeds]
         for algo in algos:  # every sweep runs the presets as users get them: defaults, labelled by the algorithm
             run = to_run_config(compose("config", overrides=[f"+experiment={name}", f"algo={algo}"]))
             assert run.algo.name == algo

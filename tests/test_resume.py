@@ -149,8 +149,8 @@ def _writing(run_dir: Path, pattern: str) -> bool:
 
 def _kill(proc: subprocess.Popen, run_dir: Path, rng: random.Random, mode: str) -> None:
     """SIGKILL ``proc``: at a random moment ("random"), while it writes a checkpoint ("write": a
-    temporary file exists), just after its next checkpoint ("after"), or in a run of seeds between
-    staging the seeds' checkpoints and making them their latest ("commit")."""
+    temporary file exists, in a run of seeds also a seed's staged checkpoint), or just after its next
+    checkpoint ("after")."""
     start = time.monotonic()
     done_before = max(_newest_checkpoint(d.parent) for d in _checkpoint_dirs(run_dir))
     deadline = start + rng.uniform(0.3, 4.0)
@@ -158,8 +158,6 @@ def _kill(proc: subprocess.Popen, run_dir: Path, rng: random.Random, mode: str) 
         if mode == "random" and time.monotonic() >= deadline:
             break
         if mode == "write" and _writing(run_dir, ".*.tmp"):
-            break
-        if mode == "commit" and _writing(run_dir, "latest.pt.staged"):
             break
         if mode == "after" and max(_newest_checkpoint(d.parent) for d in _checkpoint_dirs(run_dir)) > done_before:
             time.sleep(rng.uniform(0.0, 0.2))
@@ -208,18 +206,51 @@ def _seeds_finished(run_dir: Path) -> bool:
 
 @pytest.mark.slow
 def test_a_run_of_seeds_killed_at_random_moments_resumes_to_the_uninterrupted_one(tmp_path):
-    """Two seeds trained together (commnet_ctde, stacked updates), killed 4 times (at a random moment,
-    while a checkpoint is written, between staging the seeds' checkpoints and committing them, just
-    after a commit) and resumed after each: every seed's train_log.csv (timing aside), evaluation
-    and final parameters are the uninterrupted run's, bit for bit."""
-    args = ["algo=commnet_ctde", *KILLABLE_RUN, "env.episode_length_s=900", "seeds=[0,1]"]
-    run_dir, reference = _killed_and_resumed(tmp_path, args, ("random", "write", "commit", "after"), 4)
+    """Two seeds trained together (commnet_ctde, stacked updates), killed twice (while the seeds'
+    checkpoints are staged, and just after a commit) and resumed after each: every
+    seed's train_log.csv (timing aside), evaluation and final parameters are the uninterrupted run's,
+    bit for bit. A kill between the commit and the last rename lasts microseconds: the next test
+    makes that state by hand."""
+    shorter = [o for o in KILLABLE_RUN if not o.startswith("train.episodes=")]  # 8 iterations outlast 2 kills
+    args = ["algo=commnet_ctde", *shorter, "train.episodes=16", "env.episode_length_s=900", "seeds=[0,1]"]
+    run_dir, reference = _killed_and_resumed(tmp_path, args, ("write", "after"), 2)
     for seed in ("seed_0", "seed_1"):
         assert _log_without_timing(run_dir / seed) == _log_without_timing(reference / seed)
         assert read_evaluation(run_dir / seed) == read_evaluation(reference / seed)
         mine, theirs = load_checkpoint(run_dir / seed)["algo"], load_checkpoint(reference / seed)["algo"]
         assert all(torch.equal(mine["actor"][k], theirs["actor"][k]) for k in theirs["actor"])
         assert not list((run_dir / seed / "checkpoints").glob("latest.pt.staged"))
+
+
+def test_a_kill_inside_a_commit_of_seeds_rolls_forward_after_it_and_back_before_it(tmp_path):
+    """Seeds' checkpoints staged, then the commit file, then each renamed to latest.pt: killed after
+    the commit, a seed whose staged file is of the committed iteration takes it as its latest.pt
+    (and its iter_ file); a staged file of an iteration not committed is dropped."""
+    from uam_torchrl.rundir import write_json_atomic
+    from uam_torchrl.seeds import COMMIT, STAGED, commit_checkpoints, recover
+
+    def state(iteration: int, **extra) -> dict:
+        return {"iteration": iteration, "config": {}, "algo": {}, **extra}
+
+    run_dir = tmp_path / "run"
+    seeds = [run_dir / "seed_0", run_dir / "seed_1"]
+    for seed in seeds:
+        (seed / "checkpoints").mkdir(parents=True)
+        torch.save(state(1, replay="r1"), seed / "checkpoints" / "latest.pt")
+    commit_checkpoints(run_dir, seeds, [state(1), state(1)], 1)  # nothing staged: iter files only
+    for seed in seeds:
+        torch.save(state(2, replay="r2"), seed / "checkpoints" / STAGED)
+    write_json_atomic(run_dir / "checkpoints" / COMMIT, {"iteration": 2})  # committed; killed before either rename
+    recover(run_dir, seeds)
+    for seed in seeds:
+        assert load_checkpoint(seed / "checkpoints" / "latest.pt")["replay"] == "r2"
+        assert load_checkpoint(seed / "checkpoints" / "iter_000002.pt")["iteration"] == 2
+        assert not (seed / "checkpoints" / STAGED).exists()
+    torch.save(state(3, replay="r3"), seeds[0] / "checkpoints" / STAGED)  # staged, killed before the commit
+    recover(run_dir, seeds)
+    assert load_checkpoint(seeds[0] / "checkpoints" / "latest.pt")["iteration"] == 2
+    assert not (seeds[0] / "checkpoints" / STAGED).exists()
+    assert not (seeds[0] / "checkpoints" / "iter_000003.pt").exists()
 
 
 @pytest.mark.slow

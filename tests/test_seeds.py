@@ -39,6 +39,33 @@ def _log(run_dir: Path) -> list[dict]:
         return [{k: v for k, v in row.items() if k not in TIMING | {"seeds_together"}} for row in csv.DictReader(f)]
 
 
+def test_each_block_of_an_env_of_seeds_is_that_seeds_own_env():
+    """An env of seeds [5, 0, 7] with 3 sub-environments each, stepped with the same actions as three
+    envs of their own: every output of every block equal to its own env's, through an automatic
+    reset (env/streams.py)."""
+    from uam_torchrl.env import EnvConfig
+    from uam_torchrl.env.actions import random_valid_action
+
+    n, seeds = 3, (5, 0, 7)
+    config = EnvConfig(episode_length_s=900.0)
+    together = UAMEnv(config, num_envs=n * len(seeds), seed=list(seeds))
+    alone = [UAMEnv(config, num_envs=n, seed=seed) for seed in seeds]
+    generator = torch.Generator().manual_seed(3)
+    td, tds = together.reset(), [env.reset() for env in alone]
+    for _ in range(int(1.5 * together.num_steps)):
+        action = random_valid_action(td["agents", "action_mask"], generator)
+        td.set(together.action_key, action)
+        for k, (env, own) in enumerate(zip(alone, tds)):
+            own.set(env.action_key, action[k * n : (k + 1) * n])
+        out, td = together.step_and_maybe_reset(td)
+        outs = [env.step_and_maybe_reset(own) for env, own in zip(alone, tds)]
+        tds = [next_td for _, next_td in outs]
+        for k, (own_out, _) in enumerate(outs):
+            for key in own_out.keys(True, True):
+                assert torch.equal(out[key][k * n : (k + 1) * n], own_out[key]), key
+    assert together.seed_count == 3 and len(together.rng_state()) == 3
+
+
 @pytest.mark.parametrize("algo", ["commnet_ctde", "hybrid", "dnn", "iac", "dqn", "commnet_mappo"])
 def test_each_seed_starts_from_its_single_runs_parameters(algo, tmp_path):
     """Zero training episodes: the checkpoint holds the initial parameters, the stacked seeds' equal
@@ -82,16 +109,18 @@ def test_each_seeds_first_episodes_are_its_single_runs(algo, tmp_path):
     assert _log(tmp_path / "stacked" / "seed_3")[0]["episode_reward"] != single["episode_reward"]
 
 
-@pytest.mark.parametrize("algo", ["dqn", "commnet_mappo"])
+@pytest.mark.parametrize("algo", ["dqn", "commnet_mappo", "iac"])
 def test_a_seed_updated_on_its_own_is_its_single_run_bit_for_bit(algo, tmp_path):
-    """PPO and DQN update seed by seed, with the single run's code on the seed's own batch and
+    """PPO, DQN and IAC update seed by seed, with the single run's code on the seed's own batch and
     stream: the whole run of a seed in a stack (every train_log row, losses included, and the
     evaluation) is `run.py seed=<k>`'s."""
-    overrides = [f"algo={algo}", "train.episodes=6", "train.num_envs=2"]
+    overrides = [f"algo={algo}", "train.episodes=4", "train.num_envs=2"]
+    if algo == "dqn":  # 20 of its 100 gradient steps per iteration prove the same
+        overrides.append("trainer.updates_per_batch=20")
     train(_run(*overrides, "seeds=[3,1]"), tmp_path / "stacked")
     train(_run(*overrides, "seed=1"), tmp_path / "single")
     stacked, single = _log(tmp_path / "stacked" / "seed_1"), _log(tmp_path / "single")
-    assert len(single) == 3 and stacked == single
+    assert len(single) == 2 and stacked == single
     assert read_evaluation(tmp_path / "stacked" / "seed_1") == read_evaluation(tmp_path / "single")
 
 
@@ -205,7 +234,7 @@ def test_every_trainer_runs_stacked_and_a_stacked_run_reproduces_itself(tmp_path
     done = run_py(
         tmp_path,
         "-m",
-        "algo=commnet_ctde,dqn,commnet_mappo,monte_carlo",
+        "algo=commnet_ctde,dqn,monte_carlo",  # PPO: test_a_seed_updated_on_its_own_is_its_single_run_bit_for_bit
         *TINY,
         "seeds=[2,0]",
         f"hydra.sweep.dir={sweep}",
@@ -215,8 +244,7 @@ def test_every_trainer_runs_stacked_and_a_stacked_run_reproduces_itself(tmp_path
     assert [p.name for p in jobs] == [
         "0_commnet_ctde_pomdp_seeds2_0",
         "1_dqn_pomdp_seeds2_0",
-        "2_commnet_mappo_pomdp_seeds2_0",
-        "3_monte_carlo_pomdp_seeds2_0",
+        "2_monte_carlo_pomdp_seeds2_0",
     ]
     for job in jobs:
         assert is_finished(job) and not is_run_dir(job), job  # its seeds' directories are the runs

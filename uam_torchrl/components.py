@@ -358,6 +358,9 @@ class CriticConfig:
     name: str = MISSING
     hidden: int = 256  # Table IV
     depth: int = 2  # hidden layers
+    # Seeds trained together step as one (algorithms/stacked_td.py) only where that pays: a stacked
+    # step of IAC's ten 256-wide critics costs what the seeds' own steps cost (bench/seeds_throughput.py).
+    stacks: ClassVar[bool] = True
 
     def validate(self) -> None:
         check_int("critic.hidden", self.hidden, low=1)
@@ -378,6 +381,7 @@ class IndependentCriticConfig(CriticConfig):
     """One V_j(o_j) per agent on its own observation, parameters not shared (IAC)."""
 
     name: str = "independent"
+    stacks: ClassVar[bool] = False
 
 
 @register("critic", build=None)

@@ -7,6 +7,6 @@ hydra:
     params:
       algo: iac,commnet_ctde,hybrid,dnn,commnet_mappo,dqn,monte_carlo
       obs: fomdp
-      seed: 0,1,2
+      seeds: "[0,1,2]"  # trained together, one job per algorithm (docs/training.md)
   sweep:
     dir: multirun/paper_fomdp/${now:%Y-%m-%d_%H-%M-%S-%f}

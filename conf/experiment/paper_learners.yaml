@@ -9,6 +9,6 @@ hydra:
     params:
       algo: commnet_ippo,hybrid_mappo,dnn_mappo
       obs: pomdp
-      seed: 0,1,2
+      seeds: "[0,1,2]"  # trained together, one job per algorithm (docs/training.md)
   sweep:
     dir: multirun/paper_learners/${now:%Y-%m-%d_%H-%M-%S-%f}

@@ -180,8 +180,9 @@ class TDActorCritic(ActorCritic):
 
     @classmethod
     def together(cls, algos):
-        """Replayed TD learners of several seeds step as one (algorithms/stacked_td.py)."""
-        if len(algos) < 2 or algos[0].replay is None:
+        """Replayed TD learners of several seeds step as one (algorithms/stacked_td.py), where their
+        critic gains from it (``CriticConfig.stacks``); the others update seed by seed."""
+        if len(algos) < 2 or algos[0].replay is None or not algos[0].critic_config.stacks:
             return None
         from uam_torchrl.algorithms.stacked_td import StackedTD
 
