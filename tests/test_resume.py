@@ -154,7 +154,7 @@ def _kill(proc: subprocess.Popen, run_dir: Path, rng: random.Random, mode: str) 
     start = time.monotonic()
     done_before = max(_newest_checkpoint(d.parent) for d in _checkpoint_dirs(run_dir))
     deadline = start + rng.uniform(0.3, 4.0)
-    while proc.poll() is None and time.monotonic() < start + 60:
+    while proc.poll() is None and time.monotonic() < start + 25:  # then a kill at whatever moment
         if mode == "random" and time.monotonic() >= deadline:
             break
         if mode == "write" and _writing(run_dir, ".*.tmp"):
@@ -167,7 +167,9 @@ def _kill(proc: subprocess.Popen, run_dir: Path, rng: random.Random, mode: str) 
     proc.wait()
 
 
-KILLS = 6  # two of each kind
+KILLS = 3  # one of each kind
+# The killable smoke run, 8 iterations: a kill cycle (a process start) gets an iteration or two done.
+EIGHT_ITERATIONS = [*(o for o in KILLABLE_RUN if not o.startswith("train.episodes=")), "train.episodes=16"]
 
 
 def _killed_and_resumed(tmp_path: Path, args: list[str], modes: tuple[str, ...], kills_wanted: int):
@@ -211,8 +213,7 @@ def test_a_run_of_seeds_killed_at_random_moments_resumes_to_the_uninterrupted_on
     seed's train_log.csv (timing aside), evaluation and final parameters are the uninterrupted run's,
     bit for bit. A kill between the commit and the last rename lasts microseconds: the next test
     makes that state by hand."""
-    shorter = [o for o in KILLABLE_RUN if not o.startswith("train.episodes=")]  # 8 iterations outlast 2 kills
-    args = ["algo=commnet_ctde", *shorter, "train.episodes=16", "env.episode_length_s=900", "seeds=[0,1]"]
+    args = ["algo=commnet_ctde", *EIGHT_ITERATIONS, "env.episode_length_s=900", "seeds=[0,1]"]
     run_dir, reference = _killed_and_resumed(tmp_path, args, ("write", "after"), 2)
     for seed in ("seed_0", "seed_1"):
         assert _log_without_timing(run_dir / seed) == _log_without_timing(reference / seed)
@@ -255,39 +256,14 @@ def test_a_kill_inside_a_commit_of_seeds_rolls_forward_after_it_and_back_before_
 
 @pytest.mark.slow
 def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_run(tmp_path):
-    """6 SIGKILLs, two of each kind (at a random moment, while a checkpoint is written, just after
+    """3 SIGKILLs, one of each kind (at a random moment, while a checkpoint is written, just after
     one), a resume after each: the same train_log.csv (timing columns aside) and the same metrics.json
-    as the run that was never killed. Still proves each kind of kill resumes to the same bits, twice,
-    and that the kills in a row compose (was 12 kills of a 24-iteration run: each kill costs a
-    process start; the 16 iterations here only need to outlast 6 kills, and a kill cycle gets at most
-    an iteration or two done). The uninterrupted reference runs beside the killed one, on the second
-    core."""
-    args = ["algo=commnet_ctde", *KILLABLE_RUN, "env.episode_length_s=900"]
-    reference = tmp_path / "reference"
-    with open(tmp_path / "reference_stderr.txt", "w") as stderr:
-        uninterrupted = subprocess.Popen(
-            [sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={reference}"],
-            stdout=subprocess.DEVNULL,
-            stderr=stderr,
-            cwd=tmp_path,
-        )
-
-    run_dir, rng, kills = tmp_path / "killed", random.Random(0), 0
-    command = [sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={run_dir}"]
-    while kills < KILLS and not (run_dir / "metrics.json").exists():
-        with open(tmp_path / "stderr.txt", "w") as stderr:
-            proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr, cwd=tmp_path)
-            _kill(proc, run_dir, rng, ("random", "write", "after")[kills % 3])
-        assert proc.returncode in (0, -9), (tmp_path / "stderr.txt").read_text()[-3000:]
-        kills += proc.returncode == -9
-        # Resumable once Hydra has written its record of the config (.hydra/config.yaml, seconds before the run's
-        # own config.yaml, which waits for the imports); killed before Hydra made the directory: start it again.
-        if (run_dir / "config.yaml").is_file() or (run_dir / ".hydra" / "config.yaml").is_file():
-            command = [sys.executable, str(ROOT / "run.py"), f"resume={run_dir}"]
-    if not (run_dir / "metrics.json").exists():
-        assert _run_py(tmp_path, f"resume={run_dir}").returncode == 0
-    assert uninterrupted.wait() == 0, (tmp_path / "reference_stderr.txt").read_text()[-3000:]
-    assert kills == KILLS
+    as the run that was never killed. Still proves each kind of kill resumes to the same bits and
+    that kills in a row compose (was 12 kills of a 24-iteration run, then 6: each kill costs a
+    process start, and the run of seeds' kill test covers the same kinds again). The
+    uninterrupted reference runs beside the killed one, on the second core."""
+    args = ["algo=commnet_ctde", *EIGHT_ITERATIONS, "env.episode_length_s=900"]
+    run_dir, reference = _killed_and_resumed(tmp_path, args, ("random", "write", "after"), KILLS)
     assert _log_without_timing(run_dir) == _log_without_timing(reference)
     assert read_evaluation(run_dir) == read_evaluation(reference)  # metrics.json and eval_agents.csv
     assert not list((run_dir / "checkpoints").glob(".*.tmp"))

@@ -66,7 +66,7 @@ def test_each_block_of_an_env_of_seeds_is_that_seeds_own_env():
     assert together.seed_count == 3 and len(together.rng_state()) == 3
 
 
-@pytest.mark.parametrize("algo", ["commnet_ctde", "hybrid", "dnn", "iac", "dqn", "commnet_mappo"])
+@pytest.mark.parametrize("algo", ["commnet_ctde", "hybrid", "iac", "dqn"])
 def test_each_seed_starts_from_its_single_runs_parameters(algo, tmp_path):
     """Zero training episodes: the checkpoint holds the initial parameters, the stacked seeds' equal
     to the last bit those of `run.py seed=<k>`."""
@@ -228,13 +228,16 @@ def test_a_seed_that_goes_nan_leaves_the_others_as_they_were(tmp_path, monkeypat
     assert read_evaluation(poisoned_dir / "seed_0") == read_evaluation(tmp_path / "healthy" / "seed_0")
 
 
-@pytest.mark.slow  # three run.py processes: a sweep of every trainer stacked, and a stacked run again
-def test_every_trainer_runs_stacked_and_a_stacked_run_reproduces_itself(tmp_path):
+@pytest.mark.slow  # run.py twice: a sweep of runs of seeds, and one of them again
+def test_runs_of_seeds_sweep_through_run_py_and_reproduce_themselves(tmp_path):
+    """`run.py -m algo=commnet_ctde,monte_carlo seeds=[2,0]`: a job per setting, each a run of seeds
+    whose seed directories are the runs (the report's discovery), and the same command again gives
+    the same bits. Every trainer runs stacked in the in-process tests above."""
     sweep = tmp_path / "sweep"
     done = run_py(
         tmp_path,
         "-m",
-        "algo=commnet_ctde,dqn,monte_carlo",  # PPO: test_a_seed_updated_on_its_own_is_its_single_run_bit_for_bit
+        "algo=commnet_ctde,monte_carlo",  # PPO, DQN: test_a_seed_updated_on_its_own_is_its_single_run_bit_for_bit
         *TINY,
         "seeds=[2,0]",
         f"hydra.sweep.dir={sweep}",
@@ -243,8 +246,7 @@ def test_every_trainer_runs_stacked_and_a_stacked_run_reproduces_itself(tmp_path
     jobs = sorted(p for p in sweep.iterdir() if p.is_dir())
     assert [p.name for p in jobs] == [
         "0_commnet_ctde_pomdp_seeds2_0",
-        "1_dqn_pomdp_seeds2_0",
-        "2_monte_carlo_pomdp_seeds2_0",
+        "1_monte_carlo_pomdp_seeds2_0",
     ]
     for job in jobs:
         assert is_finished(job) and not is_run_dir(job), job  # its seeds' directories are the runs

@@ -15,7 +15,6 @@ on the machine. Prints the figures and writes docs/experiments/results/stacked_u
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import sys
 import time
@@ -24,22 +23,13 @@ from pathlib import Path
 import torch
 from torch import nn
 from torch.func import functional_call, stack_module_state, vmap
-from torchrl.modules.models.multiagent import MultiAgentNetBase
 
 ROOT = Path(__file__).resolve().parents[3]
 RESULTS = ROOT / "docs" / "experiments" / "results"
 sys.path.insert(0, str(ROOT / "bench"))  # bench/profile_update.py fills the replays
 import profile_update  # noqa: E402
 
-
-def _plain(net: nn.Module) -> nn.Module:
-    """A shared-parameter MultiAgentNetBase as its one inner network holding its parameters
-    (functional_call cannot swap the TensorDictParams it keeps them in)."""
-    if isinstance(net, MultiAgentNetBase) and net.share_params:
-        core = copy.deepcopy(net._empty_net)
-        net.params.to_module(core, return_swap=False)
-        return core
-    return net
+from uam_torchrl.algorithms.stacked_td import _plain  # noqa: E402  (the training mode's, since 2026-12-17)
 
 
 class _Nets(nn.Module):
