@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import csv
 import subprocess
 import sys
 from pathlib import Path
@@ -69,6 +70,17 @@ FOUR_ITERATIONS = [
     "eval.num_envs=2",
     "eval.video=false",
 ]
+
+
+def train_log_without_timing(run_dir: Path) -> list[dict]:
+    """A run's train_log.csv rows without the columns that time it (they differ run to run), nor
+    ``seeds_together`` (what a seed of a run of seeds logs beside them)."""
+    from uam_torchrl.loggers import TIME_COLUMNS
+
+    with open(run_dir / "train_log.csv") as f:
+        return [
+            {k: v for k, v in row.items() if k not in (*TIME_COLUMNS, "seeds_together")} for row in csv.DictReader(f)
+        ]
 
 
 def run_py(cwd: Path, *args: str, **kwargs) -> subprocess.CompletedProcess:

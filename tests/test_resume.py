@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import KILLABLE_RUN, ROOT
+from conftest import KILLABLE_RUN, ROOT, train_log_without_timing
 from conftest import run_py as _run_py
 
 from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
@@ -125,14 +125,6 @@ def test_the_evaluate_cli_names_each_unreadable_checkpoint_in_one_line(tmp_path)
         assert f"not a readable checkpoint ({reason}" in stderr
 
 
-TIMING = ("agent_frames_per_s", "collect_s", "update_s")
-
-
-def _log_without_timing(run_dir: Path) -> list[dict]:
-    with open(run_dir / "train_log.csv") as f:
-        return [{k: v for k, v in row.items() if k not in TIMING} for row in csv.DictReader(f)]
-
-
 def _newest_checkpoint(run_dir: Path) -> int:
     names = sorted((run_dir / "checkpoints").glob("iter_*.pt")) if (run_dir / "checkpoints").is_dir() else []
     return int(names[-1].stem[5:]) if names else 0
@@ -216,7 +208,7 @@ def test_a_run_of_seeds_killed_at_random_moments_resumes_to_the_uninterrupted_on
     args = ["algo=commnet_ctde", *EIGHT_ITERATIONS, "env.episode_length_s=900", "seeds=[0,1]"]
     run_dir, reference = _killed_and_resumed(tmp_path, args, ("write", "after"), 2)
     for seed in ("seed_0", "seed_1"):
-        assert _log_without_timing(run_dir / seed) == _log_without_timing(reference / seed)
+        assert train_log_without_timing(run_dir / seed) == train_log_without_timing(reference / seed)
         assert read_evaluation(run_dir / seed) == read_evaluation(reference / seed)
         mine, theirs = load_checkpoint(run_dir / seed)["algo"], load_checkpoint(reference / seed)["algo"]
         assert all(torch.equal(mine["actor"][k], theirs["actor"][k]) for k in theirs["actor"])
@@ -264,7 +256,7 @@ def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_run(tmp_pat
     uninterrupted reference runs beside the killed one, on the second core."""
     args = ["algo=commnet_ctde", *EIGHT_ITERATIONS, "env.episode_length_s=900"]
     run_dir, reference = _killed_and_resumed(tmp_path, args, ("random", "write", "after"), KILLS)
-    assert _log_without_timing(run_dir) == _log_without_timing(reference)
+    assert train_log_without_timing(run_dir) == train_log_without_timing(reference)
     assert read_evaluation(run_dir) == read_evaluation(reference)  # metrics.json and eval_agents.csv
     assert not list((run_dir / "checkpoints").glob(".*.tmp"))
 

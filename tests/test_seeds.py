@@ -4,13 +4,12 @@ bit for bit, a seed that goes NaN leaves the others as they were, and every trai
 
 from __future__ import annotations
 
-import csv
 import json
-from pathlib import Path
 
 import pytest
 import torch
 from conftest import FOUR_ITERATIONS, run_py
+from conftest import train_log_without_timing as _log
 from omegaconf import OmegaConf
 
 from uam_torchrl import train as train_module
@@ -26,17 +25,11 @@ from uam_torchrl.seeds import Stream
 from uam_torchrl.train import seed_run, train
 
 TINY = [o for o in FOUR_ITERATIONS if not o.startswith("algo=")]
-TIMING = {"agent_frames_per_s", "collect_s", "update_s"}
 
 
 def _run(*overrides: str):
     cfg = compose_config([*TINY, *overrides])
     return to_run_config(OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"]))
-
-
-def _log(run_dir: Path) -> list[dict]:
-    with open(run_dir / "train_log.csv") as f:
-        return [{k: v for k, v in row.items() if k not in TIMING | {"seeds_together"}} for row in csv.DictReader(f)]
 
 
 def test_each_block_of_an_env_of_seeds_is_that_seeds_own_env():
@@ -102,7 +95,10 @@ def test_each_seeds_first_episodes_are_its_single_runs(algo, tmp_path):
     if algo == "monte_carlo":  # nothing trains: the evaluation is the seed's own
         assert read_evaluation(tmp_path / "stacked" / "seed_1") == read_evaluation(tmp_path / "single")
         return
-    stacked, single = _log(tmp_path / "stacked" / "seed_1")[0], _log(tmp_path / "single")[0]
+    stacked, single = (
+        _log(tmp_path / "stacked" / "seed_1")[0],
+        _log(tmp_path / "single")[0],
+    )
     columns = [c for c in single if c in EPISODE_COLUMNS or c.startswith("agent")]
     assert len(columns) >= 16
     assert {c: stacked[c] for c in columns} == {c: single[c] for c in columns}
@@ -119,7 +115,10 @@ def test_a_seed_updated_on_its_own_is_its_single_run_bit_for_bit(algo, tmp_path)
         overrides.append("trainer.updates_per_batch=20")
     train(_run(*overrides, "seeds=[3,1]"), tmp_path / "stacked")
     train(_run(*overrides, "seed=1"), tmp_path / "single")
-    stacked, single = _log(tmp_path / "stacked" / "seed_1"), _log(tmp_path / "single")
+    stacked, single = (
+        _log(tmp_path / "stacked" / "seed_1"),
+        _log(tmp_path / "single"),
+    )
     assert len(single) == 2 and stacked == single
     assert read_evaluation(tmp_path / "stacked" / "seed_1") == read_evaluation(tmp_path / "single")
 

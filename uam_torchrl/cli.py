@@ -331,14 +331,15 @@ def sweep_job(cfg: DictConfig) -> object:
     # killed before) left only Hydra's record and error.txt, and the job starts anew.
     held = [p.name for p in run_dir.iterdir() if p.name not in (*rundir.MADE_BY_HYDRA, rundir.ERROR)]
     fresh = not rundir.run_records(run_dir, held)
+    task_keys = [str(override).split("=", 1)[0] for override in HydraConfig.get().overrides.task]
     try:
         if fresh:
             refuse_used_run_dir(run_dir, key="run directory", made_by_hydra=(*rundir.MADE_BY_HYDRA, rundir.ERROR))
             _write_hydra_record(cfg, run_dir)  # before the check: a refused job is a failed run for the report
-            refuse_seed_beside_seeds([str(o).split("=", 1)[0] for o in HydraConfig.get().overrides.task])
+            refuse_seed_beside_seeds(task_keys)
             run = to_run_config(cfg)
             return _job_returning_errors(run_checked, Prepared(cfg, run, run_dir, threads=run.threads), cfg)
-        refuse_seed_beside_seeds([str(o).split("=", 1)[0] for o in HydraConfig.get().overrides.task])
+        refuse_seed_beside_seeds(task_keys)
         run = to_run_config(cfg)
         checkpoint, saved = (
             (None, OmegaConf.load(rundir.saved_config(run_dir)))

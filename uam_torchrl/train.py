@@ -125,8 +125,6 @@ def _train_single(run: RunConfig, run_dir: Path, *, resume: bool, checkpoint: di
         env.set_rng_state(state["rng"]["env"])
     _refuse_finished_resume(member, resume)
     _train_members([member], env, resumed=resume)
-    if member.failure is not None:
-        raise RuntimeError(member.failure)
     return member.metrics
 
 
@@ -292,7 +290,7 @@ def _iterate(members: list[Member], env: UAMEnv, iterations: int, together_dir: 
                     _fail(members[k], iteration, f"its policy raised {error!r}")
         # Before the update, which may rewrite a batch's rewards as the team's (as_team_reward).
         episodes = [training_row(episode_values(part, run.env.battery.capacity_kwh)) for part in batches]
-        logs = _update(members, batches, stacked, iteration)
+        logs = _update(members, batches, stacked, iteration, isolate=together)
         collector.update_policy_weights_()
         now = time.perf_counter()
         for member, episode_means, log in zip(members, episodes, logs):
@@ -328,9 +326,10 @@ def _iterate(members: list[Member], env: UAMEnv, iterations: int, together_dir: 
     collector.shutdown()
 
 
-def _update(members: list[Member], batches, stacked, iteration: int) -> list[dict]:
-    """Each member's update logs: all at once (``stacked``), else member by member in its stream;
-    a member whose update raises or whose parameters become non-finite stops (the others go on)."""
+def _update(members: list[Member], batches, stacked, iteration: int, *, isolate: bool) -> list[dict]:
+    """Each member's update logs: all at once (``stacked``), else member by member in its stream.
+    With ``isolate`` (a run of seeds), a member whose update raises or whose parameters become
+    non-finite stops and the others go on; a single run's failure is the run's."""
     if stacked is not None:
         logs = stacked.update(batches, [m.stream for m in members])
     else:
@@ -339,16 +338,15 @@ def _update(members: list[Member], batches, stacked, iteration: int) -> list[dic
             if member.failure is not None:
                 logs.append({})
                 continue
-            if len(members) == 1:  # a single run: its failure is the run's
-                logs.append(member.algo.update(batch))
-                continue
             try:
                 with member.stream:
                     logs.append(member.algo.update(batch))
-            except Exception:  # noqa: BLE001
+            except Exception:
+                if not isolate:
+                    raise
                 _fail(member, iteration, "its update raised:\n" + traceback.format_exc())
                 logs.append({})
-    if len(members) > 1:
+    if isolate:
         for member in members:
             if member.failure is None and not _finite(member.algo):
                 _fail(member, iteration, "a parameter became NaN or infinite in its update")

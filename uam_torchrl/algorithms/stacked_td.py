@@ -61,6 +61,7 @@ class StackedTD:
         self.template = nets[0]
         named = [dict(net.named_parameters()) for net in nets]
         self.names = list(named[0])
+        self.index = {name: k for k, name in enumerate(self.names)}
         # Each seed's own parameter objects (its policy and critic hold them), in self.names' order.
         self.sources = [[params[name] for name in self.names] for params in named]
         # A Linear's weight (out, in) is kept as (S, in, out): its forward is then x @ W, and the
@@ -98,11 +99,10 @@ class StackedTD:
 
     def _load_optimizer_states(self) -> None:
         """Adam's moments from each seed's optimizer (a resumed run's), stacked like the parameters."""
-        index = {name: k for k, name in enumerate(self.names)}
         for part, (names, optimizers) in self.parts.items():
             stacked = self.optimizers[part]
             for name in names:
-                states = [opt.state.get(self.sources[s][index[name]]) for s, opt in enumerate(optimizers)]
+                states = [opt.state.get(self.sources[s][self.index[name]]) for s, opt in enumerate(optimizers)]
                 if all(state is None or not state for state in states):
                     continue
                 steps = {float(state["step"]) for state in states}
@@ -117,7 +117,6 @@ class StackedTD:
     def write_back(self) -> None:
         """Each seed's optimizer state into its own optimizer (a checkpoint saves them from there);
         parameters are written back after every update already."""
-        index = {name: k for k, name in enumerate(self.names)}
         for part, (names, optimizers) in self.parts.items():
             stacked = self.optimizers[part]
             for name in names:
@@ -129,7 +128,7 @@ class StackedTD:
                     self._seed_view(name, state["exp_avg_sq"]),
                 )
                 for s, optimizer in enumerate(optimizers):
-                    optimizer.state[self.sources[s][index[name]]] = {
+                    optimizer.state[self.sources[s][self.index[name]]] = {
                         "step": state["step"].clone(),
                         "exp_avg": exp_avg[s].contiguous().clone(),
                         "exp_avg_sq": exp_avg_sq[s].contiguous().clone(),
