@@ -128,3 +128,125 @@ def test_the_report_sets_imitation_alone_beside_rl(tmp_path):
     assert row[2] == "greedy_local" and row[3].startswith("71.00") and row[4].startswith("82.00") and row[5] == "2"
     plain = Run(tmp_path / "plain", "plain", {"algo": "dnn", "obs": "pomdp", "seed": 0, "services_per_episode": 1.0})
     assert imitation_table({("dnn", "pomdp"): Setting("dnn", "pomdp", [plain])}) is None
+
+
+def _kickstarted(algo_name: str, weight: float = 0.5):
+    """A tiny run's env and algorithm with kickstarting set, and one labelled collected batch."""
+    from uam_torchrl.imitation import Kickstart
+
+    run = _run(
+        f"algo={algo_name}", *IMITATE, f"train.imitation.kickstart={weight}", "train.imitation.kickstart_iterations=4"
+    )
+    env = UAMEnv(run.env, num_envs=run.train.num_envs, seed=run.seed)
+    torch.manual_seed(0)
+    algo = build_algorithm(run, env)
+    kickstart = Kickstart.of(run, env)
+    algo.set_kickstart(kickstart)
+    with torch.no_grad():
+        batch = env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False)
+    return run, env, algo, kickstart, batch
+
+
+def _teacher_ce(algo, batch) -> torch.Tensor:
+    """The kickstarting term computed apart: masked log-softmax of the actor's logits at the rule's
+    action, averaged over the pairs where the mask allows it."""
+    from uam_torchrl.algorithms.base import TEACHER_ACTION_KEY, TEACHER_VALID_KEY
+    from uam_torchrl.imitation import _masked_log_probs
+
+    log_probs = _masked_log_probs(algo.policy.module[0], batch)
+    chosen = log_probs.gather(-1, batch[TEACHER_ACTION_KEY][..., None])[..., 0]
+    valid = batch[TEACHER_VALID_KEY]
+    return -(chosen * valid).sum() / valid.sum()
+
+
+def test_kickstart_weight_falls_linearly_to_zero_and_stays():
+    from uam_torchrl.imitation import Kickstart
+
+    kickstart = Kickstart.__new__(Kickstart)
+    kickstart.initial_weight, kickstart.iterations = 0.8, 4
+    assert [kickstart.at(i) for i in (1, 2, 3, 4, 5, 9)] == pytest.approx([0.8, 0.6, 0.4, 0.2, 0.0, 0.0])
+    assert kickstart.weight == 0.0
+
+
+def test_kickstart_labels_a_batch_with_the_rules_actions():
+    from uam_torchrl.algorithms.base import TEACHER_ACTION_KEY, TEACHER_VALID_KEY
+
+    run, env, algo, kickstart, batch = _kickstarted("commnet_mappo")
+    labelled = algo.prepare(batch.clone())
+    with torch.no_grad():
+        expected = fixed_policy("greedy_local", env)(batch.clone())[env.action_key]
+    assert torch.equal(labelled[TEACHER_ACTION_KEY], expected)
+    mask = batch["agents", "action_mask"]
+    assert torch.equal(labelled[TEACHER_VALID_KEY], mask.gather(-1, expected[..., None])[..., 0])
+    assert labelled[TEACHER_VALID_KEY].float().mean() > 0.9  # the rule acts within the mask
+
+
+@pytest.mark.parametrize("algo_name", ["commnet_mappo", "commnet_ctde"])
+def test_kickstart_adds_its_weight_times_the_rules_cross_entropy(algo_name):
+    """PPO (through ClipPPOLoss's own distribution) and the TD learner (its plain-tensor losses) add
+    weight × the cross-entropy computed apart; the other losses are those without kickstarting."""
+    run, env, algo, kickstart, batch = _kickstarted(algo_name)
+    kickstart.at(2)  # 0.5 · (1 − 1/4)
+    sample = algo.prepare(batch.clone()).reshape(-1)[:32]
+    if algo_name == "commnet_mappo":
+        with torch.no_grad():
+            algo.loss.value_estimator(sample, params=algo.loss.critic_network_params, target_params=None)
+        losses = algo.loss(sample)
+        plain_kickstart, algo.loss.kickstart = algo.loss.kickstart, None
+        plain = algo.loss(sample)
+        algo.loss.kickstart = plain_kickstart
+    else:
+        losses = algo.losses(sample)
+        plain_kickstart, algo.kickstart = algo.kickstart, None
+        plain = algo.losses(sample)
+        algo.kickstart = plain_kickstart
+    expected = _teacher_ce(algo, sample)
+    assert losses["teacher_ce"].item() == pytest.approx(expected.item(), rel=1e-5)
+    assert losses["loss_imitation"].item() == pytest.approx(0.375 * expected.item(), rel=1e-5)
+    assert "loss_imitation" not in plain.keys()
+    for name in ("loss_objective", "loss_critic"):
+        torch.testing.assert_close(losses[name], plain[name])
+    # Its gradient reaches the actor and lowers the cross-entropy.
+    algo.actor_optimizer.zero_grad()
+    losses["loss_imitation"].backward()
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in algo.policy.parameters())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo_name", ["commnet_mappo", "commnet_ctde"])
+def test_a_kickstarted_run_logs_the_falling_weight_and_the_cross_entropy(tmp_path, algo_name):
+    run = _run(
+        f"algo={algo_name}",
+        *IMITATE,
+        "train.imitation.rounds=1",
+        "train.imitation.updates=10",
+        "train.imitation.kickstart=1.0",
+        "train.imitation.kickstart_iterations=2",
+    )
+    train(run, tmp_path)
+    rows = _rows(tmp_path / "train_log.csv")
+    assert [float(r["kickstart_weight"]) for r in rows] == [1.0, 0.5, 0.0, 0.0]
+    assert all(float(r["teacher_ce"]) > 0 for r in rows)
+    assert (tmp_path / METRICS).exists()
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (
+            ["algo=commnet_mappo", "train.imitation.kickstart=0.5"],
+            r"train.imitation.kickstart = 0.5 is not allowed with train.imitate = null",
+        ),
+        (
+            ["algo=commnet_mappo", *IMITATE, "train.imitation.kickstart=-1"],
+            r"train.imitation.kickstart = -1.0 is not allowed; expected a finite number >= 0",
+        ),
+        (
+            ["algo=commnet_mappo", *IMITATE, "train.imitation.kickstart_iterations=0"],
+            r"train.imitation.kickstart_iterations = 0 is not allowed",
+        ),
+    ],
+)
+def test_kickstart_refusals_name_the_bad_value(overrides, message):
+    with pytest.raises(ValueError, match=message):
+        _run(*overrides).validate()

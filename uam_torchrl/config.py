@@ -49,11 +49,17 @@ class ImitationConfig:
     # The critic fits the discounted returns of the rounds' episodes meanwhile, so RL does not start
     # from a critic that knows nothing of the imitated policy.
     critic: bool = True
+    # Kickstarting (Schmitt et al. 2018) during RL: the actor's loss also holds kickstart × the
+    # cross-entropy of the rule's actions on each RL batch's states, the weight falling linearly to 0
+    # over the first kickstart_iterations RL iterations, then RL alone. 0: RL alone after imitation.
+    kickstart: float = 0.0
+    kickstart_iterations: int = 100
 
     def validate(self) -> None:
-        for name in ("rounds", "updates", "batch_size"):
+        for name in ("rounds", "updates", "batch_size", "kickstart_iterations"):
             check_int(f"train.imitation.{name}", getattr(self, name), low=1)
         check_number("train.imitation.lr", self.lr, low=0.0)
+        check_number("train.imitation.kickstart", self.kickstart, low=0.0, strict=False)
 
 
 @dataclass
@@ -80,6 +86,11 @@ class TrainConfig:
         self.imitation.validate()
         if self.imitate is not None:
             check_choice("train.imitate", self.imitate, imitation_teachers())
+        elif self.imitation.kickstart > 0:
+            raise ValueError(
+                f"train.imitation.kickstart = {self.imitation.kickstart!r} is not allowed with train.imitate = null: "
+                f"there is no rule to imitate; expected train.imitate=<one of {', '.join(imitation_teachers())}>"
+            )
         check_int("train.num_envs", self.num_envs, low=1)
         check_int("train.checkpoint_every", self.checkpoint_every, low=1)
         check_choice("train.keep_best_by", self.keep_best_by, KEEP_BEST_BY)

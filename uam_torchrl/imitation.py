@@ -16,6 +16,12 @@ and, with ``train.imitation.critic``, the critic steps on the squared error to e
 discounted return from that state (the trainer's γ, and its team or individual reward), so that
 RL's first advantages come from a critic that has seen the imitated policy.
 
+With ``train.imitation.kickstart`` = λ₀ > 0 the rule keeps teaching during RL (kickstarting,
+Schmitt et al. 2018): every RL batch's states are labelled with the rule's action there, and the
+trainer's loss adds λ_i times their cross-entropy (the same L_actor, on the states the RL policy
+visits), λ_i = λ₀ · max(0, 1 − (i − 1) / ``kickstart_iterations``) in RL iteration i. The weight
+reaches 0, so RL alone has the last word and can leave the teacher behind.
+
 The phase plays its own env (seeded ``seed + IMITATION_SEED_OFFSET``) and uses the run's torch
 stream, so a run without it is unchanged bit for bit, and a seed trained among others imitates
 exactly as alone. It writes ``imitation_log.csv`` (per round: the acting policy's services, the
@@ -32,6 +38,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from uam_torchrl.algorithms.base import TEACHER_ACTION_KEY, TEACHER_VALID_KEY
 from uam_torchrl.algorithms.fixed import fixed_policy
 from uam_torchrl.algorithms.networks import VALUE_KEY
 from uam_torchrl.config import RunConfig
@@ -41,6 +48,35 @@ from uam_torchrl.rundir import IMITATION_DIR, IMITATION_LOG, write_rows_atomic
 
 IMITATION_SEED_OFFSET = 1_000_003  # apart from every training and evaluation seed a sweep uses
 LOG_FIELDS = ("round", "acting", "services", "loss_actor", "loss_critic", "agreement", "transitions")
+
+
+class Kickstart:
+    """The rule as a teacher during RL: ``label`` writes its actions into a batch, ``at`` sets the
+    weight of the iteration, which the trainers' losses multiply the cross-entropy by."""
+
+    def __init__(self, rule: str, env: UAMEnv, weight: float, iterations: int):
+        self.teacher = fixed_policy(rule, env)
+        self.initial_weight, self.iterations = weight, iterations
+        self.weight = weight
+
+    @classmethod
+    def of(cls, run: RunConfig, env: UAMEnv) -> "Kickstart | None":
+        config = run.train.imitation
+        if config.kickstart == 0:
+            return None
+        return cls(run.train.imitate, env, config.kickstart, config.kickstart_iterations)
+
+    def at(self, iteration: int) -> float:
+        """Set (and return) the weight of RL iteration ``iteration`` (1 the first)."""
+        self.weight = self.initial_weight * max(0.0, 1.0 - (iteration - 1) / self.iterations)
+        return self.weight
+
+    @torch.no_grad()
+    def label(self, batch: TensorDict) -> TensorDict:
+        action = self.teacher(batch.select(*self.teacher.in_keys).clone())[self.teacher.out_keys[0]]
+        batch.set(TEACHER_ACTION_KEY, action)
+        batch.set(TEACHER_VALID_KEY, batch[MASK_KEY].gather(-1, action[..., None])[..., 0])
+        return batch
 
 
 def discounted_returns(reward: torch.Tensor, gamma: float) -> torch.Tensor:

@@ -222,12 +222,16 @@ def _train_members(members: list[Member], env: UAMEnv, *, resumed: bool, togethe
     try:
         # Imitation before the first iteration (a resumed run has it behind it); with train.episodes=0
         # it is all the training, and the run's evaluation is the imitated policy's.
-        if start_iteration == 0 and first.run.train.imitate is not None:
-            from uam_torchrl.imitation import imitate
+        if first.run.train.imitate is not None:
+            from uam_torchrl.imitation import Kickstart, imitate
 
             for member in members:
-                with member.stream:
-                    imitate(member.algo, member.run, member.run_dir, member.run.device)
+                if start_iteration == 0:
+                    with member.stream:
+                        imitate(member.algo, member.run, member.run_dir, member.run.device)
+                kickstart = Kickstart.of(member.run, env)
+                if kickstart is not None:
+                    member.algo.set_kickstart(kickstart)
         if remaining:
             _iterate(members, env, iterations, together_dir)
         last = iterations if remaining else start_iteration
@@ -338,6 +342,7 @@ def _update(members: list[Member], batches, stacked, iteration: int, *, isolate:
     """Each member's update logs: all at once (``stacked``), else member by member in its stream.
     With ``isolate`` (a run of seeds), a member whose update raises or whose parameters become
     non-finite stops and the others go on; a single run's failure is the run's."""
+    weights = [m.algo.kickstart.at(iteration) if getattr(m.algo, "kickstart", None) else None for m in members]
     if stacked is not None:
         logs = stacked.update(batches, [m.stream for m in members])
     else:
@@ -354,6 +359,9 @@ def _update(members: list[Member], batches, stacked, iteration: int, *, isolate:
                     raise
                 _fail(member, iteration, "its update raised:\n" + traceback.format_exc())
                 logs.append({})
+    for log, weight in zip(logs, weights):
+        if weight is not None and log:
+            log["kickstart_weight"] = weight
     if isolate:
         for member in members:
             if member.failure is None and not _finite(member.algo):

@@ -10,6 +10,8 @@ from torchrl.objectives import A2CLoss, ValueEstimators
 
 from uam_torchrl.algorithms.base import (
     DIAGNOSTICS,
+    TEACHER_ACTION_KEY,
+    TEACHER_VALID_KEY,
     Algorithm,
     as_team_reward,
     explained_variance,
@@ -17,6 +19,7 @@ from uam_torchrl.algorithms.base import (
     minibatches,
     replay_buffer,
     spec_sizes,
+    teacher_cross_entropy,
     with_agent_done,
 )
 from uam_torchrl.algorithms.networks import VALUE_KEY
@@ -37,6 +40,12 @@ class ActorCritic(Algorithm):
         # fused: one kernel per step over all parameters (Algorithm 1 takes 55 000 small steps).
         self.actor_optimizer = torch.optim.Adam(self._policy.parameters(), lr=config.lr_actor, fused=True)
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic, fused=True)
+        self.kickstart = None  # the decaying imitation term during RL (imitation.Kickstart), if any
+
+    def set_kickstart(self, kickstart) -> None:
+        """Label every RL batch with ``kickstart``'s rule and add its weighted cross-entropy to the
+        actor's loss (train.imitation.kickstart)."""
+        self.kickstart = kickstart
 
     def set_loss_keys(self, loss, env: UAMEnv) -> None:
         loss.set_keys(
@@ -52,12 +61,19 @@ class ActorCritic(Algorithm):
 
     def prepare(self, batch: TensorDictBase) -> TensorDictBase:
         batch = with_agent_done(batch, self.reward_key)
+        if self.kickstart is not None:
+            batch = self.kickstart.label(batch)
         return as_team_reward(batch, self.reward_key) if self.config.reward == "team" else batch
 
     def optimize(self, losses) -> dict[str, torch.Tensor]:
         """One gradient step on actor and critic; returns the losses and gradient norms as 0-d tensors
         (read once per batch by ``mean_logs``, not once per step: no host sync inside the loop)."""
-        total = losses["loss_objective"] + losses["loss_critic"] + losses.get("loss_entropy", 0.0)
+        total = (
+            losses["loss_objective"]
+            + losses["loss_critic"]
+            + losses.get("loss_entropy", 0.0)
+            + losses.get("loss_imitation", 0.0)
+        )
         self.actor_optimizer.zero_grad(set_to_none=True)
         self.critic_optimizer.zero_grad(set_to_none=True)
         total.backward()
@@ -130,6 +146,10 @@ class TDActorCritic(ActorCritic):
         self.num_agents = spec_sizes(env).num_agents
         if config.replay:
             self.replay = replay_buffer(config, env, fixed_batch=False)  # all of a batch's mini-batches at once
+
+    def set_kickstart(self, kickstart) -> None:
+        super().set_kickstart(kickstart)
+        self.sample_keys += [TEACHER_ACTION_KEY, TEACHER_VALID_KEY]  # replayed with each transition
 
     def reference_loss(self, env: UAMEnv, estimator: ValueEstimators = ValueEstimators.TD0, **hyperparams) -> A2CLoss:
         loss = A2CLoss(
@@ -224,6 +244,11 @@ class TDActorCritic(ActorCritic):
         out["explained_variance"] = explained_variance(target, value.detach())
         if self.config.entropy_coeff > 0:
             out["loss_entropy"] = -self.config.entropy_coeff * entropy.mean()
+        if self.kickstart is not None:
+            teacher_log_p = log_p.gather(-1, sample.get(TEACHER_ACTION_KEY)[..., None])[..., 0]
+            teacher_ce = teacher_cross_entropy(teacher_log_p, sample.get(TEACHER_VALID_KEY))
+            out["teacher_ce"] = teacher_ce.detach()
+            out["loss_imitation"] = self.kickstart.weight * teacher_ce
         return out
 
     def _step(self, sample) -> dict[str, torch.Tensor]:

@@ -22,7 +22,19 @@ DIAGNOSTICS = {
     "clip_fraction": "clip_fraction",
     "kl_approx": "approx_kl",
     "explained_variance": "explained_variance",
+    "teacher_ce": "teacher_ce",  # kickstarting's cross-entropy of the rule's actions (unweighted)
 }
+
+# Kickstarting (``train.imitation.kickstart``, uam_torchrl/imitation.py): each RL batch's states
+# labelled with the rule's action there, and whether the mask allows it.
+TEACHER_ACTION_KEY = (GROUP, "teacher_action")
+TEACHER_VALID_KEY = (GROUP, "teacher_valid")
+
+
+def teacher_cross_entropy(teacher_log_prob: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """− mean of log π(a_rule | o_j) over the (transition, agent) pairs where the mask allows the
+    rule's action (where it does not, the env carries out another: that teaches nothing)."""
+    return -torch.where(valid, teacher_log_prob, 0.0).sum() / valid.sum().clamp_min(1)
 
 
 class Algorithm(abc.ABC):

@@ -8,15 +8,44 @@ from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from uam_torchrl.algorithms.actor_critic import ActorCritic
-from uam_torchrl.algorithms.base import mean_logs, minibatches
+from uam_torchrl.algorithms.base import (
+    TEACHER_ACTION_KEY,
+    TEACHER_VALID_KEY,
+    mean_logs,
+    minibatches,
+    teacher_cross_entropy,
+)
 from uam_torchrl.env import UAMEnv
+
+
+class KickstartedClipPPOLoss(ClipPPOLoss):
+    """TorchRL's ClipPPOLoss plus, with ``kickstart`` set (imitation.Kickstart), its weight × the
+    cross-entropy of the rule's actions, under the distribution the surrogate computed already (no
+    second forward of the actor). Without it, ClipPPOLoss's outputs unchanged."""
+
+    kickstart = None
+
+    def _log_weight(self, tensordict, adv_shape):
+        out = super()._log_weight(tensordict, adv_shape)
+        self._current_dist = out[1]
+        return out
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        out = super().forward(tensordict)
+        dist, self._current_dist = self._current_dist, None
+        if self.kickstart is not None:
+            teacher_log_prob = dist.log_prob(tensordict.get(TEACHER_ACTION_KEY))
+            teacher_ce = teacher_cross_entropy(teacher_log_prob, tensordict.get(TEACHER_VALID_KEY))
+            out.set("teacher_ce", teacher_ce.detach())
+            out.set("loss_imitation", self.kickstart.weight * teacher_ce)
+        return out
 
 
 class PPOActorCritic(ActorCritic):
     def __init__(self, components, env: UAMEnv):
         super().__init__(components, env)
         config = self.config
-        self.loss = ClipPPOLoss(
+        self.loss = KickstartedClipPPOLoss(
             actor_network=self._policy,
             critic_network=self.critic,
             clip_epsilon=config.clip_epsilon,
@@ -29,6 +58,10 @@ class PPOActorCritic(ActorCritic):
         )
         self.set_loss_keys(self.loss, env)
         self.loss.make_value_estimator(ValueEstimators.GAE, gamma=config.gamma, lmbda=config.gae_lambda)
+
+    def set_kickstart(self, kickstart) -> None:
+        super().set_kickstart(kickstart)
+        self.loss.kickstart = kickstart
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         batch = self.prepare(batch)

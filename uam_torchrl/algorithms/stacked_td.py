@@ -153,7 +153,9 @@ class StackedTD:
         for optimizer in self.optimizers.values():
             optimizer.zero_grad(set_to_none=True)
         out = self.loss(self._views(), sample)
-        total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)
+        total = (
+            out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0) + out.get("loss_imitation", 0.0)
+        )
         total.sum().backward()  # the seeds' losses share no parameter: each gets its own gradient
         logs = {
             "loss_actor": out["loss_objective"].detach(),
