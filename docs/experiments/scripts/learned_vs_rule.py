@@ -49,6 +49,16 @@ LEVERS: list[tuple[str, str, list[str]]] = [
         "imitation, twice the RL episodes, the TD actor's lr 1e-5 (1e-4)",
         ["train.imitate=greedy_local", "train.episodes=11000", "trainer.lr_actor=1e-5"],
     ),
+    (
+        "imitation_kickstart_budget_x2",
+        "imitation, twice the RL episodes, kickstarting (weight 1 falling to 0 over the first half)",
+        [
+            "train.imitate=greedy_local",
+            "train.episodes=11000",
+            "train.imitation.kickstart=1.0",
+            "train.imitation.kickstart_iterations=86",
+        ],
+    ),
     ("entropy_003", "PPO's entropy coefficient 0.03", ["trainer.entropy_coeff=0.03"]),
 ]
 RULE = "greedy_local"
