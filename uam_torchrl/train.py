@@ -342,7 +342,7 @@ def _update(members: list[Member], batches, stacked, iteration: int, *, isolate:
     """Each member's update logs: all at once (``stacked``), else member by member in its stream.
     With ``isolate`` (a run of seeds), a member whose update raises or whose parameters become
     non-finite stops and the others go on; a single run's failure is the run's."""
-    weights = [m.algo.kickstart.at(iteration) if getattr(m.algo, "kickstart", None) else None for m in members]
+    weights = [m.algo.kickstart.at(iteration) if m.algo.kickstart is not None else None for m in members]
     if stacked is not None:
         logs = stacked.update(batches, [m.stream for m in members])
     else:

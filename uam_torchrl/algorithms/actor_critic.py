@@ -40,7 +40,6 @@ class ActorCritic(Algorithm):
         # fused: one kernel per step over all parameters (Algorithm 1 takes 55 000 small steps).
         self.actor_optimizer = torch.optim.Adam(self._policy.parameters(), lr=config.lr_actor, fused=True)
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic, fused=True)
-        self.kickstart = None  # the decaying imitation term during RL (imitation.Kickstart), if any
 
     def set_kickstart(self, kickstart) -> None:
         """Label every RL batch with ``kickstart``'s rule and add its weighted cross-entropy to the

@@ -78,6 +78,9 @@ class Algorithm(abc.ABC):
         if state:
             raise ValueError(f"{type(self).__name__} has no state to load, got keys {sorted(state)}")
 
+    # The rule that keeps teaching during RL (imitation.Kickstart; actor-critics' set_kickstart).
+    kickstart = None
+
     # The replay memory is kept apart from ``state_dict``: it is large (up to 5·10⁴ transitions), so
     # only latest.pt carries it, which is what an exact resume needs (docs/training.md).
     replay = None
