@@ -3,14 +3,17 @@ dispatcher past the best rule with the same information (greedy_local).
 
     python docs/experiments/scripts/learned_vs_rule.py [--algos commnet_mappo commnet_ctde]
         [--levers NAME ...] [--seeds 0 1 2 3 4] [--jobs 2] [--out multirun/learned_vs_rule] [--dry-run]
-        [--no-train]
+        [--no-train] [--best-window W]
 
 Each (algorithm, lever) is one `python run.py algo=<algo> obs=pomdp seeds=[...] <lever's overrides>`
 into ``--out/<algo>_<lever>/`` (two side by side, one torch thread each); a finished run of seeds is
 read, not rerun (run.py's sweep continuation resumes a cut one: the same directory). The rule runs
 once on the same evaluation episodes. Every run's evaluation is read twice: as evaluated (the
 preset's action choice) and sampled (``evaluations/*_random``, written by eval_exploration.py's
-helper when missing), so the table shows both. Table: docs/experiments/results/learned_vs_rule.{json,md}:
+helper when missing), so the table shows both; with ``--best-window W`` also the checkpoint that
+ends the best W-iteration window of each seed's training services (what `train.keep_best=W` picks,
+from the training log alone), evaluated as the run's own evaluation was.
+Table: docs/experiments/results/learned_vs_rule.{json,md}:
 lever x services (IQM [95 % CI] over seeds) x share of greedy_local's.
 """
 
@@ -90,13 +93,21 @@ def finished(directory: Path, seeds: list[int]) -> bool:
     return all(is_finished(seed_dir(directory, s)) for s in seeds)
 
 
-def services(directory: Path, seeds: list[int], *, sampled: bool) -> list[float]:
-    """Each seed's services per evaluation episode, as evaluated or with sampled actions."""
+def services(directory: Path, seeds: list[int], *, sampled: bool, best_window: int | None = None) -> list[float]:
+    """Each seed's services per evaluation episode, as evaluated or with sampled actions, or (with
+    ``best_window``) at the checkpoint ending the best window of its training services."""
     from uam_torchrl.rundir import METRICS, seed_dir
 
     values = []
     for seed in seeds:
         run = seed_dir(directory, seed)
+        if best_window is not None:
+            sys.path.insert(0, str(ROOT / "docs" / "experiments" / "scripts"))
+            from scale_learning import _best_window, _train_log
+
+            own = json.loads((run / METRICS).read_text())
+            values.append(_best_window(run, best_window, _train_log(run), own)["services"])
+            continue
         if not sampled:
             values.append(json.loads((run / METRICS).read_text())["services_per_episode"])
             continue
@@ -114,6 +125,12 @@ def main() -> None:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", type=Path, default=ROOT / "multirun" / "learned_vs_rule")
+    parser.add_argument(
+        "--best-window",
+        type=int,
+        default=None,
+        help="also evaluate each seed's checkpoint ending its best window of this many training iterations",
+    )
     parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     parser.add_argument(
         "--no-train",
@@ -158,15 +175,18 @@ def main() -> None:
         directory = run_dir(args.out, algo, lever)
         if not finished(directory, seeds):
             continue
-        for sampled in (False, True):
-            values = services(directory, seeds, sampled=sampled)
+        evaluations = [("as evaluated", {}), ("sampled", {"sampled": True})]
+        if args.best_window:
+            evaluations.append((f"best {args.best_window}-iteration window", {"best_window": args.best_window}))
+        for evaluation, how in evaluations:
+            values = services(directory, seeds, sampled=how.get("sampled", False), best_window=how.get("best_window"))
             interval, share = iqm_interval(values), iqm_ratio(values, [rule])
             rows.append(
                 {
                     "algo": algo,
                     "lever": lever,
                     "what": levers[lever][0],
-                    "evaluation": "sampled" if sampled else "as evaluated",
+                    "evaluation": evaluation,
                     "services": values,
                     "iqm": [interval.estimate, interval.low, interval.high],
                     "share_of_rule": [share.estimate, share.low, share.high],
