@@ -3,7 +3,7 @@ dispatcher past the best rule with the same information (greedy_local).
 
     python docs/experiments/scripts/learned_vs_rule.py [--algos commnet_mappo commnet_ctde]
         [--levers NAME ...] [--seeds 0 1 2 3 4] [--jobs 2] [--out multirun/learned_vs_rule] [--dry-run]
-        [--no-train] [--best-window W]
+        [--no-train] [--best-window W] [--results-name NAME]
 
 Each (algorithm, lever) is one `python run.py algo=<algo> obs=pomdp seeds=[...] <lever's overrides>`
 into ``--out/<algo>_<lever>/`` (two side by side, one torch thread each); a finished run of seeds is
@@ -131,6 +131,11 @@ def main() -> None:
         default=None,
         help="also evaluate each seed's checkpoint ending its best window of this many training iterations",
     )
+    parser.add_argument(
+        "--results-name",
+        default="learned_vs_rule",
+        help="the table's file name in docs/experiments/results (without .json/.md)",
+    )
     parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     parser.add_argument(
         "--no-train",
@@ -193,7 +198,7 @@ def main() -> None:
                 }
             )
     RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "learned_vs_rule.json").write_text(
+    (RESULTS / f"{args.results_name}.json").write_text(
         json.dumps({"rule": RULE, "rule_services": rule, "rows": rows}, indent=1)
     )
     lines = [
@@ -209,7 +214,7 @@ def main() -> None:
             f"| {r['algo']} | {r['lever']}: {r['what']} | {r['evaluation']} | {e:.2f} [{lo:.2f}, {hi:.2f}] | "
             f"{s:.2f} [{slo:.2f}, {shi:.2f}] |"
         )
-    (RESULTS / "learned_vs_rule.md").write_text("\n".join(lines) + "\n")
+    (RESULTS / f"{args.results_name}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
