@@ -43,6 +43,7 @@ from uam_torchrl.algorithms.fixed import fixed_policy
 from uam_torchrl.algorithms.networks import VALUE_KEY
 from uam_torchrl.config import RunConfig
 from uam_torchrl.env import GROUP, UAMEnv
+from uam_torchrl.models import masked_log_softmax
 from uam_torchrl.models.actors import LOGITS_KEY, MASK_KEY
 from uam_torchrl.rundir import IMITATION_DIR, IMITATION_LOG, write_rows_atomic
 
@@ -154,8 +155,7 @@ def imitate(algo, run: RunConfig, run_dir: Path, device: str = "cpu") -> list[di
 
 def _masked_log_probs(logits_module, batch: TensorDict) -> torch.Tensor:
     logits = logits_module(batch.select(*logits_module.in_keys).clone())[LOGITS_KEY]
-    logits = logits.masked_fill(~batch[MASK_KEY], torch.finfo(logits.dtype).min)
-    return logits - logits.logsumexp(-1, keepdim=True)
+    return masked_log_softmax(logits, batch[MASK_KEY])
 
 
 def _step(data, logits_module, critic, actor_optimizer, critic_optimizer, config) -> tuple[float, float]:

@@ -25,7 +25,7 @@ from uam_torchrl.algorithms.base import (
 from uam_torchrl.algorithms.networks import VALUE_KEY
 from uam_torchrl.components import build
 from uam_torchrl.env import GROUP, UAMEnv
-from uam_torchrl.models import masked_policy
+from uam_torchrl.models import masked_log_softmax, masked_policy
 
 
 class ActorCritic(Algorithm):
@@ -225,10 +225,7 @@ class TDActorCritic(ActorCritic):
             if self.config.normalize_advantage:
                 actor_advantage = (advantage - advantage.mean()) / advantage.std().clamp_min(1e-6)
         inputs = [sample.get(key) for key in self.actor_in_keys]
-        logits = actor_net(*inputs)
-        # MaskedCategorical: invalid actions get probability 0 (their logits are replaced, not shifted).
-        logits = logits.masked_fill(~sample.get(self.mask_key), torch.finfo(logits.dtype).min)
-        log_p = logits - logits.logsumexp(-1, keepdim=True)  # log_softmax, 3x faster over 11 actions
+        log_p = masked_log_softmax(actor_net(*inputs), sample.get(self.mask_key))
         action_log_p = log_p.gather(-1, sample.get(self.action_key)[..., None])  # (n, J, 1)
         if self.config.importance_weight_clip is not None:
             ratio = (action_log_p.detach() - sample.get(self.behaviour_log_prob_key).detach()[..., None]).exp()
