@@ -94,7 +94,7 @@ class InvariantChecker:
         if env.capacity_on:  # on the env's current state: what this tensordict is, in a step loop
             from uam_torchrl.env.capacity import count_at_pads
 
-            parked = count_at_pads(env._standing() & ~env.emergency_stand, env.pad, env.num_vertiports)
+            parked = count_at_pads(env.standing() & ~env.emergency_stand, env.pad, env.num_vertiports)
             need(parked <= env.stands, "no vertiport over its stands (emergencies aside)")
             use = env.step_use
             need(

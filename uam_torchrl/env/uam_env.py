@@ -444,7 +444,7 @@ class UAMEnv(EnvBase):
             arrived, turned_away = self.queues.arrive(stamp, self._streams, mask, self._demand_scale(stamp))
             self.episode["passengers_arrived"] = self.episode["passengers_arrived"] + arrived
             self.episode["passengers_lost"] = self.episode["passengers_lost"] + turned_away
-        self.seats, _ = self.queues.board(self.pad, self.seats, self._standing() & m2, self.t)
+        self.seats, _ = self.queues.board(self.pad, self.seats, self.standing() & m2, self.t)
 
     def _demand_scale(self, step: torch.Tensor) -> torch.Tensor | None:
         """(B,) the time of day's multiplier of the arrival rates at ``step`` (its hour of the clock
@@ -454,7 +454,8 @@ class UAMEnv(EnvBase):
         hour = (self.start_hour + step.float() * (self.config.dt_s / 3600.0)).floor().long() % 24
         return self._hourly_demand[hour]
 
-    def _standing(self) -> torch.Tensor:
+    def standing(self) -> torch.Tensor:
+        """(num_envs, J) bool: the aircraft on a pad (parked, charging or waiting there), not lost."""
         return (self.pad >= 0) & ~self.lost
 
     # ------------------------------------------------------------------ step
@@ -530,7 +531,7 @@ class UAMEnv(EnvBase):
     def _share_fatos(self, action: torch.Tensor, nearest_pad: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """capacity.share_fatos's rules, counted; returns (the actions carried out, emergencies): a
         refused landing holds in the air (a hover), a refused take-off waits on its stand."""
-        parked = capacity.count_at_pads(self._standing(), self.pad, self.num_vertiports)
+        parked = capacity.count_at_pads(self.standing(), self.pad, self.num_vertiports)
         limits = {"fatos": self.fatos, "stands": self.stands}
         shared = capacity.share_fatos(
             action, self.pad, nearest_pad, parked, self.diverted, limits, self._index_order, _LAND, _TAKE_OFF
@@ -597,7 +598,7 @@ class UAMEnv(EnvBase):
             self.step_use["fato"] = operations.float()
             self.step_use["emergency"] = capacity.count_at_pads(landed & emergency, self.pad, n).float()
             v = self.vertiport_counters
-            v["stand_occupancy"] = v["stand_occupancy"] + capacity.count_at_pads(self._standing(), self.pad, n)
+            v["stand_occupancy"] = v["stand_occupancy"] + capacity.count_at_pads(self.standing(), self.pad, n)
             v["charger_occupancy"] = v["charger_occupancy"] + self.step_use["charging"]
             v["fato_operations"] = v["fato_operations"] + self.step_use["fato"]
         return landed
@@ -626,7 +627,7 @@ class UAMEnv(EnvBase):
         return {**self._observation(geometry), "reward": reward}
 
     def _board(self) -> None:
-        self.seats, _ = self.queues.board(self.pad, self.seats, self._standing(), self.t)
+        self.seats, _ = self.queues.board(self.pad, self.seats, self.standing(), self.t)
 
     def _check_safety(self, geometry: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """(collision, separation lost) per aircraft (B, J): between airborne aircraft only (parked
@@ -769,7 +770,7 @@ class UAMEnv(EnvBase):
         can_land = (nearest_m <= self.config.landing_radius_m) & flying
         if not self.config.land_at_departure:
             can_land = can_land & (nearest_pad != self.departure_pad)
-        on_pad = self._standing()
+        on_pad = self.standing()
         can_take_off = on_pad & (self.energy_kwh >= self.takeoff_min_kwh[self.pad.clamp_min(0)] - 1e-4)
         if self.capacity_on:  # a landing needs a free stand and a FATO there; a take-off a FATO
             parked = capacity.count_at_pads(on_pad, self.pad, self.num_vertiports).gather(1, nearest_pad)
