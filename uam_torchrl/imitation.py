@@ -38,7 +38,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from uam_torchrl.algorithms.base import TEACHER_ACTION_KEY, TEACHER_VALID_KEY
+from uam_torchrl.algorithms.base import TEACHER_ACTION_KEY, TEACHER_VALID_KEY, teacher_cross_entropy
 from uam_torchrl.algorithms.fixed import fixed_policy
 from uam_torchrl.algorithms.networks import VALUE_KEY
 from uam_torchrl.config import RunConfig
@@ -72,12 +72,18 @@ class Kickstart:
         self.weight = self.initial_weight * max(0.0, 1.0 - (iteration - 1) / self.iterations)
         return self.weight
 
-    @torch.no_grad()
     def label(self, batch: TensorDict) -> TensorDict:
-        action = self.teacher(batch.select(*self.teacher.in_keys).clone())[self.teacher.out_keys[0]]
-        batch.set(TEACHER_ACTION_KEY, action)
-        batch.set(TEACHER_VALID_KEY, batch[MASK_KEY].gather(-1, action[..., None])[..., 0])
-        return batch
+        return label_with_rule(self.teacher, batch)
+
+
+@torch.no_grad()
+def label_with_rule(teacher, batch: TensorDict) -> TensorDict:
+    """``batch`` with the rule's action in each state (TEACHER_ACTION_KEY) and whether the mask allows
+    it (TEACHER_VALID_KEY: where it does not, the env carries out another, and that teaches nothing)."""
+    action = teacher(batch.select(*teacher.in_keys).clone())[teacher.out_keys[0]]
+    batch.set(TEACHER_ACTION_KEY, action)
+    batch.set(TEACHER_VALID_KEY, batch[MASK_KEY].gather(-1, action[..., None])[..., 0])
+    return batch
 
 
 def discounted_returns(reward: torch.Tensor, gamma: float) -> torch.Tensor:
@@ -93,15 +99,10 @@ def discounted_returns(reward: torch.Tensor, gamma: float) -> torch.Tensor:
 def _labelled(rollout: TensorDict, teacher, keys: list, run: RunConfig) -> TensorDict:
     """The rollout's states (flattened over environments and steps) with the rule's action there
     and, for the critic, the return from there."""
-    states = rollout.select(*keys).clone()
-    with torch.no_grad():
-        label = teacher(states.clone())[teacher.out_keys[0]]
+    states = label_with_rule(teacher, rollout.select(*keys).clone())
     reward = rollout["next", GROUP, "reward"]
     if run.trainer.reward == "team":
         reward = reward.mean(-2, keepdim=True).expand_as(reward)
-    states.set((GROUP, "rule_action"), label)
-    # A rule's action the mask forbids (the env carries out another) teaches nothing: left out.
-    states.set((GROUP, "rule_valid"), rollout[MASK_KEY].gather(-1, label[..., None])[..., 0])
     states.set((GROUP, "return"), discounted_returns(reward, run.trainer.gamma))
     return states.reshape(-1)
 
@@ -162,9 +163,8 @@ def _step(data, logits_module, critic, actor_optimizer, critic_optimizer, config
     index = torch.randint(data.numel(), (min(config.batch_size, data.numel()),), device=data.device)
     batch = data[index]
     log_probs = _masked_log_probs(logits_module, batch)
-    valid = batch[GROUP, "rule_valid"]
-    chosen = log_probs.gather(-1, batch[GROUP, "rule_action"][..., None])[..., 0]
-    loss_actor = -(chosen * valid).sum() / valid.sum().clamp_min(1)
+    chosen = log_probs.gather(-1, batch[TEACHER_ACTION_KEY][..., None])[..., 0]
+    loss_actor = teacher_cross_entropy(chosen, batch[TEACHER_VALID_KEY])
     actor_optimizer.zero_grad(set_to_none=True)
     loss_actor.backward()
     actor_optimizer.step()
@@ -184,7 +184,7 @@ def _agreement(data: TensorDict, logits_module) -> float:
     (among those where the rule's action is valid)."""
     agree, valid = [], []
     for part in data.split(4096):
-        agree.append((_masked_log_probs(logits_module, part).argmax(-1) == part[GROUP, "rule_action"]).reshape(-1))
-        valid.append(part[GROUP, "rule_valid"].reshape(-1))
+        agree.append((_masked_log_probs(logits_module, part).argmax(-1) == part[TEACHER_ACTION_KEY]).reshape(-1))
+        valid.append(part[TEACHER_VALID_KEY].reshape(-1))
     agree, valid = torch.cat(agree), torch.cat(valid)
     return (agree & valid).sum().item() / max(1, valid.sum().item())

@@ -20,6 +20,7 @@ from uam_torchrl.algorithms.base import (
     replay_buffer,
     spec_sizes,
     teacher_cross_entropy,
+    total_loss,
     with_agent_done,
 )
 from uam_torchrl.algorithms.networks import VALUE_KEY
@@ -67,15 +68,9 @@ class ActorCritic(Algorithm):
     def optimize(self, losses) -> dict[str, torch.Tensor]:
         """One gradient step on actor and critic; returns the losses and gradient norms as 0-d tensors
         (read once per batch by ``mean_logs``, not once per step: no host sync inside the loop)."""
-        total = (
-            losses["loss_objective"]
-            + losses["loss_critic"]
-            + losses.get("loss_entropy", 0.0)
-            + losses.get("loss_imitation", 0.0)
-        )
         self.actor_optimizer.zero_grad(set_to_none=True)
         self.critic_optimizer.zero_grad(set_to_none=True)
-        total.backward()
+        total_loss(losses).backward()
         logs = {
             "loss_actor": losses["loss_objective"].detach(),
             "loss_critic": losses["loss_critic"].detach(),

@@ -31,6 +31,17 @@ TEACHER_ACTION_KEY = (GROUP, "teacher_action")
 TEACHER_VALID_KEY = (GROUP, "teacher_valid")
 
 
+def total_loss(losses) -> torch.Tensor:
+    """The sum a step descends: the actor's objective, the critic's loss and, where present, the
+    entropy bonus and kickstarting's imitation term."""
+    return (
+        losses["loss_objective"]
+        + losses["loss_critic"]
+        + losses.get("loss_entropy", 0.0)
+        + losses.get("loss_imitation", 0.0)
+    )
+
+
 def teacher_cross_entropy(teacher_log_prob: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     """− mean of log π(a_rule | o_j) over the (transition, agent) pairs where the mask allows the
     rule's action (where it does not, the env carries out another: that teaches nothing)."""

@@ -23,7 +23,7 @@ from torch import nn
 from torch.func import functional_call, vmap
 from torchrl.modules.models.multiagent import MultiAgentNetBase
 
-from uam_torchrl.algorithms.base import DIAGNOSTICS
+from uam_torchrl.algorithms.base import DIAGNOSTICS, total_loss
 
 
 def _plain(net: nn.Module) -> nn.Module:
@@ -153,10 +153,7 @@ class StackedTD:
         for optimizer in self.optimizers.values():
             optimizer.zero_grad(set_to_none=True)
         out = self.loss(self._views(), sample)
-        total = (
-            out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0) + out.get("loss_imitation", 0.0)
-        )
-        total.sum().backward()  # the seeds' losses share no parameter: each gets its own gradient
+        total_loss(out).sum().backward()  # the seeds' losses share no parameter: each gets its own gradient
         logs = {
             "loss_actor": out["loss_objective"].detach(),
             "loss_critic": out["loss_critic"].detach(),
