@@ -307,8 +307,16 @@ def test_the_learned_vs_rule_preset_starts_each_learner_from_greedy_local_and_ru
             for algo in params.algo.split(",")
         }
     learned = {algo: run for algo, run in runs.items() if run.trainer.trainable}
-    assert sorted(learned) == ["commnet_ctde_imitation", "commnet_mappo_imitation", "commnet_mappo_imitation_queues"]
-    assert len({run.label for run in learned.values()}) == 3  # the report keeps them apart
+    assert sorted(learned) == [
+        "commnet_ctde_imitation",
+        "commnet_ctde_kickstart",
+        "commnet_mappo_imitation",
+        "commnet_mappo_imitation_queues",
+    ]
+    assert len({run.label for run in learned.values()}) == 4  # the report keeps them apart
+    kickstart = learned["commnet_ctde_kickstart"].train
+    assert (kickstart.imitation.kickstart, kickstart.imitation.kickstart_iterations, kickstart.keep_best) == (1.0, 86, 20)
+    assert learned["commnet_ctde_imitation"].train.imitation.kickstart == 0
     for algo, run in runs.items():
         assert run.train.episodes == 11000
         assert run.train.imitate == ("greedy_local" if algo in learned else None)

@@ -12,7 +12,7 @@ hydra:
   sweeper:
     params:
       seeds: "[0,1,2,3,4],[5,6,7,8,9]"
-      algo: commnet_mappo_imitation,commnet_mappo_imitation_queues,commnet_ctde_imitation,greedy_local,greedy,monte_carlo
+      algo: commnet_mappo_imitation,commnet_mappo_imitation_queues,commnet_ctde_imitation,commnet_ctde_kickstart,greedy_local,greedy,monte_carlo
       obs: pomdp
   sweep:
     dir: multirun/learned_vs_rule/${now:%Y-%m-%d_%H-%M-%S-%f}
