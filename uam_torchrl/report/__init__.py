@@ -11,7 +11,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from uam_torchrl.report.claims import Claim, check_claims
+from uam_torchrl.report.claims import Claim, check_claims, split_claims, unchecked_lines
 from uam_torchrl.report.dashboard import RUN_PAGES, write_dashboard
 from uam_torchrl.report.figures import Figure, all_figures
 from uam_torchrl.report.marl_eval import write_marl_eval
@@ -51,7 +51,14 @@ def results_markdown(
         lines += ["**Failed or unfinished runs** (left out of every table):", ""]
         lines += [f"- `{f.name}`: {f.reason}" for f in failed] + [""]
     lines += [f"- {note}" for note in notes] + ([""] if notes else [])
-    lines += ["## Claims", "", claims_table(claims).markdown(), "## Tables", ""]
+    checked, unchecked = split_claims(claims)
+    lines += ["## Claims", ""]
+    if checked:
+        lines += [claims_table(checked).markdown()]
+    if unchecked:
+        heading, *items = unchecked_lines(unchecked)
+        lines += [heading, "", *(f"- {item}" for item in items), ""]
+    lines += ["## Tables", ""]
     lines += [t.markdown() for t in tables]
     lines += ["## Figures", ""]
     for figure in figures:

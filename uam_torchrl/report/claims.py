@@ -380,3 +380,14 @@ LEARNERS = {
     "TD actor-critic (the paper's)": ("commnet_ctde", "hybrid", "dnn", "iac"),
     "PPO (beyond the paper)": ("commnet_mappo", "hybrid_mappo", "dnn_mappo", "commnet_ippo"),
 }
+
+
+def split_claims(claims: list[Claim]) -> tuple[list[Claim], list[Claim]]:
+    """The claims these runs decide (holds, does not hold, inconclusive), and those they cannot
+    check for want of runs (a sweep beyond the paper holds few of the paper's settings)."""
+    return [c for c in claims if c.verdict != NOT_CHECKED], [c for c in claims if c.verdict == NOT_CHECKED]
+
+
+def unchecked_lines(unchecked: list[Claim]) -> list[str]:
+    """The claims left unchecked, one line each with what it needs, under one heading line."""
+    return [f"Not checked here, for want of runs ({len(unchecked)}):", *(f"{c.claim}: {c.evidence}" for c in unchecked)]

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from uam_torchrl.report import paper
-from uam_torchrl.report.claims import Claim
+from uam_torchrl.report.claims import Claim, split_claims, unchecked_lines
 from uam_torchrl.report.figures import Figure, vertiport_map
 from uam_torchrl.report.runs import FailedRun, ReportError, Run
 from uam_torchrl.report.tables import Table
@@ -96,12 +96,18 @@ def table_html(table: Table) -> str:
 
 def claims_html(claims: list[Claim]) -> str:
     css = {"holds": "holds", "does not hold": "fails"}
+    claims, unchecked = split_claims(claims)
+    note = ""
+    if unchecked:
+        heading, *items = unchecked_lines(unchecked)
+        note = f"<p class='note'>{_esc(heading)}</p><ul>" + "".join(f"<li>{_esc(i)}</li>" for i in items) + "</ul>"
     rows = "".join(
         f"<tr><td>{_esc(c.claim)}</td><td class='{css.get(c.verdict, 'unchecked')}'>{_esc(c.verdict)}"
         f"</td><td>{_esc(c.evidence)}</td></tr>"
         for c in claims
     )
-    return f"<table><tr><th>Claim</th><th>Verdict</th><th>Evidence</th></tr>{rows}</table>"
+    table = f"<table><tr><th>Claim</th><th>Verdict</th><th>Evidence</th></tr>{rows}</table>" if claims else ""
+    return table + note
 
 
 def _data_uri(png: Path) -> str:
