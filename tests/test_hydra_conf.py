@@ -315,7 +315,8 @@ def test_the_learned_vs_rule_preset_starts_each_learner_from_greedy_local_and_ru
     ]
     assert len({run.label for run in learned.values()}) == 4  # the report keeps them apart
     kickstart = learned["commnet_ctde_kickstart"].train
-    assert (kickstart.imitation.kickstart, kickstart.imitation.kickstart_iterations, kickstart.keep_best) == (1.0, 86, 20)
+    assert (kickstart.imitation.kickstart, kickstart.imitation.kickstart_iterations) == (1.0, 86)
+    assert kickstart.keep_best == 20
     assert learned["commnet_ctde_imitation"].train.imitation.kickstart == 0
     for algo, run in runs.items():
         assert run.train.episodes == 11000

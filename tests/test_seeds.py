@@ -11,6 +11,7 @@ import torch
 from conftest import FOUR_ITERATIONS, run_py
 from conftest import train_log_without_timing as _log
 from omegaconf import OmegaConf
+from tensordict.nn import InteractionType, set_interaction_type
 
 from uam_torchrl import train as train_module
 from uam_torchrl.algorithms import build_algorithm
@@ -20,8 +21,9 @@ from uam_torchrl.cli import compose_config
 from uam_torchrl.config import to_run_config
 from uam_torchrl.env import UAMEnv
 from uam_torchrl.eval_agents import read_evaluation
+from uam_torchrl.models.actors import LOGITS_KEY, MASK_KEY
 from uam_torchrl.rundir import is_finished, is_run_dir
-from uam_torchrl.seeds import Stream
+from uam_torchrl.seeds import SeedsPolicy, Stream
 from uam_torchrl.train import seed_run, train
 
 TINY = [o for o in FOUR_ITERATIONS if not o.startswith("algo=")]
@@ -103,6 +105,51 @@ def test_each_seeds_first_episodes_are_its_single_runs(algo, tmp_path):
     assert len(columns) >= 16
     assert {c: stacked[c] for c in columns} == {c: single[c] for c in columns}
     assert _log(tmp_path / "stacked" / "seed_3")[0]["episode_reward"] != single["episode_reward"]
+
+
+@pytest.mark.parametrize("algo", ["commnet_ctde", "hybrid", "dnn", "commnet_mappo", "iac"])
+def test_the_seeds_policy_samples_each_block_as_its_seeds_own_policy_bit_for_bit(algo):
+    """The actor-critics' masked categorical actors sample with one distribution over all blocks,
+    each seed drawing its rows in its own stream: over several steps every action, log-probability
+    and logit equals what each seed's own policy gives on its block in its stream, and the streams
+    end where the seeds' own end."""
+    run = _run(f"algo={algo}")
+    seeds, per_seed = [3, 1, 4], 3
+    env = UAMEnv(run.env, num_envs=per_seed * len(seeds), seed=seeds)
+    algos, states = [], []
+    for seed in seeds:
+        torch.manual_seed(seed)
+        algos.append(build_algorithm(seed_run(run, seed), env))
+        states.append(torch.get_rng_state())
+    streams, own_streams = [Stream(s.clone()) for s in states], [Stream(s.clone()) for s in states]
+    policy = SeedsPolicy([a.policy for a in algos], streams, MASK_KEY, env.action_key)
+    assert policy.parts is not None
+    keys = [env.action_key, ("agents", "action_log_prob"), LOGITS_KEY]
+    td = env.reset()
+    with set_interaction_type(InteractionType.RANDOM):
+        for _ in range(4):
+            together = policy(td.clone())
+            own = []
+            for algo, stream, block in zip(algos, own_streams, td.clone().split(per_seed)):
+                with stream:
+                    own.append(algo.policy(block))
+            for key in keys:
+                assert torch.equal(together.get(key), torch.cat([o.get(key) for o in own])), key
+            td = env.step_mdp(env.step(together))
+    assert all(torch.equal(a.get_state(), b.get_state()) for a, b in zip(streams, own_streams))
+
+
+def test_the_seeds_policy_draws_dqns_epsilon_greedy_seed_by_seed():
+    """A policy that is no masked categorical actor (DQN's ε-greedy Q-network) runs whole on each block."""
+    run = _run("algo=dqn")
+    env = UAMEnv(run.env, num_envs=2, seed=[0, 1])
+    algos = [build_algorithm(seed_run(run, seed), env) for seed in (0, 1)]
+    policy = SeedsPolicy(
+        [a.policy for a in algos], [Stream(torch.get_rng_state()) for _ in algos], MASK_KEY, env.action_key
+    )
+    assert policy.parts is None
+    with set_interaction_type(InteractionType.RANDOM):
+        assert policy(env.reset()).get(env.action_key).shape == (2, env.num_agents)
 
 
 @pytest.mark.parametrize("algo", ["dqn", "commnet_mappo", "iac"])

@@ -20,7 +20,8 @@ from typing import Sequence
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase
+from tensordict.nn import InteractionType, TensorDictModuleBase, interaction_type
+from torchrl.modules import MaskedCategorical, ProbabilisticActor
 
 from uam_torchrl.checkpoint import _atomic_save, load_checkpoint
 from uam_torchrl.rundir import CHECKPOINTS, LATEST_CHECKPOINT, iteration_file, write_json_atomic
@@ -59,10 +60,29 @@ class Stream:
             self._state = state.clone()
 
 
+def _masked_categorical_parts(policy) -> tuple[TensorDictModuleBase, TensorDictModuleBase] | None:
+    """(logits module, distribution module) of a ProbabilisticActor that samples a MaskedCategorical
+    from one logits network and writes its log-probability, else None."""
+    if not isinstance(policy, ProbabilisticActor) or len(policy.module) != 2:
+        return None
+    logits, distribution = policy.module
+    if distribution.distribution_class is not MaskedCategorical or not distribution.return_log_prob:
+        return None
+    if distribution.num_samples is not None or len(distribution.out_keys) != 2:
+        return None
+    return logits, distribution
+
+
 class SeedsPolicy(TensorDictModuleBase):
     """The collector's policy over the shared env: seed k's policy acts on its block of
     sub-environments, drawing from its own stream. A seed whose policy fails (``failed``) acts on
-    as its first valid action, drawing nothing, so the other seeds' streams are untouched."""
+    as its first valid action, drawing nothing, so the other seeds' streams are untouched.
+
+    Masked categorical actors (every actor-critic's) sample with one distribution over all blocks:
+    each seed's network computes its block's logits, and only the draw runs seed by seed, in the
+    seed's stream, as ``Categorical.sample`` draws it; the rows' probabilities and log-probabilities
+    are row by row what each seed's own distribution computes, so every seed acts exactly as its own
+    policy would, at less than half the per-seed cost of the tensordict modules around it."""
 
     def __init__(self, policies: Sequence[TensorDictModuleBase], streams: Sequence[Stream], mask_key, action_key):
         super().__init__()
@@ -72,8 +92,12 @@ class SeedsPolicy(TensorDictModuleBase):
         self.out_keys = sorted({key for p in policies for key in p.out_keys}, key=str)
         self.mask_key, self.action_key = mask_key, action_key
         self.failed: dict[int, BaseException] = {}
+        parts = [_masked_categorical_parts(policy) for policy in policies]
+        self.parts = parts if all(part is not None for part in parts) else None
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self.parts is not None and interaction_type() is InteractionType.RANDOM:
+            return self._sample_masked_categorical(tensordict)
         blocks = tensordict.split(tensordict.shape[0] // len(self.policies))
         outputs: list[TensorDictBase | None] = []
         for k, (policy, stream, block) in enumerate(zip(self.policies, self.streams, blocks)):
@@ -97,6 +121,49 @@ class SeedsPolicy(TensorDictModuleBase):
                 outputs[k] = out
         for key in keys:
             tensordict.set(key, torch.cat([out.get(key) for out in outputs]))
+        return tensordict
+
+    def _sample_masked_categorical(self, tensordict: TensorDictBase) -> TensorDictBase:
+        blocks = tensordict.split(tensordict.shape[0] // len(self.policies))
+        logits_key = self.parts[0][0].out_keys[0]
+        distribution = self.parts[0][1]
+        logits = []
+        for k, ((logits_module, _), block) in enumerate(zip(self.parts, blocks)):
+            out = None
+            if k not in self.failed:
+                try:
+                    out = logits_module(block.select(*logits_module.in_keys)).get(logits_key)
+                except Exception as error:  # noqa: BLE001 - one seed's failure is that seed's
+                    self.failed[k] = error
+            logits.append(out)
+        healthy = next((out for out in logits if out is not None), None)
+        if healthy is None:
+            raise RuntimeError(f"every seed's policy failed; the first: {self.failed[min(self.failed)]!r}")
+        logits = [torch.zeros_like(healthy) if out is None else out for out in logits]
+        tensordict.set(logits_key, torch.cat(logits))
+        dist = distribution.get_dist(tensordict)
+        probs = dist.probs.split(healthy.shape[0])
+        actions = []
+        for k, (stream, block) in enumerate(zip(self.streams, blocks)):
+            action = None
+            if k not in self.failed:
+                try:
+                    with stream:  # Categorical.sample's draw, on this seed's rows alone
+                        draw = torch.multinomial(probs[k].reshape(-1, probs[k].shape[-1]), 1, True).T
+                    action = draw.reshape(probs[k].shape[:-1])
+                except Exception as error:  # noqa: BLE001 - one seed's failure is that seed's
+                    self.failed[k] = error
+            if action is None:  # the first valid action (the env still steps this block)
+                action = block.get(self.mask_key).int().argmax(-1)
+            actions.append(action)
+        action_key, log_prob_key = distribution.out_keys
+        action = torch.cat(actions)
+        log_prob = dist.log_prob(action)
+        for k in self.failed:  # zeros, as the other keys of a failed seed's block
+            log_prob[k * healthy.shape[0] : (k + 1) * healthy.shape[0]] = 0
+            tensordict.get(logits_key)[k * healthy.shape[0] : (k + 1) * healthy.shape[0]] = 0
+        tensordict.set(action_key, action)
+        tensordict.set(log_prob_key, log_prob)
         return tensordict
 
 

@@ -25,6 +25,8 @@ from torchrl.modules.models.multiagent import MultiAgentNetBase
 
 from uam_torchrl.algorithms.base import DIAGNOSTICS, total_loss
 
+STACK_STEPS = 32  # gradient steps whose mini-batches are stacked at once (update)
+
 
 def _plain(net: nn.Module) -> nn.Module:
     """A shared-parameter MultiAgentNetBase as its one inner network holding the same parameter
@@ -176,11 +178,14 @@ class StackedTD:
             with stream:  # the seed's replay draws, as in a run of its own
                 columns.append(algo.draws(batch))
         steps = len(next(iter(columns[0].values())))
-        # Each step's mini-batches stacked when it runs: all of them at once would be (steps, S, |B|,
-        # ...), 0.7 GB of observations at S = 10, and the steps ~20 % slower for the memory traffic.
-        steps_logs = [
-            self._step({key: torch.stack([c[key][k] for c in columns]) for key in columns[0]}) for k in range(steps)
-        ]
+        # The seeds' mini-batches stacked STACK_STEPS steps at a time, (steps, S, |B|, ...): one stack
+        # per key and chunk instead of S selections and a stack per key and step, while all of them
+        # at once would be 0.7 GB of observations at S = 10, the steps ~20 % slower for the traffic.
+        steps_logs = []
+        for start in range(0, steps, STACK_STEPS):
+            chunk = {key: torch.stack([c[key][start : start + STACK_STEPS] for c in columns], 1) for key in columns[0]}
+            for k in range(min(STACK_STEPS, steps - start)):
+                steps_logs.append(self._step({key: column[k] for key, column in chunk.items()}))
         self._write_parameters()
         for algo in self.algos:
             algo.updates += steps
