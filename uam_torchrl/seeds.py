@@ -99,19 +99,13 @@ class SeedsPolicy(TensorDictModuleBase):
         if self.parts is not None and interaction_type() is InteractionType.RANDOM:
             return self._sample_masked_categorical(tensordict)
         blocks = tensordict.split(tensordict.shape[0] // len(self.policies))
-        outputs: list[TensorDictBase | None] = []
-        for k, (policy, stream, block) in enumerate(zip(self.policies, self.streams, blocks)):
-            out = None
-            if k not in self.failed:
-                try:
-                    with stream:
-                        out = policy(block)
-                except Exception as error:  # noqa: BLE001 - one seed's failure is that seed's
-                    self.failed[k] = error
-            outputs.append(out)
-        healthy = next((out for out in outputs if out is not None), None)
-        if healthy is None:
-            raise RuntimeError(f"every seed's policy failed; the first: {self.failed[min(self.failed)]!r}")
+
+        def act(policy, stream, block):
+            with stream:
+                return policy(block)
+
+        outputs = [self._isolated(k, act, *args) for k, args in enumerate(zip(self.policies, self.streams, blocks))]
+        healthy = self._first_healthy(outputs)
         # Every key a policy writes, also those the input carries from the last step already.
         keys = [key for key in healthy.keys(True, True) if key in self.out_keys]
         for k, out in enumerate(outputs):
@@ -123,39 +117,47 @@ class SeedsPolicy(TensorDictModuleBase):
             tensordict.set(key, torch.cat([out.get(key) for out in outputs]))
         return tensordict
 
+    def _isolated(self, k: int, work, *args):
+        """``work(*args)`` for seed ``k``, or None once that seed has failed (now or before): one
+        seed's failure is that seed's."""
+        if k in self.failed:
+            return None
+        try:
+            return work(*args)
+        except Exception as error:  # noqa: BLE001
+            self.failed[k] = error
+            return None
+
+    def _first_healthy(self, outputs: list):
+        healthy = next((out for out in outputs if out is not None), None)
+        if healthy is None:
+            raise RuntimeError(f"every seed's policy failed; the first: {self.failed[min(self.failed)]!r}")
+        return healthy
+
     def _sample_masked_categorical(self, tensordict: TensorDictBase) -> TensorDictBase:
         blocks = tensordict.split(tensordict.shape[0] // len(self.policies))
         logits_key = self.parts[0][0].out_keys[0]
         distribution = self.parts[0][1]
-        logits = []
-        for k, ((logits_module, _), block) in enumerate(zip(self.parts, blocks)):
-            out = None
-            if k not in self.failed:
-                try:
-                    out = logits_module(block.select(*logits_module.in_keys)).get(logits_key)
-                except Exception as error:  # noqa: BLE001 - one seed's failure is that seed's
-                    self.failed[k] = error
-            logits.append(out)
-        healthy = next((out for out in logits if out is not None), None)
-        if healthy is None:
-            raise RuntimeError(f"every seed's policy failed; the first: {self.failed[min(self.failed)]!r}")
-        logits = [torch.zeros_like(healthy) if out is None else out for out in logits]
-        tensordict.set(logits_key, torch.cat(logits))
+
+        def seed_logits(logits_module, block):
+            return logits_module(block.select(*logits_module.in_keys)).get(logits_key)
+
+        def draw(stream, probs):
+            with stream:  # Categorical.sample's draw, on this seed's rows alone
+                return torch.multinomial(probs.reshape(-1, probs.shape[-1]), 1, True).T.reshape(probs.shape[:-1])
+
+        logits = [
+            self._isolated(k, seed_logits, part[0], block) for k, (part, block) in enumerate(zip(self.parts, blocks))
+        ]
+        healthy = self._first_healthy(logits)
+        tensordict.set(logits_key, torch.cat([torch.zeros_like(healthy) if out is None else out for out in logits]))
         dist = distribution.get_dist(tensordict)
-        probs = dist.probs.split(healthy.shape[0])
-        actions = []
-        for k, (stream, block) in enumerate(zip(self.streams, blocks)):
-            action = None
-            if k not in self.failed:
-                try:
-                    with stream:  # Categorical.sample's draw, on this seed's rows alone
-                        draw = torch.multinomial(probs[k].reshape(-1, probs[k].shape[-1]), 1, True).T
-                    action = draw.reshape(probs[k].shape[:-1])
-                except Exception as error:  # noqa: BLE001 - one seed's failure is that seed's
-                    self.failed[k] = error
-            if action is None:  # the first valid action (the env still steps this block)
-                action = block.get(self.mask_key).int().argmax(-1)
-            actions.append(action)
+        actions = [
+            self._isolated(k, draw, stream, probs)
+            for k, (stream, probs) in enumerate(zip(self.streams, dist.probs.split(healthy.shape[0])))
+        ]
+        # A failed seed's block: the first valid action (the env still steps it)
+        actions = [blocks[k].get(self.mask_key).int().argmax(-1) if a is None else a for k, a in enumerate(actions)]
         action_key, log_prob_key = distribution.out_keys
         action = torch.cat(actions)
         log_prob = dist.log_prob(action)
