@@ -1,3 +1,5 @@
+import warnings
+
 import pytest
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -67,7 +69,11 @@ def test_ppo_logs_approx_kl_clip_fraction_and_explained_variance():
     torch.manual_seed(0)
     env = UAMEnv(EnvConfig(episode_length_s=600.0), num_envs=2, seed=0)
     algo = build_algorithm(Components(PPOConfig(ppo_epochs=2), CommNetActorConfig(), CentralizedCriticConfig()), env)
-    logs = algo.update(_one_batch(algo, env))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        logs = algo.update(_one_batch(algo, env))
+    # the advantage is standardised over the agents too, on purpose: TorchRL's warning is not shown
+    assert not [w for w in caught if "advantage normalization" in str(w.message)]
     assert {"approx_kl", "clip_fraction", "explained_variance", "loss_actor", "loss_critic"} <= logs.keys()
     assert all(isinstance(logs[name], float) for name in ("approx_kl", "clip_fraction", "explained_variance"))
     assert torch.isfinite(torch.tensor(logs["approx_kl"]))

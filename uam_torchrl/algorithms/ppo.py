@@ -3,6 +3,8 @@ ClipPPOLoss and GAE estimator."""
 
 from __future__ import annotations
 
+import warnings
+
 import torch
 from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
@@ -16,6 +18,8 @@ from uam_torchrl.algorithms.base import (
     teacher_cross_entropy,
 )
 from uam_torchrl.env import UAMEnv
+
+ADVANTAGE_OVER_AGENTS_WARNING = "You requested advantage normalization and the advantage key has more dimensions"
 
 
 class KickstartedClipPPOLoss(ClipPPOLoss):
@@ -71,7 +75,11 @@ class PPOActorCritic(ActorCritic):
             )
         transitions = batch.reshape(-1)
         steps_logs = []
-        for _ in range(self.config.ppo_epochs):
-            for sample in minibatches(transitions, self.config.minibatches):
-                steps_logs.append(self.optimize(self.loss(sample)))
+        with warnings.catch_warnings():
+            # The advantage is standardised over the mini-batch and its agents together, on purpose
+            # (one scale for the team, as MAPPO): TorchRL warns that agents could be kept apart.
+            warnings.filterwarnings("ignore", message=ADVANTAGE_OVER_AGENTS_WARNING)
+            for _ in range(self.config.ppo_epochs):
+                for sample in minibatches(transitions, self.config.minibatches):
+                    steps_logs.append(self.optimize(self.loss(sample)))
         return mean_logs(steps_logs)
