@@ -208,9 +208,17 @@ def test_a_preset_picks_three_components_and_holds_only_what_differs_from_their_
         for key, value in (raw.pop(group, None) or {}).items():
             assert getattr(defaults, key) != value, f"{algo}.yaml repeats {group}.{key}'s default {value!r}"
     assert raw.pop("algo") == {"name": run.algo.name}
-    # what else a preset may set: its label, the rules it runs on and the teacher it imitates
+    # what else a preset may set: its label, the rules it runs on, the teacher it imitates, how
+    # (kickstarting) and which checkpoint it is evaluated at, none of them at its default
     assert set(raw) <= {"label", "env", "train"}
-    assert set(raw.get("train", {})) <= {"imitate"}
+    train = raw.get("train", {})
+    assert set(train) <= {"imitate", "imitation", "keep_best"}
+    from uam_torchrl.config import ImitationConfig, TrainConfig
+
+    if "keep_best" in train:
+        assert train["keep_best"] != TrainConfig().keep_best
+    for key, value in train.get("imitation", {}).items():
+        assert getattr(ImitationConfig(), key) != value, f"{algo}.yaml repeats train.imitation.{key}'s default"
 
 
 def test_every_registered_component_has_a_builder_that_imports():
