@@ -9,7 +9,7 @@ import json
 
 import pytest
 import torch
-from conftest import FOUR_ITERATIONS
+from conftest import FOUR_ITERATIONS, train_log_without_timing
 from omegaconf import OmegaConf
 
 from uam_torchrl.algorithms import build_algorithm
@@ -82,6 +82,38 @@ def test_a_seed_among_others_imitates_as_alone_then_trains(tmp_path):
     runs, failed = discover(tmp_path / "together")
     assert sorted(r.name for r in runs) == ["seed_0", "seed_1"] and not failed
     assert runs[1].imitation["imitated"] == "greedy_local"
+
+
+def test_a_seed_whose_imitation_raises_stops_alone(tmp_path, monkeypatch):
+    """In a run of seeds, seed 1's imitation raising stops seed 1 with its error.txt; seed 0
+    imitates, trains and evaluates exactly as beside a healthy seed 1, and the run names seed 1."""
+    from conftest import train_log_without_timing
+
+    from uam_torchrl import imitation
+    from uam_torchrl.rundir import ERROR, is_finished
+
+    imitate_briefly = [*IMITATE, "train.imitation.rounds=1", "train.imitation.updates=10"]
+    train(_run("algo=commnet_ctde", *imitate_briefly, "seeds=[0,1]"), tmp_path / "healthy")
+    real = imitation.imitate
+
+    def failing(algo, run, run_dir, device):
+        if run.seed == 1:
+            raise ValueError("a broken teacher")
+        return real(algo, run, run_dir, device)
+
+    monkeypatch.setattr(imitation, "imitate", failing)
+    with pytest.raises(RuntimeError, match=r"seeds \[1\] did not finish"):
+        train(_run("algo=commnet_ctde", *imitate_briefly, "seeds=[0,1]"), tmp_path / "broken")
+    error = (seed_dir(tmp_path / "broken", 1) / ERROR).read_text()
+    assert "seed 1 stopped at iteration 0: its imitation raised" in error and "a broken teacher" in error
+    assert not is_finished(seed_dir(tmp_path / "broken", 1))
+    healthy, broken = seed_dir(tmp_path / "healthy", 0), seed_dir(tmp_path / "broken", 0)
+    assert train_log_without_timing(broken) == train_log_without_timing(healthy)
+    assert _rows(broken / IMITATION_LOG) == _rows(healthy / IMITATION_LOG)
+    assert (
+        json.loads((broken / METRICS).read_text())["services_per_episode"]
+        == json.loads((healthy / METRICS).read_text())["services_per_episode"]
+    )
 
 
 def test_a_run_without_it_writes_none_of_it(finished_run):

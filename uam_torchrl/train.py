@@ -227,11 +227,19 @@ def _train_members(members: list[Member], env: UAMEnv, *, resumed: bool, togethe
 
             for member in members:
                 if start_iteration == 0:
-                    with member.stream:
-                        imitate(member.algo, member.run, member.run_dir, member.run.device)
+                    try:
+                        with member.stream:
+                            imitate(member.algo, member.run, member.run_dir, member.run.device)
+                    except Exception:
+                        if together_dir is None:
+                            raise
+                        # One seed's failure is that seed's: it stops here, the others imitate and train on.
+                        _fail(member, 0, "its imitation raised:\n" + traceback.format_exc())
                 kickstart = Kickstart.of(member.run, env)
                 if kickstart is not None:
                     member.algo.set_kickstart(kickstart)
+            if all(member.failure is not None for member in members):
+                raise RuntimeError(f"every seed stopped; the first: {first.failure}")
         if remaining:
             _iterate(members, env, iterations, together_dir)
         last = iterations if remaining else start_iteration
