@@ -87,8 +87,6 @@ def test_a_seed_among_others_imitates_as_alone_then_trains(tmp_path):
 def test_a_seed_whose_imitation_raises_stops_alone(tmp_path, monkeypatch):
     """In a run of seeds, seed 1's imitation raising stops seed 1 with its error.txt; seed 0
     imitates, trains and evaluates exactly as beside a healthy seed 1, and the run names seed 1."""
-    from conftest import train_log_without_timing
-
     from uam_torchrl import imitation
     from uam_torchrl.rundir import ERROR, is_finished
 
