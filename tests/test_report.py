@@ -173,20 +173,20 @@ def test_claims_are_each_given_a_verdict(report):
 
 
 def test_claims_the_runs_cannot_check_are_listed_apart_from_the_verdicts(report):
-    """A claim whose runs the sweep lacks is one line under "Not checked here", with what it needs,
+    """A claim the runs cannot check is one line under "Not checked here", with what it needs,
     in results.md and the dashboard; the verdict table holds only the claims the runs decide."""
     unchecked = [c for c in report.claims if c.verdict == "not checked"]
     checked = [c for c in report.claims if c.verdict != "not checked"]
     assert unchecked and checked
     claims_section = report.results_md.read_text().split("## Claims")[1].split("## Tables")[0]
-    table, listed = claims_section.split(f"Not checked here, for want of runs ({len(unchecked)}):")
+    table, listed = claims_section.split(f"Not checked here ({len(unchecked)}):")
     assert "**not checked**" not in table
     for claim in checked:
         assert f"| {claim.claim} | **{claim.verdict}** |" in table
     for claim in unchecked:
         assert f"- {claim.claim}: {claim.evidence}" in listed
     page = report.index_html.read_text()
-    assert ">not checked<" not in page and f"for want of runs ({len(unchecked)})" in page
+    assert ">not checked<" not in page and f"Not checked here ({len(unchecked)}):" in page
 
 
 def test_dashboard_pages_are_self_contained(report):

@@ -139,17 +139,58 @@ def test_the_seeds_policy_samples_each_block_as_its_seeds_own_policy_bit_for_bit
     assert all(torch.equal(a.get_state(), b.get_state()) for a, b in zip(streams, own_streams))
 
 
-def test_the_seeds_policy_draws_dqns_epsilon_greedy_seed_by_seed():
-    """A policy that is no masked categorical actor (DQN's ε-greedy Q-network) runs whole on each block."""
+def test_the_seeds_policy_runs_dqns_epsilon_greedy_as_each_seeds_own_policy():
+    """A policy that is no masked categorical actor (DQN's ε-greedy Q-network) runs whole on each
+    block in its seed's stream: the actions are each seed's own policy's, bit for bit."""
     run = _run("algo=dqn")
-    env = UAMEnv(run.env, num_envs=2, seed=[0, 1])
-    algos = [build_algorithm(seed_run(run, seed), env) for seed in (0, 1)]
-    policy = SeedsPolicy(
-        [a.policy for a in algos], [Stream(torch.get_rng_state()) for _ in algos], MASK_KEY, env.action_key
-    )
+    seeds = [0, 1]
+    env = UAMEnv(run.env, num_envs=2 * len(seeds), seed=seeds)
+    algos, states = [], []
+    for seed in seeds:
+        torch.manual_seed(seed)
+        algos.append(build_algorithm(seed_run(run, seed), env))
+        states.append(torch.get_rng_state())
+    policy = SeedsPolicy([a.policy for a in algos], [Stream(s.clone()) for s in states], MASK_KEY, env.action_key)
     assert policy.parts is None
+    td = env.reset()
     with set_interaction_type(InteractionType.RANDOM):
-        assert policy(env.reset()).get(env.action_key).shape == (2, env.num_agents)
+        together = policy(td.clone()).get(env.action_key)
+        own = []
+        for algo, state, block in zip(algos, states, td.clone().split(2)):
+            with Stream(state.clone()):
+                own.append(algo.policy(block).get(env.action_key))
+    assert torch.equal(together, torch.cat(own))
+
+
+def test_a_seed_whose_network_fails_acts_on_as_its_first_valid_action_and_leaves_the_others():
+    """On the shared-distribution path, seed 1's network raising (or giving NaN logits) makes seed 1
+    a failed seed: its block takes the first valid action with zero logits and log-probabilities,
+    and seeds 0 and 2 act bit for bit as their own policies."""
+    run = _run("algo=commnet_ctde")
+    seeds, per_seed = [0, 1, 2], 2
+    env = UAMEnv(run.env, num_envs=per_seed * len(seeds), seed=seeds)
+    algos, states = [], []
+    for seed in seeds:
+        torch.manual_seed(seed)
+        algos.append(build_algorithm(seed_run(run, seed), env))
+        states.append(torch.get_rng_state())
+    with torch.no_grad():
+        next(algos[1].policy.parameters()).fill_(float("nan"))
+    policy = SeedsPolicy([a.policy for a in algos], [Stream(s.clone()) for s in states], MASK_KEY, env.action_key)
+    td = env.reset()
+    with set_interaction_type(InteractionType.RANDOM):
+        together = policy(td.clone())
+        own = []
+        for algo, state, block in zip(algos, states, td.clone().split(per_seed)):
+            with Stream(state.clone()):
+                own.append(algo.policy(block) if algo is not algos[1] else None)
+    assert list(policy.failed) == [1] and "not finite" in str(policy.failed[1])
+    blocks = together.split(per_seed)
+    assert torch.equal(blocks[1].get(env.action_key), td.split(per_seed)[1].get(MASK_KEY).int().argmax(-1))
+    assert not blocks[1].get(LOGITS_KEY).any() and not blocks[1].get(("agents", "action_log_prob")).any()
+    for k in (0, 2):
+        for key in (env.action_key, ("agents", "action_log_prob"), LOGITS_KEY):
+            assert torch.equal(blocks[k].get(key), own[k].get(key)), (k, key)
 
 
 @pytest.mark.parametrize("algo", ["dqn", "commnet_mappo", "iac"])

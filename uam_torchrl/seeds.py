@@ -61,14 +61,19 @@ class Stream:
 
 
 def _masked_categorical_parts(policy) -> tuple[TensorDictModuleBase, TensorDictModuleBase] | None:
-    """(logits module, distribution module) of a ProbabilisticActor that samples a MaskedCategorical
-    from one logits network and writes its log-probability, else None."""
+    """(logits module, distribution module) of a ProbabilisticActor that samples a plain
+    MaskedCategorical (no other keyword, no generator of its own) from one logits network and
+    writes its log-probability, else None."""
     if not isinstance(policy, ProbabilisticActor) or len(policy.module) != 2:
         return None
     logits, distribution = policy.module
     if distribution.distribution_class is not MaskedCategorical or not distribution.return_log_prob:
         return None
-    if distribution.num_samples is not None or len(distribution.out_keys) != 2:
+    if distribution.num_samples is not None or len(distribution.out_keys) != 2 or distribution.distribution_kwargs:
+        return None
+    if getattr(distribution, "_generator", None) is not None or getattr(distribution, "_generator_key", None):
+        return None
+    if len(logits.out_keys) != 1 or distribution.in_keys[distribution.dist_keys.index("logits")] != logits.out_keys[0]:
         return None
     return logits, distribution
 
@@ -79,10 +84,11 @@ class SeedsPolicy(TensorDictModuleBase):
     as its first valid action, drawing nothing, so the other seeds' streams are untouched.
 
     Masked categorical actors (every actor-critic's) sample with one distribution over all blocks:
-    each seed's network computes its block's logits, and only the draw runs seed by seed, in the
-    seed's stream, as ``Categorical.sample`` draws it; the rows' probabilities and log-probabilities
+    each seed's network computes its block's logits in the seed's stream, and only the draw runs
+    seed by seed, as ``Categorical.sample`` draws it; the rows' probabilities and log-probabilities
     are row by row what each seed's own distribution computes, so every seed acts exactly as its own
-    policy would, at less than half the per-seed cost of the tensordict modules around it."""
+    policy would (tests/test_seeds.py), without a distribution and tensordict modules per seed
+    (docs/performance.md, "Seeds trained together")."""
 
     def __init__(self, policies: Sequence[TensorDictModuleBase], streams: Sequence[Stream], mask_key, action_key):
         super().__init__()
@@ -93,12 +99,16 @@ class SeedsPolicy(TensorDictModuleBase):
         self.mask_key, self.action_key = mask_key, action_key
         self.failed: dict[int, BaseException] = {}
         parts = [_masked_categorical_parts(policy) for policy in policies]
-        self.parts = parts if all(part is not None for part in parts) else None
+        same = all(
+            part is not None and part[1].out_keys == parts[0][1].out_keys and part[0].out_keys == parts[0][0].out_keys
+            for part in parts
+        )
+        self.parts = parts if same else None
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         if self.parts is not None and interaction_type() is InteractionType.RANDOM:
             return self._sample_masked_categorical(tensordict)
-        blocks = tensordict.split(tensordict.shape[0] // len(self.policies))
+        blocks = self._blocks(tensordict)
 
         def act(policy, stream, block):
             with stream:
@@ -111,11 +121,17 @@ class SeedsPolicy(TensorDictModuleBase):
         for k, out in enumerate(outputs):
             if out is None:  # zeros, and the first valid action (the env still steps this block)
                 out = healthy.select(*keys).apply(torch.zeros_like)
-                out.set(self.action_key, blocks[k].get(self.mask_key).int().argmax(-1))
+                out.set(self.action_key, self._first_valid(blocks[k]))
                 outputs[k] = out
         for key in keys:
             tensordict.set(key, torch.cat([out.get(key) for out in outputs]))
         return tensordict
+
+    def _blocks(self, tensordict: TensorDictBase) -> tuple[TensorDictBase, ...]:
+        return tensordict.split(tensordict.shape[0] // len(self.policies))
+
+    def _first_valid(self, block: TensorDictBase) -> torch.Tensor:
+        return block.get(self.mask_key).int().argmax(-1)
 
     def _isolated(self, k: int, work, *args):
         """``work(*args)`` for seed ``k``, or None once that seed has failed (now or before): one
@@ -135,35 +151,41 @@ class SeedsPolicy(TensorDictModuleBase):
         return healthy
 
     def _sample_masked_categorical(self, tensordict: TensorDictBase) -> TensorDictBase:
-        blocks = tensordict.split(tensordict.shape[0] // len(self.policies))
+        blocks = self._blocks(tensordict)
+        size = blocks[0].shape[0]
         logits_key = self.parts[0][0].out_keys[0]
         distribution = self.parts[0][1]
 
-        def seed_logits(logits_module, block):
-            return logits_module(block.select(*logits_module.in_keys)).get(logits_key)
+        def seed_logits(logits_module, stream, block):
+            with stream:
+                logits = logits_module(block.select(*logits_module.in_keys)).get(logits_key)
+            # What would make the seed's own multinomial raise, caught before the shared distribution.
+            if logits.isnan().any() or logits.isposinf().any():
+                raise ValueError(f"its policy's logits are not finite: {logits.flatten()[:3].tolist()}…")
+            return logits
 
         def draw(stream, probs):
             with stream:  # Categorical.sample's draw, on this seed's rows alone
                 return torch.multinomial(probs.reshape(-1, probs.shape[-1]), 1, True).T.reshape(probs.shape[:-1])
 
         logits = [
-            self._isolated(k, seed_logits, part[0], block) for k, (part, block) in enumerate(zip(self.parts, blocks))
+            self._isolated(k, seed_logits, part[0], stream, block)
+            for k, (part, stream, block) in enumerate(zip(self.parts, self.streams, blocks))
         ]
         healthy = self._first_healthy(logits)
         tensordict.set(logits_key, torch.cat([torch.zeros_like(healthy) if out is None else out for out in logits]))
         dist = distribution.get_dist(tensordict)
         actions = [
             self._isolated(k, draw, stream, probs)
-            for k, (stream, probs) in enumerate(zip(self.streams, dist.probs.split(healthy.shape[0])))
+            for k, (stream, probs) in enumerate(zip(self.streams, dist.probs.split(size)))
         ]
-        # A failed seed's block: the first valid action (the env still steps it)
-        actions = [blocks[k].get(self.mask_key).int().argmax(-1) if a is None else a for k, a in enumerate(actions)]
-        action_key, log_prob_key = distribution.out_keys
-        action = torch.cat(actions)
+        self._first_healthy(actions)
+        action = torch.cat([self._first_valid(blocks[k]) if a is None else a for k, a in enumerate(actions)])
         log_prob = dist.log_prob(action)
         for k in self.failed:  # zeros, as the other keys of a failed seed's block
-            log_prob[k * healthy.shape[0] : (k + 1) * healthy.shape[0]] = 0
-            tensordict.get(logits_key)[k * healthy.shape[0] : (k + 1) * healthy.shape[0]] = 0
+            log_prob[k * size : (k + 1) * size] = 0
+            tensordict.get(logits_key)[k * size : (k + 1) * size] = 0
+        action_key, log_prob_key = distribution.out_keys
         tensordict.set(action_key, action)
         tensordict.set(log_prob_key, log_prob)
         return tensordict

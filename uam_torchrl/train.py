@@ -281,6 +281,8 @@ def _iterate(members: list[Member], env: UAMEnv, iterations: int, together_dir: 
         # Each seed's own policy on its block: a vmap over the seeds' actors was no faster (the
         # forward at 64 environments is arithmetic; bench/seeds_throughput.py, docs/performance.md).
         policy = SeedsPolicy([m.algo.policy for m in members], [m.stream for m in members], MASK_KEY, env.action_key)
+        # A seed stopped before the first iteration (its imitation raised) acts on as a failed policy.
+        policy.failed.update({k: RuntimeError(m.failure) for k, m in enumerate(members) if m.failure is not None})
         stacked = type(first.algo).together([m.algo for m in members])
     else:
         policy, stacked = first.algo.policy, None

@@ -178,9 +178,9 @@ class StackedTD:
             with stream:  # the seed's replay draws, as in a run of its own
                 columns.append(algo.draws(batch))
         steps = len(next(iter(columns[0].values())))
-        # The seeds' mini-batches stacked STACK_STEPS steps at a time, (steps, S, |B|, ...): one stack
-        # per key and chunk instead of S selections and a stack per key and step, while all of them
-        # at once would be 0.7 GB of observations at S = 10, the steps ~20 % slower for the traffic.
+        # The seeds' mini-batches stacked STACK_STEPS steps at a time, each chunk (<= STACK_STEPS, S,
+        # |B|, ...): one stack per key and chunk instead of S selections and a stack per key and step,
+        # where all steps at once would be 0.7 GB of observations at S = 10, the steps ~20 % slower.
         steps_logs = []
         for start in range(0, steps, STACK_STEPS):
             chunk = {key: torch.stack([c[key][start : start + STACK_STEPS] for c in columns], 1) for key in columns[0]}

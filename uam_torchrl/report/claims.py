@@ -384,10 +384,10 @@ LEARNERS = {
 
 def split_claims(claims: list[Claim]) -> tuple[list[Claim], list[Claim]]:
     """The claims these runs decide (holds, does not hold, inconclusive), and those they cannot
-    check for want of runs (a sweep beyond the paper holds few of the paper's settings)."""
+    check (runs missing, as in a sweep beyond the paper, or too few seeds for a statistic)."""
     return [c for c in claims if c.verdict != NOT_CHECKED], [c for c in claims if c.verdict == NOT_CHECKED]
 
 
 def unchecked_lines(unchecked: list[Claim]) -> list[str]:
     """The claims left unchecked, one line each with what it needs, under one heading line."""
-    return [f"Not checked here, for want of runs ({len(unchecked)}):", *(f"{c.claim}: {c.evidence}" for c in unchecked)]
+    return [f"Not checked here ({len(unchecked)}):", *(f"{c.claim}: {c.evidence}" for c in unchecked)]

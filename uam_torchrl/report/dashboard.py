@@ -30,7 +30,7 @@ h1{font-size:1.6rem}h2{font-size:1.25rem;border-bottom:1px solid #ddd;padding-bo
 h3{font-size:1.05rem}table{border-collapse:collapse;margin:.5rem 0 1rem;font-size:.85rem}
 th,td{border:1px solid #ccc;padding:.25rem .5rem;text-align:left;vertical-align:top}th{background:#f3f3f3}
 tr:nth-child(even) td{background:#fafafa}.note{color:#555;font-size:.85rem;max-width:70rem}
-.holds{color:#0a7a2f;font-weight:bold}.fails{color:#b3261e;font-weight:bold}.unchecked{color:#777;font-weight:bold}
+.holds{color:#0a7a2f;font-weight:bold}.fails{color:#b3261e;font-weight:bold}.inconclusive{color:#777;font-weight:bold}
 figure{margin:1rem 0}figure img{max-width:100%;border:1px solid #eee}figcaption{font-size:.85rem;color:#444}
 pre{background:#f6f6f6;padding:.5rem;overflow:auto;font-size:.8rem;max-height:30rem}
 nav a{margin-right:1rem}.failed td{background:#fdecea!important}canvas{border:1px solid #ccc;background:#fcfcfc}
@@ -102,7 +102,7 @@ def claims_html(claims: list[Claim]) -> str:
         heading, *items = unchecked_lines(unchecked)
         note = f"<p class='note'>{_esc(heading)}</p><ul>" + "".join(f"<li>{_esc(i)}</li>" for i in items) + "</ul>"
     rows = "".join(
-        f"<tr><td>{_esc(c.claim)}</td><td class='{css.get(c.verdict, 'unchecked')}'>{_esc(c.verdict)}"
+        f"<tr><td>{_esc(c.claim)}</td><td class='{css.get(c.verdict, 'inconclusive')}'>{_esc(c.verdict)}"
         f"</td><td>{_esc(c.evidence)}</td></tr>"
         for c in claims
     )
