@@ -107,20 +107,27 @@ def test_each_seeds_first_episodes_are_its_single_runs(algo, tmp_path):
     assert _log(tmp_path / "stacked" / "seed_3")[0]["episode_reward"] != single["episode_reward"]
 
 
-@pytest.mark.parametrize("algo", ["commnet_ctde", "hybrid", "dnn", "commnet_mappo", "iac"])
-def test_the_seeds_policy_samples_each_block_as_its_seeds_own_policy_bit_for_bit(algo):
-    """The actor-critics' masked categorical actors sample with one distribution over all blocks,
-    each seed drawing its rows in its own stream: over several steps every action, log-probability
-    and logit equals what each seed's own policy gives on its block in its stream, and the streams
-    end where the seeds' own end."""
+def _blocks_of_seeds(algo: str, seeds: list[int], per_seed: int):
+    """An env of one block of ``per_seed`` sub-environments per seed, each seed's algorithm built
+    as a run of seeds builds it, and the torch stream state each seed starts from."""
     run = _run(f"algo={algo}")
-    seeds, per_seed = [3, 1, 4], 3
     env = UAMEnv(run.env, num_envs=per_seed * len(seeds), seed=seeds)
     algos, states = [], []
     for seed in seeds:
         torch.manual_seed(seed)
         algos.append(build_algorithm(seed_run(run, seed), env))
         states.append(torch.get_rng_state())
+    return env, algos, states
+
+
+@pytest.mark.parametrize("algo", ["commnet_ctde", "hybrid", "dnn", "commnet_mappo", "iac"])
+def test_the_seeds_policy_samples_each_block_as_its_seeds_own_policy_bit_for_bit(algo):
+    """The actor-critics' masked categorical actors sample with one distribution over all blocks,
+    each seed drawing its rows in its own stream: over several steps every action, log-probability
+    and logit equals what each seed's own policy gives on its block in its stream, and the streams
+    end where the seeds' own end."""
+    per_seed = 3
+    env, algos, states = _blocks_of_seeds(algo, [3, 1, 4], per_seed)
     streams, own_streams = [Stream(s.clone()) for s in states], [Stream(s.clone()) for s in states]
     policy = SeedsPolicy([a.policy for a in algos], streams, MASK_KEY, env.action_key)
     assert policy.parts is not None
@@ -142,14 +149,7 @@ def test_the_seeds_policy_samples_each_block_as_its_seeds_own_policy_bit_for_bit
 def test_the_seeds_policy_runs_dqns_epsilon_greedy_as_each_seeds_own_policy():
     """A policy that is no masked categorical actor (DQN's ε-greedy Q-network) runs whole on each
     block in its seed's stream: the actions are each seed's own policy's, bit for bit."""
-    run = _run("algo=dqn")
-    seeds = [0, 1]
-    env = UAMEnv(run.env, num_envs=2 * len(seeds), seed=seeds)
-    algos, states = [], []
-    for seed in seeds:
-        torch.manual_seed(seed)
-        algos.append(build_algorithm(seed_run(run, seed), env))
-        states.append(torch.get_rng_state())
+    env, algos, states = _blocks_of_seeds("dqn", [0, 1], 2)
     policy = SeedsPolicy([a.policy for a in algos], [Stream(s.clone()) for s in states], MASK_KEY, env.action_key)
     assert policy.parts is None
     td = env.reset()
@@ -163,17 +163,11 @@ def test_the_seeds_policy_runs_dqns_epsilon_greedy_as_each_seeds_own_policy():
 
 
 def test_a_seed_whose_network_fails_acts_on_as_its_first_valid_action_and_leaves_the_others():
-    """On the shared-distribution path, seed 1's network raising (or giving NaN logits) makes seed 1
-    a failed seed: its block takes the first valid action with zero logits and log-probabilities,
+    """On the shared-distribution path, seed 1's network giving NaN logits makes seed 1 a failed
+    seed before the shared distribution: its block takes the first valid action with zero logits and log-probabilities,
     and seeds 0 and 2 act bit for bit as their own policies."""
-    run = _run("algo=commnet_ctde")
-    seeds, per_seed = [0, 1, 2], 2
-    env = UAMEnv(run.env, num_envs=per_seed * len(seeds), seed=seeds)
-    algos, states = [], []
-    for seed in seeds:
-        torch.manual_seed(seed)
-        algos.append(build_algorithm(seed_run(run, seed), env))
-        states.append(torch.get_rng_state())
+    per_seed = 2
+    env, algos, states = _blocks_of_seeds("commnet_ctde", [0, 1, 2], per_seed)
     with torch.no_grad():
         next(algos[1].policy.parameters()).fill_(float("nan"))
     policy = SeedsPolicy([a.policy for a in algos], [Stream(s.clone()) for s in states], MASK_KEY, env.action_key)
