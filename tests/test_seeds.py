@@ -130,7 +130,7 @@ def test_the_seeds_policy_samples_each_block_as_its_seeds_own_policy_bit_for_bit
     env, algos, states = _blocks_of_seeds(algo, [3, 1, 4], per_seed)
     streams, own_streams = [Stream(s.clone()) for s in states], [Stream(s.clone()) for s in states]
     policy = SeedsPolicy([a.policy for a in algos], streams, MASK_KEY, env.action_key)
-    assert policy.parts is not None
+    assert policy.distribution is not None
     keys = [env.action_key, ("agents", "action_log_prob"), LOGITS_KEY]
     td = env.reset()
     with set_interaction_type(InteractionType.RANDOM):
@@ -151,7 +151,7 @@ def test_the_seeds_policy_runs_dqns_epsilon_greedy_as_each_seeds_own_policy():
     block in its seed's stream: the actions are each seed's own policy's, bit for bit."""
     env, algos, states = _blocks_of_seeds("dqn", [0, 1], 2)
     policy = SeedsPolicy([a.policy for a in algos], [Stream(s.clone()) for s in states], MASK_KEY, env.action_key)
-    assert policy.parts is None
+    assert policy.distribution is None
     td = env.reset()
     with set_interaction_type(InteractionType.RANDOM):
         together = policy(td.clone()).get(env.action_key)

@@ -38,7 +38,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from uam_torchrl.algorithms.base import TEACHER_ACTION_KEY, TEACHER_VALID_KEY, teacher_cross_entropy
+from uam_torchrl.algorithms.base import TEACHER_ACTION_KEY, TEACHER_VALID_KEY, labelled_cross_entropy
 from uam_torchrl.algorithms.fixed import fixed_policy
 from uam_torchrl.algorithms.networks import VALUE_KEY
 from uam_torchrl.config import RunConfig
@@ -163,8 +163,7 @@ def _step(data, logits_module, critic, actor_optimizer, critic_optimizer, config
     index = torch.randint(data.numel(), (min(config.batch_size, data.numel()),), device=data.device)
     batch = data[index]
     log_probs = _masked_log_probs(logits_module, batch)
-    chosen = log_probs.gather(-1, batch[TEACHER_ACTION_KEY][..., None])[..., 0]
-    loss_actor = teacher_cross_entropy(chosen, batch[TEACHER_VALID_KEY])
+    loss_actor = labelled_cross_entropy(log_probs, batch)
     actor_optimizer.zero_grad(set_to_none=True)
     loss_actor.backward()
     actor_optimizer.step()

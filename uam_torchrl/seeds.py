@@ -103,10 +103,12 @@ class SeedsPolicy(TensorDictModuleBase):
             part is not None and part[1].out_keys == parts[0][1].out_keys and part[0].out_keys == parts[0][0].out_keys
             for part in parts
         )
-        self.parts = parts if same else None
+        # The shared path: each seed's logits module, and one distribution module for all blocks.
+        self.logits_modules = [part[0] for part in parts] if same else None
+        self.distribution = parts[0][1] if same else None
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        if self.parts is not None and interaction_type() is InteractionType.RANDOM:
+        if self.distribution is not None and interaction_type() is InteractionType.RANDOM:
             return self._sample_masked_categorical(tensordict)
         blocks = self._blocks(tensordict)
 
@@ -153,14 +155,15 @@ class SeedsPolicy(TensorDictModuleBase):
     def _sample_masked_categorical(self, tensordict: TensorDictBase) -> TensorDictBase:
         blocks = self._blocks(tensordict)
         size = blocks[0].shape[0]
-        logits_key = self.parts[0][0].out_keys[0]
-        distribution = self.parts[0][1]
+        logits_key = self.logits_modules[0].out_keys[0]
+        distribution = self.distribution
 
         def seed_logits(logits_module, stream, block):
             with stream:
                 logits = logits_module(block.select(*logits_module.in_keys)).get(logits_key)
-            # What would make the seed's own multinomial raise, caught before the shared distribution.
-            if logits.isnan().any() or logits.isposinf().any():
+            # What would make the seed's own multinomial raise (a NaN or +inf logit; the max is either
+            # then), caught before the shared distribution, in one reduction.
+            if not logits.max() < float("inf"):
                 raise ValueError(f"its policy's logits are not finite: {logits.flatten()[:3].tolist()}…")
             return logits
 
@@ -169,8 +172,8 @@ class SeedsPolicy(TensorDictModuleBase):
                 return torch.multinomial(probs.reshape(-1, probs.shape[-1]), 1, True).T.reshape(probs.shape[:-1])
 
         logits = [
-            self._isolated(k, seed_logits, part[0], stream, block)
-            for k, (part, stream, block) in enumerate(zip(self.parts, self.streams, blocks))
+            self._isolated(k, seed_logits, module, stream, block)
+            for k, (module, stream, block) in enumerate(zip(self.logits_modules, self.streams, blocks))
         ]
         healthy = self._first_healthy(logits)
         tensordict.set(logits_key, torch.cat([torch.zeros_like(healthy) if out is None else out for out in logits]))

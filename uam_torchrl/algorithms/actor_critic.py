@@ -15,11 +15,11 @@ from uam_torchrl.algorithms.base import (
     Algorithm,
     as_team_reward,
     explained_variance,
+    labelled_cross_entropy,
     mean_logs,
     minibatches,
     replay_buffer,
     spec_sizes,
-    teacher_cross_entropy,
     total_loss,
     with_agent_done,
 )
@@ -236,8 +236,7 @@ class TDActorCritic(ActorCritic):
         if self.config.entropy_coeff > 0:
             out["loss_entropy"] = -self.config.entropy_coeff * entropy.mean()
         if self.kickstart is not None:
-            teacher_log_p = log_p.gather(-1, sample.get(TEACHER_ACTION_KEY)[..., None])[..., 0]
-            teacher_ce = teacher_cross_entropy(teacher_log_p, sample.get(TEACHER_VALID_KEY))
+            teacher_ce = labelled_cross_entropy(log_p, sample)
             out["teacher_ce"] = teacher_ce.detach()
             out["loss_imitation"] = self.kickstart.weight * teacher_ce
         return out

@@ -48,6 +48,13 @@ def teacher_cross_entropy(teacher_log_prob: torch.Tensor, valid: torch.Tensor) -
     return -torch.where(valid, teacher_log_prob, 0.0).sum() / valid.sum().clamp_min(1)
 
 
+def labelled_cross_entropy(log_p: torch.Tensor, labelled) -> torch.Tensor:
+    """teacher_cross_entropy of the masked log-probabilities ``log_p`` (..., J, actions) at the rule's
+    actions that ``labelled`` (a tensordict or dict of label_with_rule's keys) carries."""
+    teacher_log_p = log_p.gather(-1, labelled.get(TEACHER_ACTION_KEY)[..., None])[..., 0]
+    return teacher_cross_entropy(teacher_log_p, labelled.get(TEACHER_VALID_KEY))
+
+
 class Algorithm(abc.ABC):
     """``policy`` acts in the collector (stochastic); evaluation runs it with deterministic
     exploration (the mode of the masked distribution). ``update`` learns from one collected batch.

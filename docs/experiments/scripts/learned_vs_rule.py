@@ -98,13 +98,13 @@ def services(directory: Path, seeds: list[int], *, sampled: bool, best_window: i
     ``best_window``) at the checkpoint ending the best window of its training services."""
     from uam_torchrl.rundir import METRICS, seed_dir
 
+    if best_window is not None:
+        sys.path.insert(0, str(ROOT / "docs" / "experiments" / "scripts"))
+        from scale_learning import _best_window, _train_log
     values = []
     for seed in seeds:
         run = seed_dir(directory, seed)
         if best_window is not None:
-            sys.path.insert(0, str(ROOT / "docs" / "experiments" / "scripts"))
-            from scale_learning import _best_window, _train_log
-
             own = json.loads((run / METRICS).read_text())
             values.append(_best_window(run, best_window, _train_log(run), own)["services"])
             continue
