@@ -271,9 +271,18 @@ class ActorConfig:
 
     name: str = MISSING
     hidden: int = 64  # Table IV
+    # Beyond the paper: a dispatch rule on the actor's own inputs that the actor starts from and
+    # learns corrections to (models/prior.py), with ``prior_logit`` β added to the rule's action's
+    # logit. At the start the most likely action is the rule's, and β = 4 samples it with
+    # probability 0.85 among 11 valid actions, 0.98 among 2. None: the paper's actor.
+    prior: Optional[str] = None
+    prior_logit: float = 4.0
 
     def validate(self) -> None:
         check_int("actor.hidden", self.hidden, low=1)
+        if self.prior is not None:
+            check_choice("actor.prior", self.prior, dispatch_rules(reads_global_state=False))
+        check_number("actor.prior_logit", self.prior_logit, low=0.0)
 
 
 @dataclass
@@ -451,6 +460,12 @@ def check_components(trainer, actor, critic) -> None:
             f"actor = {actor.name!r} with trainer = {trainer.name!r} is not allowed: it has nothing to learn; "
             f"expected trainer={_names('trainer', lambda s: not s.trainable)}, or a network actor "
             f"({_names('actor', lambda s: s.learnable)})"
+        )
+    if getattr(actor, "prior", None) is not None and not trainer.needs_critic:
+        raise ValueError(
+            f"actor.prior = {actor.prior!r} with trainer = {trainer.name!r} is not allowed: the prior adds to a "
+            f"policy's logits, and {trainer.name!r} learns Q-values; expected an actor-critic trainer "
+            f"({_names('trainer', lambda s: s.trainable and s.needs_critic)})"
         )
     if trainer.needs_critic and critic.name == "none":
         raise ValueError(

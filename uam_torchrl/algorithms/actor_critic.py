@@ -23,10 +23,12 @@ from uam_torchrl.algorithms.base import (
     total_loss,
     with_agent_done,
 )
+from uam_torchrl.algorithms.fixed import fixed_policy
 from uam_torchrl.algorithms.networks import VALUE_KEY
 from uam_torchrl.components import build
 from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.models import masked_log_softmax, masked_policy
+from uam_torchrl.models.prior import RulePriorNet
 
 
 class ActorCritic(Algorithm):
@@ -36,6 +38,9 @@ class ActorCritic(Algorithm):
         super().__init__(components, env)
         config = self.config
         self.actor_net = build("actor", self.actor_config, env)
+        if self.actor_config.prior is not None:  # the rule it starts from (models/prior.py)
+            rule = fixed_policy(self.actor_config.prior, env).module
+            self.actor_net = RulePriorNet(self.actor_net, rule, self.actor_config.prior_logit)
         self._policy = masked_policy(self.actor_net, env.action_key, uses_position=self.actor_config.uses_position)
         self.critic = build("critic", self.critic_config, env)
         # fused: one kernel per step over all parameters (Algorithm 1 takes 55 000 small steps).

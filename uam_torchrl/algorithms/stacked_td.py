@@ -24,6 +24,7 @@ from torch.func import functional_call, vmap
 from torchrl.modules.models.multiagent import MultiAgentNetBase
 
 from uam_torchrl.algorithms.base import DIAGNOSTICS, total_loss
+from uam_torchrl.models.prior import RulePriorNet
 
 STACK_STEPS = 32  # gradient steps whose mini-batches are stacked at once (update)
 
@@ -31,7 +32,9 @@ STACK_STEPS = 32  # gradient steps whose mini-batches are stacked at once (updat
 def _plain(net: nn.Module) -> nn.Module:
     """A shared-parameter MultiAgentNetBase as its one inner network holding the same parameter
     objects (functional_call cannot swap the TensorDictParams it keeps them in); other networks as
-    they are."""
+    they are; a rule prior around its network made plain."""
+    if isinstance(net, RulePriorNet):
+        return RulePriorNet(_plain(net.net), net.rule, net.logit, start_at_zero=False)
     if isinstance(net, MultiAgentNetBase) and net.share_params:
         core = copy.deepcopy(net._empty_net)
         net.params.to_module(core, return_swap=False)

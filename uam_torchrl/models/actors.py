@@ -41,9 +41,12 @@ def masked_policy(net: nn.Module, action_key, *, uses_position: bool = False) ->
     """Wrap a logits network into a policy that samples only valid actions (MaskedCategorical).
 
     Writes ``action_key`` and its log-probability ("agents", "action_log_prob"). With
-    ``uses_position`` the network also reads each agent's position (range-limited CommNet).
+    ``uses_position`` the network also reads each agent's position (range-limited CommNet); a
+    network that ``reads_mask`` (a rule prior) reads the action mask last.
     """
     in_keys = [OBSERVATION_KEY, POSITION_KEY] if uses_position else [OBSERVATION_KEY]
+    if getattr(net, "reads_mask", False):  # a rule prior's rule reads it (models/prior.py)
+        in_keys.append(MASK_KEY)
     logits = TensorDictModule(net, in_keys=in_keys, out_keys=[LOGITS_KEY])
     return ProbabilisticActor(
         logits,

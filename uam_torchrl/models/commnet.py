@@ -60,6 +60,10 @@ class CommNetCore(nn.Module):
         self.decoder = nn.Linear(hidden, out_features, device=device)
         self.activation = activation_class()
 
+    def output_layers(self) -> list[str]:
+        """The layers that write the outputs (models/prior.py starts them at zero)."""
+        return ["decoder"]
+
     def forward(self, inputs: torch.Tensor) -> torch.Tensor:
         neighbours = None
         if self.comm_range_m is not None:
@@ -88,6 +92,9 @@ class _HybridCore(nn.Module):
             layers += [nn.Linear(hidden, hidden, device=device), activation_class()]
         layers.append(nn.Linear(hidden, out_features, device=device))
         self.mlp = nn.Sequential(*layers)
+
+    def output_layers(self) -> list[str]:
+        return ["commnet.decoder", f"mlp.{len(self.mlp) - 1}"]
 
     def forward(self, inputs: torch.Tensor) -> torch.Tensor:
         return torch.cat([self.commnet(inputs[..., : self.n_comm, :]), self.mlp(inputs[..., self.n_comm :, :])], -2)
