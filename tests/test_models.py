@@ -111,6 +111,23 @@ def test_critics():
     assert q_values.shape == (4, J, A) and not torch.allclose(q_values[:, 0], q_values[:, 1])
 
 
+def test_a_shared_independent_critic_is_one_network_for_every_agent():
+    """critic=independent critic.share_params=true: V(o_j), each agent's value from its own observation."""
+    from uam_torchrl.algorithms.networks import independent_critic
+    from uam_torchrl.components import IndependentCriticConfig
+
+    env = UAMEnv(EnvConfig(num_agents=J), num_envs=2, seed=0)
+    shared = independent_critic(IndependentCriticConfig(share_params=True, hidden=32), env)
+    separate = independent_critic(IndependentCriticConfig(hidden=32), env)
+    size = env.obs_layout.size
+    same = torch.randn(4, 1, size).expand(4, J, size)
+    value = shared.module(same)
+    assert value.shape == (4, J, 1) and torch.equal(value, value[:, :1].expand(4, J, 1))
+    assert not torch.allclose(shared.module(torch.randn(4, J, size))[:, 0], value[:, 0])
+    count = sum(p.numel() for p in shared.parameters())
+    assert sum(p.numel() for p in separate.parameters()) == J * count
+
+
 @pytest.mark.parametrize("name", ["commnet", "mlp", "hybrid"])
 def test_masked_policies_never_emit_an_invalid_action(name):
     env = UAMEnv(EnvConfig(num_agents=J), num_envs=8, seed=0)

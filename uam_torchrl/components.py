@@ -411,10 +411,20 @@ class CentralizedCriticConfig(CriticConfig):
 @register("critic", build="uam_torchrl.algorithms.networks:independent_critic")
 @dataclass
 class IndependentCriticConfig(CriticConfig):
-    """One V_j(o_j) per agent on its own observation, parameters not shared (IAC)."""
+    """One V_j(o_j) per agent on its own observation, parameters not shared (IAC); with
+    ``share_params`` one network for every agent, as the actors share theirs (beyond the paper)."""
 
     name: str = "independent"
     stacks: ClassVar[bool] = False
+    # True: V(o_j), one network for all agents, each agent's value from its own observation: a
+    # baseline that knows the agent's own passengers and energy, which V(s), one value for the
+    # team, cannot give each agent's individual reward.
+    share_params: bool = False
+
+    def validate(self) -> None:
+        super().validate()
+        if not isinstance(self.share_params, bool):
+            raise ValueError(f"critic.share_params = {self.share_params!r} is not allowed; expected true or false")
 
 
 @register("critic", build=None)

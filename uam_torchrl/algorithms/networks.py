@@ -56,6 +56,10 @@ def centralized_critic(critic, env) -> TensorDictModule:
 
 
 def independent_critic(critic, env) -> TensorDictModule:
-    """One V_j(o_j) per agent at ``VALUE_KEY``."""
-    net = independent_critics(obs_dim=spec_sizes(env).obs_dim, **_critic_sizes(critic, env))
+    """One V_j(o_j) per agent at ``VALUE_KEY`` (with ``share_params``, one network for all agents)."""
+    obs_dim = spec_sizes(env).obs_dim
+    if critic.share_params:
+        net = mlp_actor_net(n_agent_inputs=obs_dim, n_agent_outputs=1, share_params=True, **_critic_sizes(critic, env))
+    else:
+        net = independent_critics(obs_dim=obs_dim, **_critic_sizes(critic, env))
     return TensorDictModule(net, in_keys=[(GROUP, "observation")], out_keys=[VALUE_KEY])
