@@ -131,6 +131,26 @@ def test_the_scale_ctde_preset_is_the_scale_runs_of_commnet_ctde_with_its_measur
     assert unchanged == {f: getattr(scale.trainer, f) for f in vars(scale.trainer) if f not in levers}
 
 
+def test_the_scale_prior_preset_is_the_scale_runs_with_the_rule_prior_and_its_measured_levers():
+    from hydra import compose, initialize_config_dir
+
+    from uam_torchrl.config import register_configs, to_run_config
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):
+        cfg = compose("config", overrides=["+experiment=scale_prior"], return_hydra_config=True)
+        assert cfg.hydra.sweeper.params.algo == "commnet_mappo"
+        assert str(cfg.hydra.sweeper.params.seed).split(",") == [str(seed) for seed in range(10)]
+        run = to_run_config(compose("config", overrides=["+experiment=scale_prior", "algo=commnet_mappo"]))
+        scale = to_run_config(compose("config", overrides=["+experiment=scale", "algo=commnet_mappo"]))
+    assert run.train == scale.train and run.eval == scale.eval and run.label == "commnet_mappo (rule prior)"
+    assert (run.actor.name, run.actor.prior, run.actor.prior_logit) == ("commnet", "greedy_local", 4.0)
+    assert (run.critic.name, run.critic.share_params, run.critic.hidden) == ("independent", True, 64)
+    assert run.trainer.entropy_coeff == 0.0 and run.trainer.reward == "individual"
+    reward = dataclasses.replace(scale.env.reward, vertiport_visit=0.0, shaping_gamma=run.trainer.gamma)
+    assert run.env == dataclasses.replace(scale.env, reward=reward)
+
+
 def test_make_paper_runs_the_three_sweeps():
     makefile = (CONF.parent / "Makefile").read_text()
     assert "PAPER_SWEEPS ?= paper paper_fomdp paper_learners" in makefile

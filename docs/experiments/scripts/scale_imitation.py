@@ -1,4 +1,5 @@
-"""Imitation of greedy_local at 100 aircraft (issue #28's scale target), summarised run by run.
+"""Learning from greedy_local at 100 aircraft (issue #28's scale target: imitation, or a rule prior,
+then PPO), summarised run by run.
 
     python docs/experiments/scripts/scale_imitation.py multirun/scale_imitation/2026-12-18-levers \
         multirun/scale_imitation/2026-12-18-imitation --out docs/experiments/results/scale_imitation
@@ -42,8 +43,8 @@ def _overrides(run_dir: Path) -> list[str]:
     path = run_dir / ".hydra" / "overrides.yaml"
     if not path.exists():
         return []
-    skip = ("threads=", "logger=", "hydra", "+experiment=")
-    return [o for o in OmegaConf.load(path) if not o.startswith(skip)]
+    skip = ("threads=", "logger=", "hydra", "+experiment=", "algo.name=")  # algo.name: the CLI's run name
+    return [o for o in OmegaConf.to_container(OmegaConf.load(path), resolve=False) if not o.startswith(skip)]
 
 
 def summarise(run_dir: Path) -> dict:
@@ -70,7 +71,7 @@ def _share(services: float | None) -> str:
 
 def markdown(rows: list[dict]) -> str:
     lines = [
-        f"Imitation of greedy_local at 100 aircraft on dfw_metro (reference: greedy_local's {RULE_SERVICES}):",
+        f"Learning from greedy_local at 100 aircraft on dfw_metro (reference: greedy_local's {RULE_SERVICES}):",
         "",
         "| run | overrides | rounds | agreement | after imitation alone | RL iterations | training services per "
         f"{WINDOW} RL iterations | after RL | RL min |",
