@@ -30,10 +30,19 @@ def _run(*overrides: str):
     return to_run_config(OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"]))
 
 
-@pytest.mark.parametrize("algo", ["commnet_mappo", "commnet_ctde", "hybrid", "dnn"])
-def test_the_untrained_actor_acts_as_the_rule(algo):
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["algo=commnet_mappo"],
+        ["algo=commnet_ctde"],
+        ["algo=hybrid"],
+        ["algo=dnn"],
+        ["algo=commnet_mappo", "actor.comm_range_m=20000"],  # the network also reads positions
+    ],
+)
+def test_the_untrained_actor_acts_as_the_rule(overrides):
     """Most likely action = greedy_local's in every state of a rollout (its own states)."""
-    run = _run(f"algo={algo}", PRIOR)
+    run = _run(*overrides, PRIOR)
     env = UAMEnv(run.env, num_envs=2, seed=0)
     torch.manual_seed(0)
     policy = build_algorithm(run, env).policy
@@ -93,9 +102,16 @@ def test_rl_moves_the_network_not_the_rule(algo):
     learner.update(batch)
     moved = [name for name, p in learner.actor_net.net.named_parameters() if not torch.equal(p, before[name])]
     assert len(moved) == len(before)  # every layer, the zeroed output layer first among them
-    assert not list(learner.actor_net.rule.parameters())
     for name, value in learner.actor_net.rule.state_dict().items():
         assert torch.equal(value, rule_state[name])
+    td = env.reset()  # after the update the logits are still the network's plus β on the rule's action
+    with torch.no_grad():
+        logits = learner.policy.module[0](td.clone())[LOGITS_KEY]
+        observation, mask = td["agents", "observation"], td["agents", "action_mask"]
+        bonus = logits - learner.actor_net.net(observation)
+        rule_action = fixed_policy("greedy_local", env).module(observation, mask)
+    expected = torch.nn.functional.one_hot(rule_action, bonus.shape[-1]).float() * run.actor.prior_logit
+    torch.testing.assert_close(bonus, expected)
 
 
 def test_seeds_stacked_step_with_a_prior_matches_each_seeds_own_step():
@@ -130,9 +146,12 @@ def test_a_checkpoint_restores_the_prior_actor(tmp_path):
     with torch.no_grad():
         batch = env.rollout(env.num_steps, policy=trained.policy, break_when_any_done=False)
     trained.update(batch)
+    state = trained.state_dict()
+    assert not [key for key in state["actor"] if ".rule." in key]  # rebuilt from the env, not saved
+    capacity = _run("algo=commnet_mappo", PRIOR, "env.capacity.stands=8", "env.capacity.fatos=2")  # another env's rule
     torch.manual_seed(1)
-    restored = build_algorithm(run, env)
-    restored.load_state_dict(trained.state_dict())
+    restored = build_algorithm(capacity, UAMEnv(capacity.env, num_envs=2, seed=0))
+    restored.load_state_dict(state)
     td = env.reset()
     with torch.no_grad():
         a = trained.policy.module[0](td.clone())[LOGITS_KEY]
@@ -150,6 +169,10 @@ def test_a_checkpoint_restores_the_prior_actor(tmp_path):
         (["algo=commnet_mappo", "actor.prior=nobody"], r"actor.prior = 'nobody' is not allowed"),
         ([PRIOR, "algo=commnet_mappo", "actor.prior_logit=-1.0"], r"actor.prior_logit = -1.0 .*> 0"),
         ([PRIOR, "algo=dqn"], r"actor.prior = 'greedy_local' with trainer = 'dqn' is not allowed: .*expected"),
+        (
+            [PRIOR, "algo=commnet_mappo", "env.observation.nearest_vertiports=3"],
+            r"actor.prior = 'greedy_local' is not allowed with env.observation.nearest_vertiports = 3: .*expected",
+        ),
     ],
 )
 def test_impossible_priors_are_refused(overrides, match):

@@ -109,8 +109,10 @@ def test_each_seeds_first_episodes_are_its_single_runs(algo, tmp_path):
 
 def _blocks_of_seeds(algo: str, seeds: list[int], per_seed: int):
     """An env of one block of ``per_seed`` sub-environments per seed, each seed's algorithm built
-    as a run of seeds builds it, and the torch stream state each seed starts from."""
-    run = _run(f"algo={algo}")
+    as a run of seeds builds it, and the torch stream state each seed starts from (``algo``: the
+    preset, then any overrides, space-separated)."""
+    preset, *overrides = algo.split()
+    run = _run(f"algo={preset}", *overrides)
     env = UAMEnv(run.env, num_envs=per_seed * len(seeds), seed=seeds)
     algos, states = [], []
     for seed in seeds:
@@ -120,7 +122,9 @@ def _blocks_of_seeds(algo: str, seeds: list[int], per_seed: int):
     return env, algos, states
 
 
-@pytest.mark.parametrize("algo", ["commnet_ctde", "hybrid", "dnn", "commnet_mappo", "iac"])
+@pytest.mark.parametrize(
+    "algo", ["commnet_ctde", "hybrid", "dnn", "commnet_mappo", "iac", "commnet_mappo actor.prior=greedy_local"]
+)
 def test_the_seeds_policy_samples_each_block_as_its_seeds_own_policy_bit_for_bit(algo):
     """The actor-critics' masked categorical actors sample with one distribution over all blocks,
     each seed drawing its rows in its own stream: over several steps every action, log-probability

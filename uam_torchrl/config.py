@@ -196,6 +196,13 @@ class RunConfig:
         if not str(self.algo.name).strip():
             raise ValueError(f"algo.name = {self.algo.name!r} is not allowed; expected a non-empty name")
         check_components(self.trainer, self.actor, self.critic)
+        prior = getattr(self.actor, "prior", None)
+        if prior is not None and self.env.observation.nearest_vertiports is not None:
+            raise ValueError(
+                f"actor.prior = {prior!r} is not allowed with env.observation.nearest_vertiports = "
+                f"{self.env.observation.nearest_vertiports!r}: the rule reads which pad each queue and distance "
+                "belongs to from an observation of every pad; expected env.observation.nearest_vertiports=null"
+            )
         self.train.validate()
         if self.train.imitate is not None and not (self.trainer.trainable and self.trainer.needs_critic):
             raise ValueError(

@@ -9,12 +9,13 @@
 #   (Ng et al.'s form; with 1.0 the discounted return pays to stay on the ground, and β = 2 stopped
 #   landing within 26 iterations);
 # - one V(o_j) critic for all agents, hidden 64 (the team's V(s) explained 0.11-0.18 of the
-#   agents' individual returns, V(o_j) 0.88-0.92).
+#   agents' individual returns, V(o_j) 0.86-0.93).
 # Seed 0: 196.45-197.90 by the most likely action at iterations 75-150, against greedy_local's
 # 201.35 on the same 20 episodes. The baselines come from +experiment=scale.
 #   python run.py -m +experiment=scale_prior hydra/launcher=joblib hydra.launcher.n_jobs=2 threads=1
 defaults:
   - scale
+  - override /algo: commnet_mappo  # also without -m: the label below is this learner's
   - override /critic: independent
   - _self_
 

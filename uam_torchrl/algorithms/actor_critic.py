@@ -134,6 +134,7 @@ class TDActorCritic(ActorCritic):
             self.mask_key,
             self.action_key,
         ]
+        self.sample_keys = list(dict.fromkeys(self.sample_keys))  # a rule prior's actor reads the mask too
         self.target_key = (GROUP, "value_target")
         self.lambda_returns = None
         self.behaviour_log_prob_key = (GROUP, "action_log_prob")

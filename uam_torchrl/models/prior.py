@@ -25,7 +25,10 @@ class RulePriorNet(nn.Module):
 
     def __init__(self, net: nn.Module, rule: nn.Module, logit: float, *, start_at_zero: bool = True):
         super().__init__()
-        self.net, self.rule, self.logit = net, rule, logit
+        self.net, self.logit = net, logit
+        # Not a submodule: the rule is rebuilt from the env each time, so a checkpoint holds only
+        # what was learnt, and loads under another env's map or capacity as a plain actor's does.
+        object.__setattr__(self, "rule", rule)
         if start_at_zero:  # False: around a network that has learnt already
             zero_output_layers(net)
 
