@@ -145,7 +145,8 @@ def test_the_scale_prior_preset_is_the_scale_runs_with_the_rule_prior_and_its_me
         scale = to_run_config(compose("config", overrides=["+experiment=scale", "algo=commnet_mappo"]))
         single = to_run_config(compose("config", overrides=["+experiment=scale_prior"]))  # one run, no -m
     assert single == run  # the learner the label names, not the default algo
-    assert run.train == scale.train and run.eval == scale.eval and run.label == "commnet_mappo (rule prior)"
+    assert run.train == dataclasses.replace(scale.train, episodes=scale.train.episodes // 2)
+    assert run.eval == scale.eval and run.label == "commnet_mappo (rule prior)"
     assert (run.actor.name, run.actor.prior, run.actor.prior_logit) == ("commnet", "greedy_local", 4.0)
     assert (run.critic.name, run.critic.share_params, run.critic.hidden) == ("independent", True, 64)
     assert run.trainer.entropy_coeff == 0.0 and run.trainer.reward == "individual"

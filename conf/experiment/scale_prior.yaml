@@ -10,8 +10,11 @@
 #   landing within 26 iterations);
 # - one V(o_j) critic for all agents, hidden 64 (the team's V(s) explained 0.11-0.18 of the
 #   agents' individual returns, V(o_j) 0.86-0.93).
-# Seed 0: 196.45-197.90 by the most likely action at iterations 75-150, against greedy_local's
-# 201.35 on the same 20 episodes. The baselines come from +experiment=scale.
+# 150 iterations of 16 episodes (the scale preset's 300 halved): in seeds 0 and 1 the most likely
+# action served no more after iteration 150 than before it (seed 0: 197.90 at 150, 198.00 at 275;
+# seed 1: 200.05 at 150, 199.85 at 300, against greedy_local's 201.35 on the same 20 episodes),
+# and the half budget lets 10 seeds run in one sitting (about 20 min a pair side by side).
+# The baselines come from +experiment=scale.
 #   python run.py -m +experiment=scale_prior hydra/launcher=joblib hydra.launcher.n_jobs=2 threads=1
 defaults:
   - scale
@@ -28,6 +31,8 @@ critic:
   hidden: 64
 trainer:
   entropy_coeff: 0.0
+train:
+  episodes: 2400
 env:
   reward:
     vertiport_visit: 0.0
