@@ -14,6 +14,8 @@
 # action served no more after iteration 150 than before it (seed 0: 197.90 at 150, 198.00 at 275;
 # seed 1: 200.05 at 150, 199.85 at 300, against greedy_local's 201.35 on the same 20 episodes),
 # and the half budget lets 10 seeds run in one sitting (about 20 min a pair side by side).
+# Seeds 0-9 (2026-12-18, 19.6-25.0 min of training each, two side by side): 199.07 [197.70, 199.83]
+# per evaluation episode, 98.9 % of greedy_local, no seed above it (docs/scale_prior/results.md).
 # The baselines come from +experiment=scale.
 #   python run.py -m +experiment=scale_prior hydra/launcher=joblib hydra.launcher.n_jobs=2 threads=1
 defaults:
