@@ -131,6 +131,10 @@ def test_a_run_without_it_writes_none_of_it(finished_run):
         ),
         (["algo=monte_carlo", "train.imitate=greedy"], r"is not allowed with trainer = 'none'"),
         (["algo=dnn", "train.imitation.rounds=0"], r"train.imitation.rounds = 0 is not allowed"),
+        (
+            ["algo=dnn", "train.imitate=greedy_local", "env.observation.nearest_vertiports=3"],
+            r"train.imitate = 'greedy_local' is not allowed with env.observation.nearest_vertiports = 3: .*expected",
+        ),
     ],
 )
 def test_refusals_name_the_bad_value(overrides, message):

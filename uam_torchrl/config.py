@@ -191,24 +191,32 @@ class RunConfig:
     def components(self) -> Components:
         return Components(trainer=self.trainer, actor=self.actor, critic=self.critic)
 
+    def _check_rules_see_every_pad(self) -> None:
+        """A rule on an actor's information, as a prior or a teacher, reads which pad each queue and
+        distance belongs to from an observation of every pad: refused here, before a run directory is
+        written, not when the rule is built."""
+        nearest = self.env.observation.nearest_vertiports
+        uses = {"actor.prior": getattr(self.actor, "prior", None), "train.imitate": self.train.imitate}
+        for field_name, rule in uses.items():
+            if nearest is not None and rule in dispatch_rules(reads_global_state=False):
+                raise ValueError(
+                    f"{field_name} = {rule!r} is not allowed with env.observation.nearest_vertiports = {nearest!r}: "
+                    "the rule reads which pad each queue and distance belongs to from an observation of every "
+                    "pad; expected env.observation.nearest_vertiports=null"
+                )
+
     def validate(self) -> None:
         self.env.validate()
         if not str(self.algo.name).strip():
             raise ValueError(f"algo.name = {self.algo.name!r} is not allowed; expected a non-empty name")
         check_components(self.trainer, self.actor, self.critic)
-        prior = getattr(self.actor, "prior", None)
-        if prior is not None and self.env.observation.nearest_vertiports is not None:
-            raise ValueError(
-                f"actor.prior = {prior!r} is not allowed with env.observation.nearest_vertiports = "
-                f"{self.env.observation.nearest_vertiports!r}: the rule reads which pad each queue and distance "
-                "belongs to from an observation of every pad; expected env.observation.nearest_vertiports=null"
-            )
         self.train.validate()
         if self.train.imitate is not None and not (self.trainer.trainable and self.trainer.needs_critic):
             raise ValueError(
                 f"train.imitate = {self.train.imitate!r} is not allowed with trainer = {self.trainer.name!r}: "
                 "imitation trains a policy's logits and its critic; expected an actor-critic trainer (td_ac, ppo)"
             )
+        self._check_rules_see_every_pad()
         self.eval.validate()
         self.logger.validate()
         if self.threads is not None:
