@@ -7,6 +7,8 @@ from uam_torchrl.models import (
     CommNet,
     HybridActorNet,
     independent_critics,
+    masked_entropy,
+    masked_log_softmax,
     masked_policy,
     mean_of_others,
     mlp_actor_net,
@@ -34,6 +36,55 @@ def test_mean_of_others_is_the_mean_over_the_other_agents():
     assert torch.allclose(mean_of_others(h), expected, atol=1e-6)
     everyone = ~torch.eye(J, dtype=torch.bool).expand(3, J, J)
     assert torch.allclose(mean_of_others(h, everyone), expected, atol=1e-6)
+
+
+def _concatenated_commnet(core, inputs):
+    """CommNetCore's forward as the paper writes it: every layer on [h, mean of the others' h]."""
+    h = core.activation(core.encoder(inputs))
+    for layer in core.communicate:
+        h = core.activation(layer(torch.cat([h, mean_of_others(h)], -1)))
+    return core.decoder(h)
+
+
+@pytest.mark.parametrize("n_agents", [1, 2, 6])
+def test_commnet_with_the_mean_folded_into_its_weights_computes_the_concatenated_form(n_agents):
+    net = CommNet(n_agents=n_agents, n_agent_inputs=F, n_agent_outputs=A)
+    core = net._empty_net
+    net.params.to_module(core, return_swap=False)
+    x = torch.randn(5, n_agents, F)
+    grads = []
+    for forward in (core, lambda inputs: _concatenated_commnet(core, inputs)):
+        core.zero_grad()
+        out = forward(x)
+        (out * torch.linspace(-1, 1, A)).sum().backward()
+        grads.append((out.detach(), [p.grad.clone() for p in core.parameters()]))
+    (folded, folded_grads), (written, written_grads) = grads
+    assert torch.allclose(folded, written, atol=1e-6)
+    for got, expected in zip(folded_grads, written_grads):
+        assert torch.allclose(got, expected, rtol=1e-5, atol=1e-6)
+
+
+def test_masked_log_softmax_and_entropy_over_the_valid_actions():
+    logits = (torch.randn(64, J, A) * 40).requires_grad_(True)  # some valid logits far below the top
+    mask = torch.rand(64, J, A) < 0.4
+    mask[..., 3] = True
+    log_p = masked_log_softmax(logits, mask)
+    lowest = torch.finfo(log_p.dtype).min
+    assert (log_p[~mask] == lowest).all()  # probability 0, as MaskedCategorical's
+    valid = logits.masked_fill(~mask, float("-inf"))
+    expected = torch.log_softmax(valid, -1)
+    assert torch.allclose(log_p[mask], expected[mask], atol=1e-5)
+    probs = expected.exp()
+    expected_entropy = -(probs * expected.masked_fill(~mask, 0)).sum(-1)
+    entropy = masked_entropy(log_p, mask)
+    assert torch.allclose(entropy, expected_entropy, atol=1e-5)
+    (grad,) = torch.autograd.grad((log_p[..., 3] + entropy).sum(), logits)
+    reference = logits.detach().requires_grad_(True)
+    ref_log_p = torch.log_softmax(reference.masked_fill(~mask, float("-inf")), -1)
+    ref_entropy = -(ref_log_p.exp() * ref_log_p.masked_fill(~mask, 0)).sum(-1)
+    (expected_grad,) = torch.autograd.grad((ref_log_p[..., 3] + ref_entropy).sum(), reference)
+    assert torch.allclose(grad, expected_grad, atol=1e-5)
+    assert (grad[~mask] == 0).all()
 
 
 @pytest.mark.parametrize("name", ["commnet", "mlp"])

@@ -261,7 +261,10 @@ def test_a_stacked_update_matches_each_seeds_own_update(algo, steps):
     the losses and gradient norms of its own update to 1e-6, and its parameters and Adam moments
     to within 1/500 of a step (lr). Not 1e-6: in its first steps Adam moves an element by about
     lr · g / (|g| + 1e-8), so where g is ~1e-7 the 1e-9 rounding of a batched matrix product
-    changes the step by a percent: up to 3e-6 for the critic's lr of 2.5e-3 (hybrid, measured)."""
+    changes the step by a percent: up to 3e-6 for the critic's lr of 2.5e-3 (hybrid, measured).
+    After ten steps those differences have compounded, and by how much depends on the CPU's matrix
+    products (on an AMD EPYC: logs 4e-5 apart, parameters 0.6 % of lr): there to 1e-4 and 1/100 of lr,
+    still far below what one seed's batch or optimizer in another's place would give."""
     (algos, streams), (singles, single_streams), batches = _seed_algos(algo, [0, 1], updates_per_episode=steps)
     expected = []
     for single, stream, batch in zip(singles, single_streams, batches):
@@ -270,18 +273,19 @@ def test_a_stacked_update_matches_each_seeds_own_update(algo, steps):
     stacked = StackedTD(algos)
     got = stacked.update([b.clone() for b in batches], streams)
     stacked.write_back()
+    log_tolerance, step_share = (1e-6, 1 / 500) if steps == 1 else (1e-4, 1 / 100)
     for seed_logs, single_logs in zip(got, expected):
         assert set(seed_logs) == set(single_logs)
         for name, value in single_logs.items():
-            assert seed_logs[name] == pytest.approx(value, rel=1e-6, abs=1e-6), name
+            assert seed_logs[name] == pytest.approx(value, rel=log_tolerance, abs=log_tolerance), name
     config = algos[0].config
-    step = {"actor": config.lr_actor, "critic": config.lr_critic}
+    step = {"actor": config.lr_actor * step_share, "critic": config.lr_critic * step_share}
     for algo_k, single in zip(algos, singles):
         assert algo_k.updates == single.updates == steps
         mine, theirs = algo_k.state_dict(), single.state_dict()
         for part in ("actor", "critic"):
             for key, value in theirs[part].items():
-                assert torch.allclose(mine[part][key], value, rtol=0, atol=step[part] / 500), (part, key)
+                assert torch.allclose(mine[part][key], value, rtol=0, atol=step[part]), (part, key)
             for index, state in theirs[f"{part}_optimizer"]["state"].items():
                 for key, value in state.items():
                     scale = value.abs().max().item()

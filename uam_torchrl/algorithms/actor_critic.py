@@ -27,7 +27,7 @@ from uam_torchrl.algorithms.fixed import fixed_policy
 from uam_torchrl.algorithms.networks import VALUE_KEY
 from uam_torchrl.components import build
 from uam_torchrl.env import GROUP, UAMEnv
-from uam_torchrl.models import masked_log_softmax, masked_policy
+from uam_torchrl.models import masked_entropy, masked_log_softmax, masked_policy
 from uam_torchrl.models.prior import RulePriorNet
 
 
@@ -236,7 +236,7 @@ class TDActorCritic(ActorCritic):
             "loss_critic": self.config.critic_coeff * (value - target).pow(2).mean(),
             "advantage": advantage,
         }
-        entropy = -(log_p.exp() * log_p).sum(-1)
+        entropy = masked_entropy(log_p, sample.get(self.mask_key))
         out["entropy"] = entropy.detach().mean()
         out["explained_variance"] = explained_variance(target, value.detach())
         if self.config.entropy_coeff > 0:

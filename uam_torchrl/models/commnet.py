@@ -74,8 +74,27 @@ class CommNetCore(nn.Module):
             neighbours = (gap_m <= self.comm_range_m) & ~eye
         h = self.activation(self.encoder(inputs))
         for layer in self.communicate:
-            h = self.activation(layer(torch.cat([h, mean_of_others(h, neighbours)], -1)))
+            if neighbours is None:
+                h = self.activation(_talk_to_everyone(layer, h))
+            else:
+                h = self.activation(layer(torch.cat([h, mean_of_others(h, neighbours)], -1)))
         return self.decoder(h)
+
+
+def _talk_to_everyone(layer: nn.Linear, hidden: torch.Tensor) -> torch.Tensor:
+    """``layer(cat[h, mean_of_others(h)])`` with the mean over all other agents folded into the
+    weights: W_h h + W_c (sum - h) / (J - 1) + b = (W_h - W_c / (J - 1)) h + (W_c sum / (J - 1) + b).
+    The second term is one row per group, not per agent, so a step does half the communication
+    layer's multiply-adds and none of the concatenation's copies (the TD learner's 55 000 small
+    steps, docs/performance.md); the result is the same up to float rounding (tests/test_models.py)."""
+    n_agents = hidden.shape[-2]
+    width = hidden.shape[-1]
+    weight_self, weight_others = layer.weight[:, :width], layer.weight[:, width:]
+    if n_agents == 1:  # no one to hear: the mean of the others is zero
+        return nn.functional.linear(hidden, weight_self, layer.bias)
+    weight_others = weight_others / (n_agents - 1)
+    everyone = nn.functional.linear(hidden.sum(-2, keepdim=True), weight_others, layer.bias)
+    return torch.matmul(hidden, (weight_self - weight_others).transpose(-1, -2)) + everyone
 
 
 class _HybridCore(nn.Module):
