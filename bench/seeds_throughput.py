@@ -35,6 +35,19 @@ RESULTS = Path(__file__).parent / "results"
 TARGET = {"commnet_ctde": 2.5, "hybrid": 2.5, "dnn": 2.5}  # issue #27: seeds per core-hour at S = 10
 
 
+def cpu_model() -> str:
+    """The CPU's model name (the gains depend on it: docs/performance.md), from /proc/cpuinfo."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or platform.machine()
+
+
 def measure(algo: str, seeds: int, iterations: int, num_envs: int) -> dict:
     """Seconds per iteration (collection and update) of ``seeds`` seeds of ``algo``, after the first,
     and whether the seeds' update was one stacked step or seed by seed (``Algorithm.together``)."""
@@ -184,7 +197,8 @@ def _flops(call) -> int:
 
 def table(report: dict) -> str:
     lines = [
-        f"Seeds trained together (`python bench/seeds_throughput.py`, {report['date']}, torch {report['torch']}, "
+        f"Seeds trained together (`python bench/seeds_throughput.py`, {report['date']}, "
+        f"{report.get('cpu', 'CPU not recorded')}, torch {report['torch']}, "
         f"{report['threads']} thread(s), {report['iterations']} iterations of {report['num_envs']} episodes per point, "
         "the first not timed):",
         "",
@@ -285,6 +299,7 @@ def main() -> None:
         "benchmark": "seeds_throughput",
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
         "torch": torch.__version__,
+        "cpu": cpu_model(),
         "threads": args.threads,
         "iterations": args.iterations,
         "num_envs": args.num_envs,

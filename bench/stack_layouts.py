@@ -1,0 +1,139 @@
+"""Two costs behind the stacked TD step (docs/performance.md, "On an AMD EPYC core"):
+
+    python bench/stack_layouts.py [--algo commnet_ctde] [--rounds 5] [--threads 1]
+
+1. ten seeds' gradient steps as one stack of 10, two stacks of 5 or five stacks of 2 (StackedTD on
+   the same 40 mini-batches per seed, the layouts taking turns round by round), in ms per seed-step;
+   a smaller stack keeps its parameters and Adam moments in cache but runs more operators;
+2. ``torch.exp`` of a masked policy's 35 200 log-probabilities (S = 10 x 32 transitions x 10 agents
+   x 11 actions) in range and at the inputs below about -87.3 that every masked logit gives, which
+   is why ``masked_log_softmax`` clamps before its exponential.
+
+Run it with nothing else on the machine. Prints the tables and writes
+bench/results/stack_layouts.{json,md}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from pathlib import Path
+
+import torch
+from _presets import run_preset
+from seeds_throughput import cpu_model
+
+RESULTS = Path(__file__).parent / "results"
+SEEDS, STEPS = 10, 40
+LAYOUTS = {"one stack of 10": (10,), "two stacks of 5": (5, 5), "five stacks of 2": (2,) * 5}
+
+
+def layouts(algo: str, rounds: int) -> dict[str, list[float]]:
+    from uam_torchrl.algorithms import build_algorithm
+    from uam_torchrl.algorithms.stacked_td import StackedTD
+    from uam_torchrl.env import UAMEnv
+    from uam_torchrl.train import seed_run
+
+    run = run_preset([f"algo={algo}"])
+    env = UAMEnv(run.env, num_envs=SEEDS * 4, seed=list(range(SEEDS)))
+    algos, columns = [], []
+    for seed in range(SEEDS):
+        torch.manual_seed(seed)
+        algos.append(build_algorithm(seed_run(run, seed), env))
+    batch = env.rollout(env.num_steps, policy=algos[0].policy, break_when_any_done=False)
+    for algo_k, part in zip(algos, batch.split(4)):
+        columns.append(algo_k.draws(part))
+
+    def stacks(sizes):
+        built, start = [], 0
+        for size in sizes:
+            group = range(start, start + size)
+            samples = [_stacked(columns, group, i) for i in range(STEPS)]
+            built.append((StackedTD([algos[k] for k in group]), samples))
+            start += size
+        return built
+
+    built = {name: stacks(sizes) for name, sizes in LAYOUTS.items()}
+
+    def steps(layout):
+        for i in range(STEPS):
+            for stacked, samples in layout:
+                stacked._step(samples[i])
+
+    times = {name: [] for name in LAYOUTS}
+    for _ in range(rounds):
+        for name, layout in built.items():
+            steps(layout)  # warm
+            start = time.perf_counter()
+            steps(layout)
+            times[name].append((time.perf_counter() - start) / STEPS / SEEDS * 1e3)
+    return times
+
+
+def _stacked(columns: list[dict], group: range, step: int) -> dict:
+    """Mini-batch ``step`` of the seeds in ``group``, stacked along the seed dimension."""
+    return {key: torch.stack([columns[k][key][step] for k in group]) for key in columns[0]}
+
+
+def exponentials(rounds: int) -> dict[str, float]:
+    shape = (SEEDS, 32, 10, 11)
+    inputs = {"in range (-1)": -1.0, "at -87 (the clamp)": -87.0, "at -87.5": -87.5, "at -100": -100.0}
+    result = {}
+    for name, value in inputs.items():
+        x = torch.full(shape, value)
+        x.exp()
+        best = float("inf")
+        for _ in range(rounds):
+            start = time.perf_counter()
+            for _ in range(50):
+                x.exp()
+            best = min(best, (time.perf_counter() - start) / 50 * 1e6)
+        result[name] = best
+    return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--algo", default="commnet_ctde")
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--out", default=str(RESULTS / "stack_layouts"))
+    args = parser.parse_args()
+    if args.rounds < 1:
+        raise SystemExit(f"--rounds {args.rounds} is not allowed; expected >= 1")
+    torch.set_num_threads(args.threads)
+    report = {
+        "benchmark": "stack_layouts",
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "cpu": cpu_model(),
+        "torch": torch.__version__,
+        "threads": args.threads,
+        "algo": args.algo,
+        "ms_per_seed_step": layouts(args.algo, args.rounds),
+        "exp_us": exponentials(args.rounds),
+    }
+    lines = [
+        f"Stack layouts of {SEEDS} seeds of {args.algo} (`python bench/stack_layouts.py`, {report['date']}, "
+        f"{report['cpu']}, torch {report['torch']}, {args.threads} thread(s); {STEPS} steps per round, "
+        f"{args.rounds} rounds, layouts taking turns):",
+        "",
+        "| layout | ms per seed-step, median | fastest round |",
+        "|---|---|---|",
+    ]
+    for name, times in report["ms_per_seed_step"].items():
+        lines.append(f"| {name} | {statistics.median(times):.2f} | {min(times):.2f} |")
+    lines += ["", f"`torch.exp` of {SEEDS * 32 * 10 * 11} floats (best of {args.rounds} x 50):", ""]
+    lines += ["| input | µs |", "|---|---|"]
+    lines += [f"| {name} | {us:.0f} |" for name, us in report["exp_us"].items()]
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
+    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    print(f"-> {out.with_suffix('.json')}, {out.with_suffix('.md')}")
+
+
+if __name__ == "__main__":
+    main()
