@@ -77,13 +77,11 @@ def measure(algo: str, seeds: int, iterations: int, num_envs: int) -> dict:
     }
 
 
-def step_phases(algo: str, seeds: int, steps: int = 40) -> dict:
-    """Where a stacked gradient step of ``seeds`` seeds spends its time (ms per step, best of 3
-    rounds of ``steps``): the vmapped forward of the loss, forward and backward, the per-seed
-    clipping and the fused Adam step; beside one seed's own step (forward, forward and backward,
-    optimize: clipping and Adam) on the same mini-batch."""
+def seeded_draws(algo: str, seeds: int) -> tuple[list, list[dict]]:
+    """``seeds`` seeds of ``algo`` on one env, seed k's algorithm built as `seed=k` builds it, and
+    each seed's mini-batch columns (``TDActorCritic.draws``) drawn in its own stream from its block of
+    one rollout (4 environments per seed)."""
     from uam_torchrl.algorithms import build_algorithm
-    from uam_torchrl.algorithms.stacked_td import StackedTD
     from uam_torchrl.env import UAMEnv
     from uam_torchrl.seeds import Stream
     from uam_torchrl.train import seed_run
@@ -100,6 +98,17 @@ def step_phases(algo: str, seeds: int, steps: int = 40) -> dict:
     for algo_k, stream, part in zip(algos, streams, batch.split(4)):
         with stream:
             columns.append(algo_k.draws(part))
+    return algos, columns
+
+
+def step_phases(algo: str, seeds: int, steps: int = 40) -> dict:
+    """Where a stacked gradient step of ``seeds`` seeds spends its time (ms per step, best of 3
+    rounds of ``steps``): the vmapped forward of the loss, forward and backward, the per-seed
+    clipping and the fused Adam step; beside one seed's own step (forward, forward and backward,
+    optimize: clipping and Adam) on the same mini-batch."""
+    from uam_torchrl.algorithms.stacked_td import StackedTD
+
+    algos, columns = seeded_draws(algo, seeds)
     sample = {key: torch.stack([c[key][0] for c in columns]) for key in columns[0]}
     own = {key: c[0] for key, c in columns[0].items()}
     stacked = StackedTD(algos)

@@ -22,8 +22,7 @@ import time
 from pathlib import Path
 
 import torch
-from _presets import run_preset
-from seeds_throughput import cpu_model
+from seeds_throughput import cpu_model, seeded_draws
 
 RESULTS = Path(__file__).parent / "results"
 SEEDS, STEPS = 10, 40
@@ -31,20 +30,9 @@ LAYOUTS = {"one stack of 10": (10,), "two stacks of 5": (5, 5), "five stacks of 
 
 
 def layouts(algo: str, rounds: int) -> dict[str, list[float]]:
-    from uam_torchrl.algorithms import build_algorithm
     from uam_torchrl.algorithms.stacked_td import StackedTD
-    from uam_torchrl.env import UAMEnv
-    from uam_torchrl.train import seed_run
 
-    run = run_preset([f"algo={algo}"])
-    env = UAMEnv(run.env, num_envs=SEEDS * 4, seed=list(range(SEEDS)))
-    algos, columns = [], []
-    for seed in range(SEEDS):
-        torch.manual_seed(seed)
-        algos.append(build_algorithm(seed_run(run, seed), env))
-    batch = env.rollout(env.num_steps, policy=algos[0].policy, break_when_any_done=False)
-    for algo_k, part in zip(algos, batch.split(4)):
-        columns.append(algo_k.draws(part))
+    algos, columns = seeded_draws(algo, SEEDS)
 
     def stacks(sizes):
         built, start = [], 0
