@@ -1,13 +1,15 @@
 """Two costs behind the stacked TD step (docs/performance.md, "On an AMD EPYC core"):
 
-    python bench/stack_layouts.py [--algo commnet_ctde] [--rounds 5] [--threads 1]
+    python bench/stack_layouts.py [--algo commnet_ctde] [--rounds 5] [--threads 1] [--compile]
 
 1. ten seeds' gradient steps as one stack of 10, two stacks of 5 or five stacks of 2 (StackedTD on
    the same 40 mini-batches per seed, the layouts taking turns round by round), in ms per seed-step;
    a smaller stack keeps its parameters and Adam moments in cache but runs more operators;
 2. ``torch.exp`` of a masked policy's 35 200 log-probabilities (S = 10 x 32 transitions x 10 agents
    x 11 actions) in range and at the inputs below about -87.3 that every masked logit gives, which
-   is why ``masked_log_softmax`` clamps before its exponential.
+   is why ``masked_log_softmax`` clamps before its exponential;
+3. with ``--compile``, the one stack of 10's step with its vmapped loss through ``torch.compile``
+   (Inductor, static shapes) against eager, taking turns round by round.
 
 Run it with nothing else on the machine. Prints the tables and writes
 bench/results/stack_layouts.{json,md}.
@@ -60,6 +62,30 @@ def layouts(algo: str, rounds: int) -> dict[str, list[float]]:
     return times
 
 
+def compiled_step(algo: str, rounds: int) -> dict[str, list[float]]:
+    """ms per stacked step of ten seeds, eager and with the vmapped loss compiled (compile s too)."""
+    from uam_torchrl.algorithms.stacked_td import StackedTD
+
+    algos, columns = seeded_draws(algo, SEEDS)
+    samples = [_stacked(columns, range(SEEDS), i) for i in range(STEPS)]
+    stacked = StackedTD(algos)
+    losses = {"eager": stacked.loss, "compiled": torch.compile(stacked.loss, dynamic=False)}
+    start = time.perf_counter()
+    stacked.loss = losses["compiled"]
+    stacked._step(samples[0])
+    times = {"compile_s": [time.perf_counter() - start], **{name: [] for name in losses}}
+    for _ in range(rounds):
+        for name, loss in losses.items():
+            stacked.loss = loss
+            for sample in samples[:5]:  # warm
+                stacked._step(sample)
+            start = time.perf_counter()
+            for sample in samples:
+                stacked._step(sample)
+            times[name].append((time.perf_counter() - start) / STEPS * 1e3)
+    return times
+
+
 def _stacked(columns: list[dict], group: range, step: int) -> dict:
     """Mini-batch ``step`` of the seeds in ``group``, stacked along the seed dimension."""
     return {key: torch.stack([columns[k][key][step] for k in group]) for key in columns[0]}
@@ -87,6 +113,7 @@ def main() -> None:
     parser.add_argument("--algo", default="commnet_ctde")
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--compile", action="store_true", help="also time the stacked step with torch.compile")
     parser.add_argument("--out", default=str(RESULTS / "stack_layouts"))
     args = parser.parse_args()
     if args.rounds < 1:
@@ -102,6 +129,8 @@ def main() -> None:
         "ms_per_seed_step": layouts(args.algo, args.rounds),
         "exp_us": exponentials(args.rounds),
     }
+    if args.compile:
+        report["compiled_ms_per_stacked_step"] = compiled_step(args.algo, args.rounds)
     lines = [
         f"Stack layouts of {SEEDS} seeds of {args.algo} (`python bench/stack_layouts.py`, {report['date']}, "
         f"{report['cpu']}, torch {report['torch']}, {args.threads} thread(s); {STEPS} steps per round, "
@@ -115,6 +144,18 @@ def main() -> None:
     lines += ["", f"`torch.exp` of {SEEDS * 32 * 10 * 11} floats (best of {args.rounds} x 50):", ""]
     lines += ["| input | µs |", "|---|---|"]
     lines += [f"| {name} | {us:.0f} |" for name, us in report["exp_us"].items()]
+    if args.compile:
+        compiled = report["compiled_ms_per_stacked_step"]
+        lines += [
+            "",
+            f"The stack of {SEEDS}'s step, its vmapped loss eager or through `torch.compile` "
+            f"(compiled in {compiled['compile_s'][0]:.0f} s):",
+            "",
+            "| loss | ms per stacked step, median | fastest round |",
+            "|---|---|---|",
+        ]
+        for name in ("eager", "compiled"):
+            lines.append(f"| {name} | {statistics.median(compiled[name]):.2f} | {min(compiled[name]):.2f} |")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
