@@ -16,21 +16,22 @@ LOGITS_KEY = (GROUP, "logits")
 POSITION_KEY = (GROUP, "info", "position_m")
 
 
+EXP_UNDERFLOW = -87.0  # a float32 input whose exponential is still a normal float (above about -87.3)
+
+
 def masked_log_softmax(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """log π over the valid actions, as MaskedCategorical gives it: invalid logits are replaced by the
     lowest float (probability 0), not shifted. Written out, it is 3x faster than log_softmax over
     11 actions, which matters in the TD learner's 55 000 small steps.
 
     The log-sum-exp takes the exponential of the shifted logits clamped at ``EXP_UNDERFLOW``:
-    ``torch.exp`` of an input below about -87.3 (every masked logit) runs 10-30x slower than in
-    range on the CPU, and exp(-87) is below half an ulp of the sum (>= 1), so the sum is the same."""
+    ``torch.exp`` of an input below about -87.3 (every masked logit) runs tens of times slower than
+    in range on the CPU (docs/performance.md), and exp(-87) is far below an ulp of the sum (>= 1),
+    so the sum is the same."""
     logits = logits.masked_fill(~mask, torch.finfo(logits.dtype).min)
     top = logits.detach().amax(-1, keepdim=True)  # the gradient through the shift is zero
     exps = (logits - top).clamp_min(EXP_UNDERFLOW).exp()
     return logits - (top + exps.sum(-1, keepdim=True).log())
-
-
-EXP_UNDERFLOW = -87.0  # the lowest float32 input whose exponential is a normal float
 
 
 def masked_entropy(log_p: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

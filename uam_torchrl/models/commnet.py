@@ -94,7 +94,7 @@ def _talk_to_everyone(layer: nn.Linear, hidden: torch.Tensor) -> torch.Tensor:
         return nn.functional.linear(hidden, weight_self, layer.bias)
     weight_others = weight_others / (n_agents - 1)
     everyone = nn.functional.linear(hidden.sum(-2, keepdim=True), weight_others, layer.bias)
-    return torch.matmul(hidden, (weight_self - weight_others).transpose(-1, -2)) + everyone
+    return nn.functional.linear(hidden, weight_self - weight_others) + everyone
 
 
 class _HybridCore(nn.Module):
