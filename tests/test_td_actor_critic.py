@@ -80,6 +80,32 @@ def test_algorithm_1_schedule_takes_j_updates_per_finished_episode():
     assert algo.updates == 2 * 4 * env.num_agents
 
 
+def test_a_replayed_update_steps_on_its_draws_in_order_a_chunk_at_a_time():
+    """The update gathers its mini-batches REPLAYED_STEPS steps at a time (less fresh memory): every
+    step still gets the mini-batch that drawing them all at once gives, once and in order, also in
+    the last, shorter chunk."""
+    import copy
+
+    from uam_torchrl.algorithms.actor_critic import REPLAYED_STEPS
+
+    env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=5, seed=0)  # 5 x J = 50 steps: 32 + 18
+    algo = build_algorithm(td(replay=True, updates_per_episode=None, replay_batch_size=8), env)
+    batch = env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False)
+    twin = copy.deepcopy(algo)
+    state = torch.get_rng_state()
+    expected = twin.draws(batch.clone())
+    steps = len(next(iter(expected.values())))
+    assert steps == 5 * env.num_agents and steps % REPLAYED_STEPS  # the last chunk is shorter
+    seen = []
+    algo._step = lambda sample: seen.append(sample) or {"loss_actor": torch.zeros(())}
+    torch.set_rng_state(state)
+    algo.update(batch)
+    assert len(seen) == steps
+    for k, sample in enumerate(seen):
+        for key, column in expected.items():
+            assert torch.equal(sample[key], column[k]), (k, key)
+
+
 def test_updates_per_episode_needs_the_replay():
     with pytest.raises(ValueError, match="trainer.updates_per_episode = 10 needs trainer.replay = true"):
         TDActorCriticConfig(replay=False, updates_per_episode=10).validate()

@@ -30,6 +30,8 @@ from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.models import masked_entropy, masked_log_softmax, masked_policy
 from uam_torchrl.models.prior import RulePriorNet
 
+REPLAYED_STEPS = 32  # gradient steps whose replayed mini-batches are gathered at once (update)
+
 
 class ActorCritic(Algorithm):
     """Masked actors and a critic with their own Adam optimizers; subclasses supply ``update``."""
@@ -166,9 +168,12 @@ class TDActorCritic(ActorCritic):
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         if self.replay is not None:
-            columns = self.draws(batch)
-            steps = len(next(iter(columns.values())))
-            return mean_logs([self._step({key: column[k] for key, column in columns.items()}) for k in range(steps)])
+            steps_logs = []
+            for chunk in self.draw_index(batch).split(REPLAYED_STEPS):
+                columns = self.replayed(chunk)
+                for k in range(len(chunk)):
+                    steps_logs.append(self._step({key: column[k] for key, column in columns.items()}))
+            return mean_logs(steps_logs)
         batch = self.prepared(batch)
         steps_logs: list[dict[str, torch.Tensor]] = []
         for _ in range(self.config.updates_per_batch):
@@ -184,9 +189,9 @@ class TDActorCritic(ActorCritic):
                 self.lambda_returns.value_estimator(batch)
         return batch
 
-    def draws(self, batch: TensorDictBase) -> dict:
-        """Replay: store ``batch``, then draw this batch's mini-batches, as the columns a step reads,
-        each (steps, |B|, ...)."""
+    def draw_index(self, batch: TensorDictBase) -> torch.Tensor:
+        """Replay: store ``batch``, then draw this batch's mini-batches: their transitions' places in
+        the replay, (steps, |B|)."""
         transitions = self.prepared(batch).reshape(-1)
         self.replay.extend(transitions.select(*self.sample_keys))  # only what a step reads
         episodes = batch.shape[0]  # one finished episode per environment
@@ -195,8 +200,20 @@ class TDActorCritic(ActorCritic):
         # All mini-batches drawn at once: the sampler draws indices uniformly with replacement,
         # so one draw of steps × |B| cut into steps parts is the same as steps draws of |B|.
         size = self.config.replay_batch_size
-        samples = self.replay.sample(steps * size)
-        return {key: samples.get(key).unflatten(0, (steps, size)) for key in self.sample_keys}
+        index, _ = self.replay.sampler.sample(self.replay.storage, steps * size)
+        return index.view(steps, size)
+
+    def replayed(self, index: torch.Tensor) -> dict:
+        """The columns a step reads of the replayed transitions at ``index`` (steps, |B|), each
+        (steps, |B|, ...). The update reads them REPLAYED_STEPS steps at a time: all of an
+        iteration's at once would be fresh memory of tens of MB per column and seed, which the
+        allocator maps anew and the kernel zeroes on every iteration (docs/performance.md)."""
+        rows = self.replay.storage.get(index.reshape(-1))
+        return {key: rows.get(key).unflatten(0, index.shape) for key in self.sample_keys}
+
+    def draws(self, batch: TensorDictBase) -> dict:
+        """:meth:`draw_index` and :meth:`replayed` in one: all of this batch's mini-batch columns."""
+        return self.replayed(self.draw_index(batch))
 
     @classmethod
     def together(cls, algos):

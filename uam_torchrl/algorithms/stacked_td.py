@@ -23,10 +23,9 @@ from torch import nn
 from torch.func import functional_call, vmap
 from torchrl.modules.models.multiagent import MultiAgentNetBase
 
+from uam_torchrl.algorithms.actor_critic import REPLAYED_STEPS
 from uam_torchrl.algorithms.base import DIAGNOSTICS, total_loss
 from uam_torchrl.models.prior import RulePriorNet
-
-STACK_STEPS = 32  # gradient steps whose mini-batches are stacked at once (update)
 
 
 def _plain(net: nn.Module) -> nn.Module:
@@ -176,18 +175,19 @@ class StackedTD:
 
     def update(self, batches, streams) -> list[dict[str, float]]:
         """One iteration's steps for every seed on its batch; returns each seed's logged means."""
-        columns = []
+        indices = []
         for algo, batch, stream in zip(self.algos, batches, streams):
             with stream:  # the seed's replay draws, as in a run of its own
-                columns.append(algo.draws(batch))
-        steps = len(next(iter(columns[0].values())))
-        # The seeds' mini-batches stacked STACK_STEPS steps at a time, each chunk (<= STACK_STEPS, S,
-        # |B|, ...): one stack per key and chunk instead of S selections and a stack per key and step,
-        # where all steps at once would be 0.7 GB of observations at S = 10, the steps ~20 % slower.
+                indices.append(algo.draw_index(batch))
+        steps = len(indices[0])
+        # The seeds' mini-batches gathered and stacked REPLAYED_STEPS steps at a time, each chunk
+        # (<= REPLAYED_STEPS, S, |B|, ...): one stack per key and chunk instead of S selections and a
+        # stack per key and step, where all steps at once would be 0.7 GB of observations at S = 10.
         steps_logs = []
-        for start in range(0, steps, STACK_STEPS):
-            chunk = {key: torch.stack([c[key][start : start + STACK_STEPS] for c in columns], 1) for key in columns[0]}
-            for k in range(min(STACK_STEPS, steps - start)):
+        for start in range(0, steps, REPLAYED_STEPS):
+            parts = [algo.replayed(index[start : start + REPLAYED_STEPS]) for algo, index in zip(self.algos, indices)]
+            chunk = {key: torch.stack([part[key] for part in parts], 1) for key in parts[0]}
+            for k in range(len(next(iter(chunk.values())))):
                 steps_logs.append(self._step({key: column[k] for key, column in chunk.items()}))
         self._write_parameters()
         for algo in self.algos:
