@@ -2,14 +2,17 @@
 one seed per process, for every trainer:
 
     python bench/seeds_throughput.py [--algos commnet_ctde,hybrid,dnn,iac,commnet_mappo,dqn]
-                                     [--seeds 1,2,5,10] [--iterations 3] [--threads 1]
+                                     [--seeds 1,2,5,10] [--iterations 3] [--repeats 2] [--threads 1]
 
 Each point trains through the same code path as run.py (train(), CSV logger, no evaluation video)
 for ``--iterations`` of the paper's iterations (64 episodes each; Algorithm 1's 640 gradient
 steps for the TD learners), S = 1 as `run.py seed=0` runs and S > 1 as `seeds=[0..S-1]`, and
 times the iterations after the first (train_log.csv's collect_s and update_s: the collection of
 every seed's episodes and the update of every seed). seed-iterations per second = S × iterations /
-time; the gain is that over S = 1's, measured in the same process one point after the other. With
+time; the gain is that over S = 1's, measured in the same process one point after the other, and
+the whole series of points ``--repeats`` times (the machine's speed drifts by tens of % over
+minutes: each repeat's gain is against the S = 1 point just before it, and the table gives the
+median and each repeat's). With
 ``--threads 1`` (as make paper runs each job) a process is one core, so the gain is the gain in
 seeds per core-hour. Run it with nothing else on the machine. Prints the table and writes
 bench/results/seeds_throughput.{json,md}.
@@ -20,6 +23,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -75,6 +79,18 @@ def measure(algo: str, seeds: int, iterations: int, num_envs: int) -> dict:
         "seed_iterations_per_s": seeds / (collect + update),
         "updates_per_iteration": int(rows[-1]["updates"]) // (len(rows) + 1),
     }
+
+
+def median_point(repeats: list[dict]) -> dict:
+    """One point of several repeats: the median of each timing and of the gains, each repeat's gain
+    taken against the S = 1 point measured just before it (the machine's speed drifts over minutes)."""
+    point = dict(repeats[0])
+    for key in ("collect_s_per_iteration", "update_s_per_iteration", "seed_iterations_per_s", "gain"):
+        point[key] = statistics.median(r[key] for r in repeats)
+    point["repeats"] = [
+        {key: r[key] for key in ("collect_s_per_iteration", "update_s_per_iteration", "gain")} for r in repeats
+    ]
+    return point
 
 
 def seeded_draws(algo: str, seeds: int) -> tuple[list, list[dict]]:
@@ -209,7 +225,8 @@ def table(report: dict) -> str:
         f"Seeds trained together (`python bench/seeds_throughput.py`, {report['date']}, "
         f"{report.get('cpu', 'CPU not recorded')}, torch {report['torch']}, "
         f"{report['threads']} thread(s), {report['iterations']} iterations of {report['num_envs']} episodes per point, "
-        "the first not timed):",
+        f"the first not timed; the median of {report.get('repeats', 1)} repeat(s), S = 1 first in each, "
+        "each repeat's gain in brackets):",
         "",
         "| trainer | S | update | s per iteration (collect + update) | collect share | seed-iterations per s | "
         "seeds per core-hour vs S = 1 |",
@@ -218,12 +235,18 @@ def table(report: dict) -> str:
     for algo, points in report["algorithms"].items():
         base = points[0]["seed_iterations_per_s"]
         for point in points:
+            gain = point.get("gain", point["seed_iterations_per_s"] / base)
+            each = [r["gain"] for r in point.get("repeats", [])]
+            if len(each) > 1 and point["seeds"] > 1:
+                gain_text = f"{gain:.2f}× ({', '.join(f'{g:.2f}' for g in each)})"
+            else:
+                gain_text = f"{gain:.2f}×"
             total = point["collect_s_per_iteration"] + point["update_s_per_iteration"]
             lines.append(
                 f"| {algo} | {point['seeds']} | {point['update']} | {total:.2f} "
                 f"({point['collect_s_per_iteration']:.2f} + "
                 f"{point['update_s_per_iteration']:.2f}) | {point['collect_s_per_iteration'] / total:.0%} | "
-                f"{point['seed_iterations_per_s']:.3f} | {point['seed_iterations_per_s'] / base:.2f}× |"
+                f"{point['seed_iterations_per_s']:.3f} | {gain_text} |"
             )
     for algo, phases in report.get("step_phases", {}).items():
         seeds = report["step_phases_seeds"]
@@ -284,6 +307,12 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=3, help="per point; the first is not timed")
     parser.add_argument("--num-envs", type=int, default=64)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=2,
+        help="of every algorithm's points, S = 1 first each time; medians are reported",
+    )
     parser.add_argument("--out", default=str(RESULTS / "seeds_throughput"))
     parser.add_argument(
         "--force-stacked",
@@ -294,6 +323,8 @@ def main() -> None:
         "--profile", default="commnet_ctde,iac", help="TD learners whose step is broken down at the largest S ('' none)"
     )
     args = parser.parse_args()
+    if args.repeats < 1:
+        raise SystemExit(f"--repeats {args.repeats} is not allowed: expected >= 1")
     if args.iterations < 2:
         raise SystemExit(f"--iterations {args.iterations} is not allowed: the first is not timed; expected >= 2")
     torch.set_num_threads(args.threads)
@@ -311,26 +342,32 @@ def main() -> None:
         "cpu": cpu_model(),
         "threads": args.threads,
         "iterations": args.iterations,
+        "repeats": args.repeats,
         "num_envs": args.num_envs,
         "force_stacked": args.force_stacked,
         "algorithms": {},
     }
     for algo in args.algos.split(","):
-        points = []
-        for seeds in counts:
-            point = measure(algo, seeds, args.iterations, args.num_envs)
-            points.append(point)
-            gain = point["seed_iterations_per_s"] / points[0]["seed_iterations_per_s"]
-            print(
-                f"{algo} S={seeds}: {point['collect_s_per_iteration']:.2f} s collect + "
-                f"{point['update_s_per_iteration']:.2f} s update per iteration, {gain:.2f}x seeds per core-hour",
-                flush=True,
-            )
+        repeats = []
+        for repeat in range(args.repeats):
+            points = []
+            for seeds in counts:
+                point = measure(algo, seeds, args.iterations, args.num_envs)
+                point["gain"] = point["seed_iterations_per_s"] / (points or [point])[0]["seed_iterations_per_s"]
+                points.append(point)
+                print(
+                    f"{algo} S={seeds} (repeat {repeat + 1}/{args.repeats}): {point['collect_s_per_iteration']:.2f} s "
+                    f"collect + {point['update_s_per_iteration']:.2f} s update per iteration, "
+                    f"{point['gain']:.2f}x seeds per core-hour",
+                    flush=True,
+                )
+            repeats.append(points)
+        points = [median_point([points[k] for points in repeats]) for k in range(len(counts))]
         report["algorithms"][algo] = points
         if algo in TARGET and counts[-1] == 10:
             report.setdefault("targets", {})[algo] = {
                 "target": TARGET[algo],
-                "measured": points[-1]["seed_iterations_per_s"] / points[0]["seed_iterations_per_s"],
+                "measured": points[-1]["gain"],
             }
     profiled = [algo for algo in args.profile.split(",") if algo]
     if profiled:
