@@ -86,7 +86,7 @@ def test_a_replayed_update_steps_on_its_draws_in_order_a_chunk_at_a_time():
     the last, shorter chunk."""
     import copy
 
-    from uam_torchrl.algorithms.actor_critic import REPLAYED_STEPS
+    from uam_torchrl.algorithms.base import REPLAYED_STEPS
 
     env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=5, seed=0)  # 5 x J = 50 steps: 32 + 18
     algo = build_algorithm(td(replay=True, updates_per_episode=None, replay_batch_size=8), env)

@@ -10,6 +10,7 @@ from torchrl.objectives import A2CLoss, ValueEstimators
 
 from uam_torchrl.algorithms.base import (
     DIAGNOSTICS,
+    REPLAYED_STEPS,
     TEACHER_ACTION_KEY,
     TEACHER_VALID_KEY,
     Algorithm,
@@ -29,8 +30,6 @@ from uam_torchrl.components import build
 from uam_torchrl.env import GROUP, UAMEnv
 from uam_torchrl.models import masked_entropy, masked_log_softmax, masked_policy
 from uam_torchrl.models.prior import RulePriorNet
-
-REPLAYED_STEPS = 32  # gradient steps whose replayed mini-batches are gathered at once (update)
 
 
 class ActorCritic(Algorithm):

@@ -27,6 +27,7 @@ DIAGNOSTICS = {
 
 # Kickstarting (``train.imitation.kickstart``, uam_torchrl/imitation.py): each RL batch's states
 # labelled with the rule's action there, and whether the mask allows it.
+REPLAYED_STEPS = 32  # gradient steps whose replayed mini-batches are gathered at once (TD learners' update)
 TEACHER_ACTION_KEY = (GROUP, "teacher_action")
 TEACHER_VALID_KEY = (GROUP, "teacher_valid")
 

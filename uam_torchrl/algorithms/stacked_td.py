@@ -23,8 +23,7 @@ from torch import nn
 from torch.func import functional_call, vmap
 from torchrl.modules.models.multiagent import MultiAgentNetBase
 
-from uam_torchrl.algorithms.actor_critic import REPLAYED_STEPS
-from uam_torchrl.algorithms.base import DIAGNOSTICS, total_loss
+from uam_torchrl.algorithms.base import DIAGNOSTICS, REPLAYED_STEPS, total_loss
 from uam_torchrl.models.prior import RulePriorNet
 
 
