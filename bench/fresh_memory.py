@@ -31,7 +31,7 @@ from pathlib import Path
 
 import torch
 from _presets import run_preset
-from seeds_throughput import cpu_model
+from seeds_throughput import report_header
 
 RESULTS = Path(__file__).parent / "results"
 STACKED_AT_ONCE = 32  # steps per stack in the update measured against (as StackedTD.update stacks)
@@ -166,11 +166,7 @@ def main() -> None:
         raise SystemExit(f"--seeds {args.seeds} is not allowed: expected >= 1")
     torch.set_num_threads(args.threads)
     report = {
-        "benchmark": "fresh_memory",
-        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-        "torch": torch.__version__,
-        "cpu": cpu_model(),
-        "threads": args.threads,
+        **report_header("fresh_memory", args.threads),
         "algo": args.algo,
         "seeds": args.seeds,
         "episodes": args.episodes,

@@ -52,6 +52,17 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def report_header(benchmark: str, threads: int) -> dict:
+    """What every bench report here starts with: its name, when, torch, the CPU and its threads."""
+    return {
+        "benchmark": benchmark,
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "torch": torch.__version__,
+        "cpu": cpu_model(),
+        "threads": threads,
+    }
+
+
 def measure(algo: str, seeds: int, iterations: int, num_envs: int) -> dict:
     """Seconds per iteration (collection and update) of ``seeds`` seeds of ``algo``, after the first,
     and whether the seeds' update was one stacked step or seed by seed (``Algorithm.together``)."""
@@ -336,11 +347,7 @@ def main() -> None:
     if counts[0] != 1:
         raise SystemExit(f"--seeds {args.seeds} is not allowed: the gain is against S = 1, which must come first")
     report = {
-        "benchmark": "seeds_throughput",
-        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-        "torch": torch.__version__,
-        "cpu": cpu_model(),
-        "threads": args.threads,
+        **report_header("seeds_throughput", args.threads),
         "iterations": args.iterations,
         "repeats": args.repeats,
         "num_envs": args.num_envs,

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 import torch
-from seeds_throughput import cpu_model, seeded_draws
+from seeds_throughput import report_header, seeded_draws
 
 RESULTS = Path(__file__).parent / "results"
 SEEDS, STEPS = 10, 40
@@ -120,11 +120,7 @@ def main() -> None:
         raise SystemExit(f"--rounds {args.rounds} is not allowed; expected >= 1")
     torch.set_num_threads(args.threads)
     report = {
-        "benchmark": "stack_layouts",
-        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-        "cpu": cpu_model(),
-        "torch": torch.__version__,
-        "threads": args.threads,
+        **report_header("stack_layouts", args.threads),
         "algo": args.algo,
         "ms_per_seed_step": layouts(args.algo, args.rounds),
         "exp_us": exponentials(args.rounds),
