@@ -33,8 +33,9 @@ import torch
 from _presets import run_preset
 from seeds_throughput import report_header
 
+from uam_torchrl.algorithms.base import REPLAYED_STEPS
+
 RESULTS = Path(__file__).parent / "results"
-STACKED_AT_ONCE = 32  # steps per stack in the update measured against (as StackedTD.update stacks)
 
 
 def update_all_at_once(stacked, batches, streams) -> None:
@@ -44,9 +45,9 @@ def update_all_at_once(stacked, batches, streams) -> None:
         with stream:
             columns.append(algo.draws(batch))
     steps = len(next(iter(columns[0].values())))
-    for start in range(0, steps, STACKED_AT_ONCE):
-        chunk = {key: torch.stack([c[key][start : start + STACKED_AT_ONCE] for c in columns], 1) for key in columns[0]}
-        for k in range(min(STACKED_AT_ONCE, steps - start)):
+    for start in range(0, steps, REPLAYED_STEPS):
+        chunk = {key: torch.stack([c[key][start : start + REPLAYED_STEPS] for c in columns], 1) for key in columns[0]}
+        for k in range(min(REPLAYED_STEPS, steps - start)):
             stacked._step({key: column[k] for key, column in chunk.items()})
     stacked._write_parameters()
 
@@ -90,22 +91,23 @@ def measure(algo_name: str, seeds: int, episodes: int, rounds: int) -> dict:
         return StackedTD(algos), streams
 
     if seeds > 1:
-        variants = {
-            "update: all steps' draws at once": (seeds_algos(), update_all_at_once),
-            "update: 32 steps' draws at a time (now)": (seeds_algos(), StackedTD.update),
-        }
-        policy = next(iter(variants.values()))[0][0].algos[0].policy
+        before, now = seeds_algos(), seeds_algos()
+        policy = before[0].algos[0].policy
+        updates = (update_all_at_once, StackedTD.update)
     else:  # one seed's own update (S = 1, the gains' reference)
-
-        def own(update):
-            torch.manual_seed(0)
-            return (build_algorithm(run, env), None), lambda algo, batches, _: update(algo, batches[0])
-
-        variants = {
-            "update: all steps' draws at once": own(single_update_all_at_once),
-            "update: 32 steps' draws at a time (now)": own(lambda algo, batch: algo.update(batch)),
-        }
-        policy = next(iter(variants.values()))[0][0].policy
+        torch.manual_seed(0)
+        before = (build_algorithm(run, env), None)
+        torch.manual_seed(0)
+        now = (build_algorithm(run, env), None)
+        policy = before[0].policy
+        updates = (
+            lambda algo, batches, _: single_update_all_at_once(algo, batches[0]),
+            lambda algo, batches, _: algo.update(batches[0]),
+        )
+    variants = {
+        "update: all steps' draws at once": (before, updates[0]),
+        f"update: {REPLAYED_STEPS} steps' draws at a time (now)": (now, updates[1]),
+    }
     frames = seeds * episodes * env.num_steps
     kinds = {"collect: a fresh copy of the batch": False, "collect: the batch in the collector's buffer (now)": True}
     collectors = {

@@ -360,7 +360,8 @@ def main() -> None:
             points = []
             for seeds in counts:
                 point = measure(algo, seeds, args.iterations, args.num_envs)
-                point["gain"] = point["seed_iterations_per_s"] / (points or [point])[0]["seed_iterations_per_s"]
+                alone = points[0] if points else point  # S = 1 of this repeat
+                point["gain"] = point["seed_iterations_per_s"] / alone["seed_iterations_per_s"]
                 points.append(point)
                 print(
                     f"{algo} S={seeds} (repeat {repeat + 1}/{args.repeats}): {point['collect_s_per_iteration']:.2f} s "

@@ -297,7 +297,7 @@ def _iterate(members: list[Member], env: UAMEnv, iterations: int, together_dir: 
         # Each iteration's batch in the collector's one buffer, not a fresh copy: the batch is read
         # (stored in the replay, or learned from on-policy) before the next collection overwrites
         # it, and a fresh copy of hundreds of MB per iteration is memory the kernel maps and zeroes
-        # anew, a third of the collection's time at 10 seeds (docs/performance.md).
+        # anew, a seventh of the collection's time at 10 seeds (docs/performance.md).
         return_same_td=True,
     )
     if start_iteration:  # again: building the collector runs the policy once (DQN draws ε-greedy there)

@@ -25,9 +25,10 @@ DIAGNOSTICS = {
     "teacher_ce": "teacher_ce",  # kickstarting's cross-entropy of the rule's actions (unweighted)
 }
 
+REPLAYED_STEPS = 32  # gradient steps whose replayed mini-batches are gathered at once (TD learners' update)
+
 # Kickstarting (``train.imitation.kickstart``, uam_torchrl/imitation.py): each RL batch's states
 # labelled with the rule's action there, and whether the mask allows it.
-REPLAYED_STEPS = 32  # gradient steps whose replayed mini-batches are gathered at once (TD learners' update)
 TEACHER_ACTION_KEY = (GROUP, "teacher_action")
 TEACHER_VALID_KEY = (GROUP, "teacher_valid")
 

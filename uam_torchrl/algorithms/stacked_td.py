@@ -178,19 +178,18 @@ class StackedTD:
         for algo, batch, stream in zip(self.algos, batches, streams):
             with stream:  # the seed's replay draws, as in a run of its own
                 indices.append(algo.draw_index(batch))
-        steps = len(indices[0])
         # The seeds' mini-batches gathered and stacked REPLAYED_STEPS steps at a time, each chunk
         # (<= REPLAYED_STEPS, S, |B|, ...): one stack per key and chunk instead of S selections and a
         # stack per key and step, where all steps at once would be 0.7 GB of observations at S = 10.
         steps_logs = []
-        for start in range(0, steps, REPLAYED_STEPS):
-            parts = [algo.replayed(index[start : start + REPLAYED_STEPS]) for algo, index in zip(self.algos, indices)]
-            chunk = {key: torch.stack([part[key] for part in parts], 1) for key in parts[0]}
-            for k in range(len(next(iter(chunk.values())))):
-                steps_logs.append(self._step({key: column[k] for key, column in chunk.items()}))
+        for chunks in zip(*(index.split(REPLAYED_STEPS) for index in indices)):
+            parts = [algo.replayed(chunk) for algo, chunk in zip(self.algos, chunks)]
+            stacked = {key: torch.stack([part[key] for part in parts], 1) for key in parts[0]}
+            for k in range(len(chunks[0])):
+                steps_logs.append(self._step({key: column[k] for key, column in stacked.items()}))
         self._write_parameters()
         for algo in self.algos:
-            algo.updates += steps
+            algo.updates += len(indices[0])
         names = list(steps_logs[0])
         means = torch.stack([torch.stack([logs[name] for logs in steps_logs]).float().mean(0) for name in names])
         return [dict(zip(names, seed_means)) for seed_means in means.T.tolist()]
