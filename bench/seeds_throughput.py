@@ -150,7 +150,7 @@ def step_phases(algo: str, seeds: int, steps: int = 40) -> dict:
         algos[0].critic_optimizer.zero_grad(set_to_none=True)
 
     def backward():
-        total(stacked.loss(stacked._views(), sample)).backward()
+        total(stacked.losses(sample)).backward()
 
     def clip():
         stacked._clip(stacked.parts["actor"][0])
@@ -165,7 +165,7 @@ def step_phases(algo: str, seeds: int, steps: int = 40) -> dict:
     single_gemms = _recorded_gemms(lambda: total(single_losses(own)).backward())
     clear()
     phases = {
-        "stacked forward": lambda: stacked.loss(stacked._views(), sample),
+        "stacked forward": lambda: stacked.losses(sample),
         "stacked forward + backward": lambda: (clear(), backward()),
         "stacked clip (per seed)": lambda: clip(),
         "stacked Adam (fused)": lambda: adam(),

@@ -8,7 +8,7 @@
 2. ``torch.exp`` of a masked policy's 35 200 log-probabilities (S = 10 x 32 transitions x 10 agents
    x 11 actions) in range and at the inputs below about -87.3 that every masked logit gives, which
    is why ``masked_log_softmax`` clamps before its exponential;
-3. with ``--compile``, the one stack of 10's step with its vmapped loss through ``torch.compile``
+3. with ``--compile``, the one stack of 10's step with its losses through ``torch.compile``
    (Inductor, static shapes) against eager, taking turns round by round.
 
 Run it with nothing else on the machine. Prints the tables and writes
@@ -63,20 +63,20 @@ def layouts(algo: str, rounds: int) -> dict[str, list[float]]:
 
 
 def compiled_step(algo: str, rounds: int) -> dict[str, list[float]]:
-    """ms per stacked step of ten seeds, eager and with the vmapped loss compiled (compile s too)."""
+    """ms per stacked step of ten seeds, eager and with its losses compiled (compile s too)."""
     from uam_torchrl.algorithms.stacked_td import StackedTD
 
     algos, columns = seeded_draws(algo, SEEDS)
     samples = [_stacked(columns, range(SEEDS), i) for i in range(STEPS)]
     stacked = StackedTD(algos)
-    losses = {"eager": stacked.loss, "compiled": torch.compile(stacked.loss, dynamic=False)}
+    losses = {"eager": stacked.losses, "compiled": torch.compile(stacked.losses, dynamic=False)}
     start = time.perf_counter()
-    stacked.loss = losses["compiled"]
+    stacked.losses = losses["compiled"]
     stacked._step(samples[0])
     times = {"compile_s": [time.perf_counter() - start], **{name: [] for name in losses}}
     for _ in range(rounds):
         for name, loss in losses.items():
-            stacked.loss = loss
+            stacked.losses = loss
             for sample in samples[:5]:  # warm
                 stacked._step(sample)
             start = time.perf_counter()

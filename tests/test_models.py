@@ -6,6 +6,7 @@ from uam_torchrl.models import (
     CentralizedCritic,
     CommNet,
     HybridActorNet,
+    PerAgentMLP,
     independent_critics,
     masked_entropy,
     masked_log_softmax,
@@ -204,8 +205,6 @@ def test_per_agent_mlp_computes_what_multi_agent_mlp_does():
     """The batched IAC critic is MultiAgentMLP(share_params=False) with the same weights."""
     from torchrl.modules import MultiAgentMLP
 
-    from uam_torchrl.models import PerAgentMLP
-
     reference = MultiAgentMLP(
         n_agent_inputs=F,
         n_agent_outputs=2,
@@ -227,3 +226,55 @@ def test_per_agent_mlp_computes_what_multi_agent_mlp_does():
     torch.testing.assert_close(batched(x), reference(x))
     with pytest.raises(ValueError, match=f"shape\\[-2\\] = {J} agents"):
         batched(torch.randn(5, J + 1, F))
+
+
+def _plain_core(net):
+    """A shared-parameter MultiAgentNetBase's one inner network, holding its parameters."""
+    core = net._empty_net
+    net.params.to_module(core, return_swap=False)
+    return core
+
+
+@pytest.mark.parametrize(
+    "build",
+    [
+        lambda: _plain_core(CommNet(n_agents=J, n_agent_inputs=F, n_agent_outputs=A)),
+        lambda: _plain_core(CommNet(n_agents=J, n_agent_inputs=F, n_agent_outputs=A, comm_range_m=0.5)),
+        lambda: _plain_core(HybridActorNet(n_agents=J, n_agent_inputs=F, n_agent_outputs=A)),
+        lambda: _plain_core(mlp_actor_net(n_agent_inputs=F, n_agent_outputs=A, n_agents=J)),
+        lambda: CentralizedCritic(state_dim=F, n_agents=J, hidden=16),
+        lambda: PerAgentMLP(in_features=F, out_features=1, n_agents=J, hidden=8),
+    ],
+    ids=["commnet", "commnet_ranged", "hybrid", "mlp", "centralized_critic", "per_agent_mlp"],
+)
+def test_a_network_over_seeds_is_each_seeds_own_network(build):
+    """over_seeds: three seeds' networks as one, each seed's outputs and gradients its own to 1e-6,
+    with nn.Linear weights kept (S, in, out) and other parameters (PerAgentMLP's) vmapped."""
+    from torch import nn
+
+    from uam_torchrl.models.seeds import SeedsLinear, over_seeds
+
+    seeds = [build() for _ in range(3)]
+    linear = {f"{n}.weight" for n, m in seeds[0].named_modules() if isinstance(m, nn.Linear)}
+    names = [name for name, _ in seeds[0].named_parameters()]
+    params = {}
+    for name in names:
+        stacked = torch.stack([dict(net.named_parameters())[name].detach() for net in seeds])
+        params[name] = (stacked.mT.contiguous() if name in linear else stacked).requires_grad_(True)
+    together = over_seeds(seeds[0], params)
+    assert any(isinstance(m, SeedsLinear) for m in together.modules()) == bool(linear)
+    shape = (4, 2, J, F) if not isinstance(seeds[0], CentralizedCritic) else (4, 2, F)
+    x = torch.randn(3, *shape)
+    if isinstance(getattr(seeds[0], "comm_range_m", None), float):
+        x = torch.cat([x, torch.rand(3, *shape[:-1], 3)], -1)  # positions in a unit cube: some in range
+    out = together(x)
+    weights = torch.linspace(-1, 1, out.shape[-1])
+    (out * weights).sum().backward()
+    for s, net in enumerate(seeds):
+        own = net(x[s])
+        torch.testing.assert_close(out[s], own, rtol=1e-6, atol=1e-6)
+        (own * weights).sum().backward()
+        for name, parameter in net.named_parameters():
+            grad = params[name].grad[s]
+            torch.testing.assert_close(grad.mT if name in linear else grad, parameter.grad, rtol=1e-5, atol=1e-6)
+    assert [name for name, _ in seeds[0].named_parameters()] == names  # a copy: the seed's own net as it was

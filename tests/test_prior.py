@@ -131,7 +131,7 @@ def test_seeds_stacked_step_with_a_prior_matches_each_seeds_own_step():
             columns.append(algo.draws(part))
     stacked = StackedTD(algos)
     sample = {key: torch.stack([c[key][0] for c in columns]) for key in columns[0]}
-    out = stacked.loss(stacked._views(), sample)
+    out = stacked.losses(sample)
     for s, algo in enumerate(algos):
         own = algo.losses({key: c[0] for key, c in columns[s].items()})
         for name in ("loss_objective", "loss_critic"):

@@ -234,7 +234,7 @@ def test_a_stacked_step_gives_each_seed_the_gradients_of_its_own_step(algo):
     for algo_k, stream, batch in zip(algos, streams, batches):
         with stream:
             columns.append(algo_k.draws(batch))
-    out = stacked.loss(stacked._views(), {key: torch.stack([c[key][0] for c in columns]) for key in columns[0]})
+    out = stacked.losses({key: torch.stack([c[key][0] for c in columns]) for key in columns[0]})
     (out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)).sum().backward()
     for k, single in enumerate(singles):
         own = single.losses({key: c[0] for key, c in columns[k].items()})

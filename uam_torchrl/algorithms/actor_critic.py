@@ -227,22 +227,35 @@ class TDActorCritic(ActorCritic):
     def losses(self, sample, nets=None) -> dict[str, torch.Tensor]:
         """A2CLoss's outputs (TD(0) advantage, l2 critic loss, entropy bonus) for one mini-batch
         (a tensordict, or a dict of its ``sample_keys``); ``nets``: (actor, critic) networks to
-        compute them with instead of this algorithm's own (the stacked seeds' template)."""
+        compute them with instead of this algorithm's own."""
+        return self.loss_terms(sample, *self.network_outputs(sample, nets))
+
+    def network_outputs(self, sample, nets=None) -> tuple:
+        """What a step's losses read of the networks: V(s) (n, J, 1), V(s') without gradient (None
+        with TD(λ) targets, which the sample carries) and the actor's logits (n, J, actions). The
+        stacked seeds run them on (S, n, ...) with seed-stacked networks (models/seeds.py)."""
         actor_net, critic_net = nets if nets is not None else (self.actor_net, self.critic.module)
-        value = critic_net(sample.get(self.critic_in_key))  # (n, J, 1)
+        value = critic_net(sample.get(self.critic_in_key))
+        next_value = None
+        if self.lambda_returns is None:
+            with torch.no_grad():
+                next_value = critic_net(sample.get(("next", self.critic_in_key)))
+        logits = actor_net(*[sample.get(key) for key in self.actor_in_keys])
+        return value, next_value, logits
+
+    def loss_terms(self, sample, value, next_value, logits) -> dict[str, torch.Tensor]:
+        """:meth:`losses` from the :meth:`network_outputs` (one seed's: the stacked seeds vmap it)."""
         with torch.no_grad():  # δ = r + γ V(s') − V(s), no gradient through the target
-            if self.lambda_returns is not None:
+            if next_value is None:
                 target = sample.get(self.target_key)
             else:
-                next_value = critic_net(sample.get(("next", self.critic_in_key)))
                 not_terminated = ~sample.get(("next", GROUP, "terminated"))
                 target = sample.get(("next", *self.reward_key)) + self.config.gamma * not_terminated * next_value
             advantage = target - value.detach()
             actor_advantage = advantage
             if self.config.normalize_advantage:
                 actor_advantage = (advantage - advantage.mean()) / advantage.std().clamp_min(1e-6)
-        inputs = [sample.get(key) for key in self.actor_in_keys]
-        log_p = masked_log_softmax(actor_net(*inputs), sample.get(self.mask_key))
+        log_p = masked_log_softmax(logits, sample.get(self.mask_key))
         action_log_p = log_p.gather(-1, sample.get(self.action_key)[..., None])  # (n, J, 1)
         if self.config.importance_weight_clip is not None:
             ratio = (action_log_p.detach() - sample.get(self.behaviour_log_prob_key).detach()[..., None]).exp()

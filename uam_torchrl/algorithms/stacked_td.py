@@ -2,11 +2,13 @@
 
 Algorithm 1 takes 55 000 steps of 32 transitions per run, and at that size a step's cost is mostly
 fixed cost per operator, not arithmetic. The seeds' actor and critic parameters are stacked along a
-seed dimension; ``torch.func.vmap`` runs the project's own ``TDActorCritic.losses`` over it, one
-fused Adam per network steps all seeds (Adam is elementwise, so each seed's moments are its own),
-and each seed's gradient norm is clipped on its own. Each seed keeps its replay, draws its
-mini-batches from its own stream, and its algorithm holds its parameters after every update and its
-optimizer state at every checkpoint, in a single run's format.
+seed dimension and the networks run on all seeds' mini-batches at once (models/seeds.py: each
+linear layer one batched product); ``torch.func.vmap`` runs the project's own
+``TDActorCritic.loss_terms`` over their outputs, so each seed's losses reduce over its own
+mini-batch. One fused Adam per network steps all seeds (Adam is elementwise, so each seed's moments
+are its own), and each seed's gradient norm is clipped on its own. Each seed keeps its replay,
+draws its mini-batches from its own stream, and its algorithm holds its parameters after every
+update and its optimizer state at every checkpoint, in a single run's format.
 
 Not bit-identical to a single run: the batched matrix products sum in another order (the
 difference is of float rounding, 1e-7 relative per step; tests/test_seeds.py bounds one step to
@@ -20,11 +22,12 @@ from typing import Sequence
 
 import torch
 from torch import nn
-from torch.func import functional_call, vmap
+from torch.func import vmap
 from torchrl.modules.models.multiagent import MultiAgentNetBase
 
 from uam_torchrl.algorithms.base import DIAGNOSTICS, REPLAYED_STEPS, total_loss
 from uam_torchrl.models.prior import RulePriorNet
+from uam_torchrl.models.seeds import over_seeds
 
 
 def _plain(net: nn.Module) -> nn.Module:
@@ -41,16 +44,12 @@ def _plain(net: nn.Module) -> nn.Module:
 
 
 class _Nets(nn.Module):
-    """One seed's actor and critic networks as one module, for functional_call to swap parameters."""
+    """One seed's actor and critic networks as one module: the stacked parameters' names and shapes."""
 
     def __init__(self, algo):
         super().__init__()
         self.actor = _plain(algo.actor_net)
         self.critic = algo.critic.module
-        self._losses = algo.losses
-
-    def forward(self, sample: dict) -> dict[str, torch.Tensor]:
-        return self._losses(sample, nets=(self.actor, self.critic))
 
 
 class StackedTD:
@@ -61,7 +60,6 @@ class StackedTD:
         first = algos[0]
         self.config = first.config
         nets = [_Nets(algo) for algo in self.algos]
-        self.template = nets[0]
         named = [dict(net.named_parameters()) for net in nets]
         self.names = list(named[0])
         self.index = {name: k for k, name in enumerate(self.names)}
@@ -70,7 +68,8 @@ class StackedTD:
         # A Linear's weight (out, in) is kept as (S, in, out): its forward is then x @ W, and the
         # backward's weight gradient comes out in that layout too, where (S, out, in) would need a
         # transposing copy of every gradient on every step (~10 % of a step at S = 10).
-        linear = {f"{name}.weight" for name, module in self.template.named_modules() if isinstance(module, nn.Linear)}
+        template = nets[0]
+        linear = {f"{name}.weight" for name, module in template.named_modules() if isinstance(module, nn.Linear)}
         self.transposed = linear & set(self.names)
         self.params = {
             name: self._layout(name, torch.stack([params[name].detach() for params in named])) for name in self.names
@@ -87,7 +86,13 @@ class StackedTD:
             for part, (names, _) in self.parts.items()
         }
         self._load_optimizer_states()
-        self.loss = vmap(lambda params, sample: functional_call(self.template, params, (sample,)))
+        stacked = over_seeds(template, self.params)
+        self.nets = (stacked.actor, stacked.critic)
+        self._loss_terms = vmap(first.loss_terms)
+
+    def losses(self, sample: dict) -> dict[str, torch.Tensor]:
+        """Each seed's :meth:`TDActorCritic.losses` on its mini-batch of ``sample`` (S, |B|, ...), each (S, ...)."""
+        return self._loss_terms(sample, *self.algos[0].network_outputs(sample, self.nets))
 
     def _layout(self, name: str, stacked: torch.Tensor) -> torch.Tensor:
         """A stacked tensor of parameter ``name`` (S, ...) in the layout it is kept in (and back)."""
@@ -155,7 +160,7 @@ class StackedTD:
     def _step(self, sample: dict) -> dict[str, torch.Tensor]:
         for optimizer in self.optimizers.values():
             optimizer.zero_grad(set_to_none=True)
-        out = self.loss(self._views(), sample)
+        out = self.losses(sample)
         total_loss(out).sum().backward()  # the seeds' losses share no parameter: each gets its own gradient
         logs = {
             "loss_actor": out["loss_objective"].detach(),

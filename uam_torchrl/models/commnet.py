@@ -13,6 +13,7 @@ from torch import nn
 from torchrl.modules.models.multiagent import MultiAgentNetBase
 
 from uam_torchrl.models.defaults import ACTIVATION
+from uam_torchrl.models.seeds import linear
 
 
 def mean_of_others(hidden: torch.Tensor, neighbours: torch.Tensor | None = None) -> torch.Tensor:
@@ -89,12 +90,13 @@ def _talk_to_everyone(layer: nn.Linear, hidden: torch.Tensor) -> torch.Tensor:
     steps, docs/performance.md); the result is the same up to float rounding (tests/test_models.py)."""
     n_agents = hidden.shape[-2]
     width = hidden.shape[-1]
-    weight_self, weight_others = layer.weight[:, :width], layer.weight[:, width:]
+    # [..., :width]: the layer's weight may be stacked over seeds, (S, out, in) (models/seeds.py)
+    weight_self, weight_others = layer.weight[..., :width], layer.weight[..., width:]
     if n_agents == 1:  # no one to hear: the mean of the others is zero
-        return nn.functional.linear(hidden, weight_self, layer.bias)
+        return linear(hidden, weight_self, layer.bias)
     weight_others = weight_others / (n_agents - 1)
-    everyone = nn.functional.linear(hidden.sum(-2, keepdim=True), weight_others, layer.bias)
-    return nn.functional.linear(hidden, weight_self - weight_others) + everyone
+    everyone = linear(hidden.sum(-2, keepdim=True), weight_others, layer.bias)
+    return linear(hidden, weight_self - weight_others) + everyone
 
 
 class _HybridCore(nn.Module):

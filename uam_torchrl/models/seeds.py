@@ -1,0 +1,83 @@
+"""A network of several seeds as one (``run.py seeds=[...]``, algorithms/stacked_td.py): every
+parameter stacked along a leading seed dimension S, inputs (S, ...) with seed s's in block s.
+
+Each ``nn.Linear`` becomes a :class:`SeedsLinear`, one batched product (``baddbmm``) over the seeds;
+the rest of a network (activations, CommNet's sums over agents, the critic's broadcast to agents)
+runs unchanged on the extra leading dimension. That is plain tensor code, not ``torch.func.vmap``:
+at the TD learner's 32 transitions per step, vmap's per-operator batching cost a sixth of the
+stacked forward and backward (docs/performance.md). A module holding parameters of its own outside
+``nn.Linear`` layers (IAC's PerAgentMLP) is vmapped over the seeds as a whole (:class:`SeedsVmapped`).
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+from torch import nn
+from torch.func import functional_call, vmap
+
+
+def linear(inputs: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None = None) -> torch.Tensor:
+    """``nn.functional.linear``; with a seed-stacked ``weight`` (S, out, in) and ``bias`` (S, out),
+    seed s's layer on ``inputs[s]`` (S, ..., in), as one batched product."""
+    if weight.dim() == 2:
+        return nn.functional.linear(inputs, weight, bias)
+    seeds, out_features = weight.shape[0], weight.shape[1]
+    flat = inputs.reshape(seeds, -1, inputs.shape[-1])
+    product = torch.bmm(flat, weight.mT) if bias is None else torch.baddbmm(bias.unsqueeze(1), flat, weight.mT)
+    return product.view(*inputs.shape[:-1], out_features)
+
+
+class SeedsLinear(nn.Module):
+    """S seeds' ``nn.Linear`` layers as one. ``weight_in_out`` (S, in, out) is kept transposed: the
+    product reads it as it is, and the backward writes its gradient in that layout, where (S, out,
+    in) would take a transposing copy of every gradient on every step. ``weight`` is the view
+    (S, out, in) that code written for ``nn.Linear.weight`` reads (CommNet's folded mean)."""
+
+    def __init__(self, weight_in_out: torch.Tensor, bias: torch.Tensor | None):
+        super().__init__()
+        self.weight_in_out, self.bias = weight_in_out, bias
+
+    @property
+    def weight(self) -> torch.Tensor:
+        return self.weight_in_out.mT
+
+    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
+        return linear(inputs, self.weight, self.bias)
+
+
+class SeedsVmapped(nn.Module):
+    """S seeds of ``module`` as ``vmap`` over the seeds; ``params``: name -> (S, ...), its nn.Linear
+    weights (S, in, out) as :func:`over_seeds` takes them."""
+
+    def __init__(self, module: nn.Module, params: dict[str, torch.Tensor]):
+        super().__init__()
+        self.module, self.params = module, params
+        self.transposed = {f"{name}.weight" for name, m in module.named_modules() if isinstance(m, nn.Linear)}
+        self._seeds = vmap(lambda params, *inputs: functional_call(self.module, params, inputs))
+
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        params = {name: p.mT if name in self.transposed else p for name, p in self.params.items()}
+        return self._seeds(params, *inputs)
+
+
+def _reads_parameters_itself(module: nn.Module) -> bool:
+    """Whether ``module``'s forward reads parameters itself: its own, or its parameter lists'."""
+    containers = (nn.ParameterList, nn.ParameterDict)
+    return bool(module._parameters) or any(isinstance(child, containers) for child in module.children())
+
+
+def over_seeds(net: nn.Module, params: dict[str, torch.Tensor], prefix: str = "") -> nn.Module:
+    """``net`` for S seeds at once: a copy whose parameter ``name`` is ``params[prefix + name]``,
+    stacked (S, ...), every nn.Linear weight as (S, in, out). Modules without parameters are shared
+    with ``net``."""
+    if isinstance(net, nn.Linear):
+        return SeedsLinear(params[f"{prefix}weight"], params.get(f"{prefix}bias"))
+    if not any(True for _ in net.parameters()):
+        return net
+    if _reads_parameters_itself(net):
+        return SeedsVmapped(net, {name: params[prefix + name] for name, _ in net.named_parameters()})
+    clone = copy.copy(net)  # its attributes (a CommNet's width, a prior's rule) shared, its children its own
+    clone._modules = {name: over_seeds(child, params, f"{prefix}{name}.") for name, child in net._modules.items()}
+    return clone
