@@ -144,7 +144,7 @@ def main() -> None:
         compiled = report["compiled_ms_per_stacked_step"]
         lines += [
             "",
-            f"The stack of {SEEDS}'s step, its vmapped loss eager or through `torch.compile` "
+            f"The stack of {SEEDS}'s step, its losses eager or through `torch.compile` "
             f"(compiled in {compiled['compile_s'][0]:.0f} s):",
             "",
             "| loss | ms per stacked step, median | fastest round |",
