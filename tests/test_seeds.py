@@ -225,10 +225,20 @@ def _seed_algos(algo: str, seeds: list[int], **trainer):
     return built["stacked"], built["single"], batch.split(1)
 
 
-@pytest.mark.parametrize("algo", ["commnet_ctde", "hybrid", "dnn", "iac"])
-def test_a_stacked_step_gives_each_seed_the_gradients_of_its_own_step(algo):
+@pytest.mark.parametrize(
+    "algo, trainer",
+    [
+        ("commnet_ctde", {}),
+        ("hybrid", {}),
+        ("dnn", {}),
+        ("iac", {}),
+        ("commnet_ctde", {"td_lambda": 0.9}),  # TD(λ) targets carried by the sample, no V(s')
+        ("dnn", {"entropy_coeff": 0.01}),  # the entropy bonus, a mean over each seed's own batch
+    ],
+)
+def test_a_stacked_step_gives_each_seed_the_gradients_of_its_own_step(algo, trainer):
     """On the same mini-batch, the stacked losses and gradients are each seed's own, to 1e-6."""
-    (algos, streams), (singles, _), batches = _seed_algos(algo, [0, 1], updates_per_episode=1)
+    (algos, streams), (singles, _), batches = _seed_algos(algo, [0, 1], updates_per_episode=1, **trainer)
     stacked = StackedTD(algos)
     columns = []
     for algo_k, stream, batch in zip(algos, streams, batches):
@@ -238,8 +248,12 @@ def test_a_stacked_step_gives_each_seed_the_gradients_of_its_own_step(algo):
     (out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)).sum().backward()
     for k, single in enumerate(singles):
         own = single.losses({key: c[0] for key, c in columns[k].items()})
-        for name in ("loss_objective", "loss_critic"):
-            assert out[name][k].item() == pytest.approx(own[name].item(), rel=1e-6, abs=1e-9), name
+        assert ("loss_entropy" in own) == (trainer.get("entropy_coeff", 0) > 0)
+        for name in ("loss_objective", "loss_critic", "loss_entropy"):
+            if name in own:
+                assert out[name][k].item() == pytest.approx(own[name].item(), rel=1e-6, abs=1e-9), name
+        for name in ("entropy", "explained_variance"):  # diagnostics, logged: each seed's own
+            assert out[name][k].item() == pytest.approx(own[name].item(), abs=1e-6), name
         (own["loss_objective"] + own["loss_critic"] + own.get("loss_entropy", 0.0)).backward()
         theirs = dict(_named_parameters(single))
         for name in stacked.names:

@@ -88,7 +88,9 @@ class StackedTD:
         self._load_optimizer_states()
         stacked = over_seeds(template, self.params)
         self.nets = (stacked.actor, stacked.critic)
-        self._loss_terms = vmap(first.loss_terms)
+        # Over the seeds: the sample and the networks' outputs; V(s') is None with TD(λ) targets.
+        next_value_dim = None if first.lambda_returns is not None else 0
+        self._loss_terms = vmap(first.loss_terms, in_dims=(0, 0, next_value_dim, 0))
 
     def losses(self, sample: dict) -> dict[str, torch.Tensor]:
         """Each seed's :meth:`TDActorCritic.losses` on its mini-batch of ``sample`` (S, |B|, ...), each (S, ...)."""
