@@ -44,7 +44,7 @@ def whole_loss_vmapped(stacked):
             self.actor, self.critic = nets.actor, nets.critic
 
         def forward(self, sample):
-            return first.losses(sample, nets=(self.actor, self.critic))
+            return first.loss_terms(sample, *first.network_outputs(sample, (self.actor, self.critic)))
 
     template = Losses()
     seeds = vmap(lambda params, sample: functional_call(template, params, (sample,)))

@@ -8,8 +8,9 @@ Each iteration's update times every ``StackedTD._step`` it takes (640 at S = 10)
 the same StackedTD steps 3 rounds of 40 times on that update's last mini-batch (the profile's
 loop). The two are minutes apart in bench/seeds_throughput.py, and this machine's speed drifts by
 tens of % over minutes; here they are seconds apart, so what differs between them is the step's
-context (cold caches, fresh mini-batches), not the machine. Prints a row per iteration and writes
-bench/results/step_in_training.{json,md}.
+context (cold caches, fresh mini-batches), not the machine. The loop's steps are real Adam steps
+that training keeps: from the second iteration on, the run is not the one run.py would train,
+only timed like it. Prints a row per iteration and writes bench/results/step_in_training.{json,md}.
 """
 
 from __future__ import annotations

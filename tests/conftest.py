@@ -116,6 +116,30 @@ def finished_run(tmp_path_factory) -> Path:
 WHOLE_RUN_FIXTURES = {"trained_run", "smoke_sweep"}
 
 
+def assert_stacked_step_is_each_seeds_own(stacked, singles, columns, *, entropy_bonus: bool = False) -> None:
+    """One step of ``stacked`` (a StackedTD) on every seed's first mini-batch of ``columns`` (each
+    seed's ``draws``) gives each seed the losses, diagnostics and gradients of its own step with
+    ``singles`` (the same seeds' algorithms), to 1e-6: a seed computing with another's parameters
+    or batch, or reducing over another's, fails it."""
+    from uam_torchrl.algorithms.stacked_td import _Nets
+
+    out = stacked.losses({key: torch.stack([c[key][0] for c in columns]) for key in columns[0]})
+    (out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)).sum().backward()
+    for k, single in enumerate(singles):
+        own = single.losses({key: c[0] for key, c in columns[k].items()})
+        assert ("loss_entropy" in own) == entropy_bonus
+        for name in ("loss_objective", "loss_critic", "loss_entropy"):
+            if name in own:
+                assert out[name][k].item() == pytest.approx(own[name].item(), rel=1e-6, abs=1e-9), name
+        for name in ("entropy", "explained_variance"):  # diagnostics, logged: each seed's own
+            assert out[name][k].item() == pytest.approx(own[name].item(), abs=1e-6), name
+        (own["loss_objective"] + own["loss_critic"] + own.get("loss_entropy", 0.0)).backward()
+        theirs = dict(_Nets(single).named_parameters())  # the seed's parameters under the stack's names
+        for name in stacked.names:
+            grad = stacked._seed_view(name, stacked.params[name].grad)[k]
+            assert torch.allclose(grad, theirs[name].grad, rtol=1e-6, atol=1e-6), name
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if WHOLE_RUN_FIXTURES & set(getattr(item, "fixturenames", ())):

@@ -228,34 +228,42 @@ def test_per_agent_mlp_computes_what_multi_agent_mlp_does():
         batched(torch.randn(5, J + 1, F))
 
 
-def _plain_core(net):
-    """A shared-parameter MultiAgentNetBase's one inner network, holding its parameters."""
-    core = net._empty_net
-    net.params.to_module(core, return_swap=False)
-    return core
+class _FirstValid(torch.nn.Module):
+    """A rule for a prior: each agent's first valid action."""
+
+    def forward(self, observation, mask):
+        return mask.int().argmax(-1)
+
+
+def _prior(net):
+    from uam_torchrl.models.prior import RulePriorNet
+
+    return RulePriorNet(net, _FirstValid(), 2.0, start_at_zero=False)
 
 
 @pytest.mark.parametrize(
     "build",
     [
-        lambda: _plain_core(CommNet(n_agents=J, n_agent_inputs=F, n_agent_outputs=A)),
-        lambda: _plain_core(CommNet(n_agents=J, n_agent_inputs=F, n_agent_outputs=A, comm_range_m=0.5)),
-        lambda: _plain_core(HybridActorNet(n_agents=J, n_agent_inputs=F, n_agent_outputs=A)),
-        lambda: _plain_core(mlp_actor_net(n_agent_inputs=F, n_agent_outputs=A, n_agents=J)),
+        lambda: CommNet(n_agents=J, n_agent_inputs=F, n_agent_outputs=A),
+        lambda: CommNet(n_agents=J, n_agent_inputs=F, n_agent_outputs=A, comm_range_m=0.5),
+        lambda: HybridActorNet(n_agents=J, n_agent_inputs=F, n_agent_outputs=A),
+        lambda: mlp_actor_net(n_agent_inputs=F, n_agent_outputs=A, n_agents=J),
+        lambda: _prior(CommNet(n_agents=J, n_agent_inputs=F, n_agent_outputs=A)),
         lambda: CentralizedCritic(state_dim=F, n_agents=J, hidden=16),
         lambda: PerAgentMLP(in_features=F, out_features=1, n_agents=J, hidden=8),
     ],
-    ids=["commnet", "commnet_ranged", "hybrid", "mlp", "centralized_critic", "per_agent_mlp"],
+    ids=["commnet", "commnet_ranged", "hybrid", "mlp", "commnet_prior", "centralized_critic", "per_agent_mlp"],
 )
 def test_a_network_over_seeds_is_each_seeds_own_network(build):
     """over_seeds: three seeds' networks as one, each seed's outputs and gradients its own to 1e-6,
-    with nn.Linear weights kept (S, in, out) and other parameters (PerAgentMLP's) vmapped."""
-    from torch import nn
+    with nn.Linear weights kept (S, in, out) and other parameters (PerAgentMLP's) vmapped; the
+    seeds' networks as the stacked TD step takes them (stacked_td._plain)."""
+    from uam_torchrl.algorithms.stacked_td import _plain
+    from uam_torchrl.models.prior import RulePriorNet
+    from uam_torchrl.models.seeds import SeedsLinear, linear_weights, over_seeds
 
-    from uam_torchrl.models.seeds import SeedsLinear, over_seeds
-
-    seeds = [build() for _ in range(3)]
-    linear = {f"{n}.weight" for n, m in seeds[0].named_modules() if isinstance(m, nn.Linear)}
+    seeds = [_plain(build()) for _ in range(3)]
+    linear = linear_weights(seeds[0])
     names = [name for name, _ in seeds[0].named_parameters()]
     params = {}
     for name in names:
@@ -263,18 +271,30 @@ def test_a_network_over_seeds_is_each_seeds_own_network(build):
         params[name] = (stacked.mT.contiguous() if name in linear else stacked).requires_grad_(True)
     together = over_seeds(seeds[0], params)
     assert any(isinstance(m, SeedsLinear) for m in together.modules()) == bool(linear)
-    shape = (4, 2, J, F) if not isinstance(seeds[0], CentralizedCritic) else (4, 2, F)
-    x = torch.randn(3, *shape)
-    if isinstance(getattr(seeds[0], "comm_range_m", None), float):
-        x = torch.cat([x, torch.rand(3, *shape[:-1], 3)], -1)  # positions in a unit cube: some in range
-    out = together(x)
+    assert not list(together.parameters())  # the stack's parameters are ``params``, none of seed 0's
+    batch = (4, 2) if isinstance(seeds[0], CentralizedCritic) else (4, 2, J)
+    inputs = [torch.randn(3, *batch, F)]
+    if getattr(getattr(seeds[0], "core", None), "comm_range_m", None) is not None:
+        inputs.append(torch.rand(3, *batch, 3))  # positions in a unit cube: some in range, some not
+    if isinstance(seeds[0], RulePriorNet):
+        inputs.append(torch.rand(3, *batch, A) > 0.3)  # the action mask
+    out = together(*inputs)
     weights = torch.linspace(-1, 1, out.shape[-1])
     (out * weights).sum().backward()
     for s, net in enumerate(seeds):
-        own = net(x[s])
+        own = net(*[x[s] for x in inputs])
         torch.testing.assert_close(out[s], own, rtol=1e-6, atol=1e-6)
         (own * weights).sum().backward()
         for name, parameter in net.named_parameters():
             grad = params[name].grad[s]
             torch.testing.assert_close(grad.mT if name in linear else grad, parameter.grad, rtol=1e-5, atol=1e-6)
-    assert [name for name, _ in seeds[0].named_parameters()] == names  # a copy: the seed's own net as it was
+
+
+def test_a_network_with_buffers_is_not_stacked_over_seeds():
+    from uam_torchrl.models.seeds import linear, over_seeds
+
+    net = torch.nn.BatchNorm1d(F)
+    with pytest.raises(ValueError, match=r"holds buffers \['running_mean', 'running_var', 'num_batches_tracked'\]"):
+        over_seeds(net, {name: p.unsqueeze(0) for name, p in net.named_parameters()})
+    with pytest.raises(ValueError, match=r"inputs of shape \(2, 5, 7\) for 3 seeds' layers"):
+        linear(torch.randn(2, 5, F), torch.randn(3, A, F), torch.randn(3, A))

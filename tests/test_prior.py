@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from conftest import FOUR_ITERATIONS
+from conftest import FOUR_ITERATIONS, assert_stacked_step_is_each_seeds_own
 from omegaconf import OmegaConf
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -115,7 +115,9 @@ def test_rl_moves_the_network_not_the_rule(algo):
 
 
 def test_seeds_stacked_step_with_a_prior_matches_each_seeds_own_step():
-    """The stacked TD update of two seeds with a prior: one step's losses match each seed's own step."""
+    """The stacked TD update of two seeds with a prior: one step's losses, diagnostics and
+    gradients are each seed's own step's (its logits are the rule's alone at first: the losses
+    alone would not see seeds mixed in the network)."""
     run = _run("algo=commnet_ctde", PRIOR)
     env = UAMEnv(run.env, num_envs=4, seed=[0, 1])
     algos, streams = [], []
@@ -129,13 +131,7 @@ def test_seeds_stacked_step_with_a_prior_matches_each_seeds_own_step():
     for algo, stream, part in zip(algos, streams, batch.split(2)):
         with stream:
             columns.append(algo.draws(part))
-    stacked = StackedTD(algos)
-    sample = {key: torch.stack([c[key][0] for c in columns]) for key in columns[0]}
-    out = stacked.losses(sample)
-    for s, algo in enumerate(algos):
-        own = algo.losses({key: c[0] for key, c in columns[s].items()})
-        for name in ("loss_objective", "loss_critic"):
-            torch.testing.assert_close(out[name][s], own[name], rtol=1e-6, atol=1e-6)
+    assert_stacked_step_is_each_seeds_own(StackedTD(algos), algos, columns)
 
 
 def test_a_checkpoint_restores_the_prior_actor(tmp_path):

@@ -8,7 +8,7 @@ import json
 
 import pytest
 import torch
-from conftest import FOUR_ITERATIONS, run_py
+from conftest import FOUR_ITERATIONS, assert_stacked_step_is_each_seeds_own, run_py
 from conftest import train_log_without_timing as _log
 from omegaconf import OmegaConf
 from tensordict.nn import InteractionType, set_interaction_type
@@ -209,10 +209,10 @@ def test_a_seed_updated_on_its_own_is_its_single_run_bit_for_bit(algo, tmp_path)
     assert read_evaluation(tmp_path / "stacked" / "seed_1") == read_evaluation(tmp_path / "single")
 
 
-def _seed_algos(algo: str, seeds: list[int], **trainer):
+def _seed_algos(algo: str, seeds: list[int], *overrides: str, **trainer):
     """The seeds' algorithms and streams as a stacked run builds them, the same built again as
     their single runs build them, and a 1-env episode each."""
-    run = _run(f"algo={algo}", *[f"trainer.{k}={v}" for k, v in trainer.items()])
+    run = _run(f"algo={algo}", *overrides, *[f"trainer.{k}={v}" for k, v in trainer.items()])
     env = UAMEnv(run.env, num_envs=len(seeds), seed=seeds)
     built = {"stacked": ([], []), "single": ([], [])}
     for algos, streams in built.values():
@@ -226,46 +226,34 @@ def _seed_algos(algo: str, seeds: list[int], **trainer):
 
 
 @pytest.mark.parametrize(
-    "algo, trainer",
+    "algo, overrides",
     [
-        ("commnet_ctde", {}),
-        ("hybrid", {}),
-        ("dnn", {}),
-        ("iac", {}),
-        ("commnet_ctde", {"td_lambda": 0.9}),  # TD(λ) targets carried by the sample, no V(s')
-        ("dnn", {"entropy_coeff": 0.01}),  # the entropy bonus, a mean over each seed's own batch
+        ("commnet_ctde", ()),
+        ("hybrid", ()),
+        ("dnn", ()),
+        ("iac", ()),
+        ("commnet_ctde", ("trainer.td_lambda=0.9",)),  # TD(λ) targets carried by the sample, no V(s')
+        ("dnn", ("trainer.entropy_coeff=0.01",)),  # the entropy bonus, a mean over each seed's own batch
+        ("commnet_ctde", ("actor.comm_range_m=20000",)),  # a ranged CommNet reads the positions too
     ],
 )
-def test_a_stacked_step_gives_each_seed_the_gradients_of_its_own_step(algo, trainer):
+def test_a_stacked_step_gives_each_seed_the_gradients_of_its_own_step(algo, overrides):
     """On the same mini-batch, the stacked losses and gradients are each seed's own, to 1e-6."""
-    (algos, streams), (singles, _), batches = _seed_algos(algo, [0, 1], updates_per_episode=1, **trainer)
+    (algos, streams), (singles, _), batches = _seed_algos(algo, [0, 1], *overrides, updates_per_episode=1)
     stacked = StackedTD(algos)
     columns = []
     for algo_k, stream, batch in zip(algos, streams, batches):
         with stream:
             columns.append(algo_k.draws(batch))
-    out = stacked.losses({key: torch.stack([c[key][0] for c in columns]) for key in columns[0]})
-    (out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)).sum().backward()
-    for k, single in enumerate(singles):
-        own = single.losses({key: c[0] for key, c in columns[k].items()})
-        assert ("loss_entropy" in own) == (trainer.get("entropy_coeff", 0) > 0)
-        for name in ("loss_objective", "loss_critic", "loss_entropy"):
-            if name in own:
-                assert out[name][k].item() == pytest.approx(own[name].item(), rel=1e-6, abs=1e-9), name
-        for name in ("entropy", "explained_variance"):  # diagnostics, logged: each seed's own
-            assert out[name][k].item() == pytest.approx(own[name].item(), abs=1e-6), name
-        (own["loss_objective"] + own["loss_critic"] + own.get("loss_entropy", 0.0)).backward()
-        theirs = dict(_named_parameters(single))
-        for name in stacked.names:
-            grad = stacked._seed_view(name, stacked.params[name].grad)[k]
-            assert torch.allclose(grad, theirs[name].grad, rtol=1e-6, atol=1e-6), name
+    entropy_bonus = any(o.startswith("trainer.entropy_coeff") for o in overrides)
+    assert_stacked_step_is_each_seeds_own(stacked, singles, columns, entropy_bonus=entropy_bonus)
 
 
-def _named_parameters(algo):
-    """An algorithm's parameters under the stacked template's names (actor.*, critic.*)."""
-    from uam_torchrl.algorithms.stacked_td import _Nets
-
-    return _Nets(algo).named_parameters()
+def test_an_actor_with_a_network_per_agent_updates_its_seeds_one_by_one():
+    """actor.share_params=false keeps its parameters outside nn.Linear modules: not stacked."""
+    (algos, _), _, _ = _seed_algos("dnn", [0, 1], "actor.share_params=false", updates_per_episode=1)
+    assert type(algos[0]).together(algos) is None
+    assert type(algos[0]).together(_seed_algos("dnn", [0, 1])[0][0]) is not None
 
 
 @pytest.mark.parametrize("algo", ["commnet_ctde", "hybrid", "dnn", "iac"])

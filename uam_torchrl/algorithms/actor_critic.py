@@ -217,23 +217,24 @@ class TDActorCritic(ActorCritic):
     @classmethod
     def together(cls, algos):
         """Replayed TD learners of several seeds step as one (algorithms/stacked_td.py), where their
-        critic gains from it (``CriticConfig.stacks``); the others update seed by seed."""
+        critic gains from it (``CriticConfig.stacks``) and their actor stacks (``stacked_td.stacks``);
+        the others update seed by seed."""
         if len(algos) < 2 or algos[0].replay is None or not algos[0].critic_config.stacks:
             return None
-        from uam_torchrl.algorithms.stacked_td import StackedTD
+        from uam_torchrl.algorithms.stacked_td import StackedTD, stacks
 
-        return StackedTD(algos)
+        return StackedTD(algos) if stacks(algos[0]) else None
 
-    def losses(self, sample, nets=None) -> dict[str, torch.Tensor]:
+    def losses(self, sample) -> dict[str, torch.Tensor]:
         """A2CLoss's outputs (TD(0) advantage, l2 critic loss, entropy bonus) for one mini-batch
-        (a tensordict, or a dict of its ``sample_keys``); ``nets``: (actor, critic) networks to
-        compute them with instead of this algorithm's own."""
-        return self.loss_terms(sample, *self.network_outputs(sample, nets))
+        (a tensordict, or a dict of its ``sample_keys``)."""
+        return self.loss_terms(sample, *self.network_outputs(sample))
 
     def network_outputs(self, sample, nets=None) -> tuple:
         """What a step's losses read of the networks: V(s) (n, J, 1), V(s') without gradient (None
-        with TD(λ) targets, which the sample carries) and the actor's logits (n, J, actions). The
-        stacked seeds run them on (S, n, ...) with seed-stacked networks (models/seeds.py)."""
+        with TD(λ) targets, which the sample carries) and the actor's logits (n, J, actions).
+        ``nets``: (actor, critic) to compute them with instead of this algorithm's own: the stacked
+        seeds' networks (models/seeds.py) on (S, n, ...)."""
         actor_net, critic_net = nets if nets is not None else (self.actor_net, self.critic.module)
         value = critic_net(sample.get(self.critic_in_key))
         next_value = None

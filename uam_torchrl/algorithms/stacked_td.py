@@ -27,20 +27,40 @@ from torchrl.modules.models.multiagent import MultiAgentNetBase
 
 from uam_torchrl.algorithms.base import DIAGNOSTICS, REPLAYED_STEPS, total_loss
 from uam_torchrl.models.prior import RulePriorNet
-from uam_torchrl.models.seeds import over_seeds
+from uam_torchrl.models.seeds import linear_weights, over_seeds
 
 
 def _plain(net: nn.Module) -> nn.Module:
-    """A shared-parameter MultiAgentNetBase as its one inner network holding the same parameter
-    objects (functional_call cannot swap the TensorDictParams it keeps them in); other networks as
-    they are; a rule prior around its network made plain."""
+    """A network as modules that over_seeds can stack (models/seeds.py): a shared-parameter
+    MultiAgentNetBase as its one inner network holding the same parameter objects (the nn.Linear
+    modules are in there; it keeps them in TensorDictParams), taking its inputs as the
+    MultiAgentNetBase does; a rule prior around its network made plain; other networks as they are."""
     if isinstance(net, RulePriorNet):
         return RulePriorNet(_plain(net.net), net.rule, net.logit, start_at_zero=False)
     if isinstance(net, MultiAgentNetBase) and net.share_params:
         core = copy.deepcopy(net._empty_net)
         net.params.to_module(core, return_swap=False)
-        return core
+        return _Concatenated(core)
     return net
+
+
+def stacks(algo) -> bool:
+    """Whether ``algo``'s networks can step as a stack: not an actor with one network per agent
+    (``actor.share_params=false``), whose parameters sit in TensorDictParams outside nn.Linear."""
+    net = algo.actor_net.net if isinstance(algo.actor_net, RulePriorNet) else algo.actor_net
+    return not (isinstance(net, MultiAgentNetBase) and not net.share_params)
+
+
+class _Concatenated(nn.Module):
+    """``core`` on its inputs concatenated along the features, as MultiAgentNetBase calls it (a
+    ranged CommNet reads the observation, then the position)."""
+
+    def __init__(self, core: nn.Module):
+        super().__init__()
+        self.core = core
+
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        return self.core(inputs[0] if len(inputs) == 1 else torch.cat(inputs, -1))
 
 
 class _Nets(nn.Module):
@@ -65,12 +85,8 @@ class StackedTD:
         self.index = {name: k for k, name in enumerate(self.names)}
         # Each seed's own parameter objects (its policy and critic hold them), in self.names' order.
         self.sources = [[params[name] for name in self.names] for params in named]
-        # A Linear's weight (out, in) is kept as (S, in, out): its forward is then x @ W, and the
-        # backward's weight gradient comes out in that layout too, where (S, out, in) would need a
-        # transposing copy of every gradient on every step (~10 % of a step at S = 10).
         template = nets[0]
-        linear = {f"{name}.weight" for name, module in template.named_modules() if isinstance(module, nn.Linear)}
-        self.transposed = linear & set(self.names)
+        self.transposed = linear_weights(template)  # kept as (S, in, out) (models/seeds.py)
         self.params = {
             name: self._layout(name, torch.stack([params[name].detach() for params in named])) for name in self.names
         }

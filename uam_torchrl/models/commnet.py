@@ -82,15 +82,16 @@ class CommNetCore(nn.Module):
         return self.decoder(h)
 
 
-def _talk_to_everyone(layer: nn.Linear, hidden: torch.Tensor) -> torch.Tensor:
-    """``layer(cat[h, mean_of_others(h)])`` with the mean over all other agents folded into the
+def _talk_to_everyone(layer: nn.Module, hidden: torch.Tensor) -> torch.Tensor:
+    """``layer(cat[h, mean_of_others(h)])`` (an nn.Linear, or seeds' layers stacked as one,
+    models/seeds.py) with the mean over all other agents folded into the
     weights: W_h h + W_c (sum - h) / (J - 1) + b = (W_h - W_c / (J - 1)) h + (W_c sum / (J - 1) + b).
     The second term is one row per group, not per agent, so a step does half the communication
     layer's multiply-adds and none of the concatenation's copies (the TD learner's 55 000 small
     steps, docs/performance.md); the result is the same up to float rounding (tests/test_models.py)."""
     n_agents = hidden.shape[-2]
     width = hidden.shape[-1]
-    # [..., :width]: the layer's weight may be stacked over seeds, (S, out, in) (models/seeds.py)
+    # [..., :width]: the weight may be seeds' stacked, (S, out, in)
     weight_self, weight_others = layer.weight[..., :width], layer.weight[..., width:]
     if n_agents == 1:  # no one to hear: the mean of the others is zero
         return linear(hidden, weight_self, layer.bias)

@@ -3,10 +3,14 @@ parameter stacked along a leading seed dimension S, inputs (S, ...) with seed s'
 
 Each ``nn.Linear`` becomes a :class:`SeedsLinear`, one batched product (``baddbmm``) over the seeds;
 the rest of a network (activations, CommNet's sums over agents, the critic's broadcast to agents)
-runs unchanged on the extra leading dimension. That is plain tensor code, not ``torch.func.vmap``:
-at the TD learner's 32 transitions per step, vmap's per-operator batching cost a sixth of the
-stacked forward and backward (docs/performance.md). A module holding parameters of its own outside
-``nn.Linear`` layers (IAC's PerAgentMLP) is vmapped over the seeds as a whole (:class:`SeedsVmapped`).
+runs unchanged on the extra leading dimension. That is plain tensor code, not ``torch.func.vmap``,
+whose per-operator batching made the stacked TD step 7-15 % slower
+(bench/results/seed_networks.md). A module reading parameters of its own outside ``nn.Linear``
+layers (IAC's PerAgentMLP) is vmapped over the seeds as a whole (:class:`SeedsVmapped`).
+
+Every nn.Linear weight of a stack is kept as (S, in, out) (:func:`linear_weights`): the product
+reads it as it is, and the backward writes its gradient in that layout, where (S, out, in) would
+take a transposing copy of every gradient on every step (~10 % of a step at S = 10).
 """
 
 from __future__ import annotations
@@ -24,16 +28,22 @@ def linear(inputs: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None
     if weight.dim() == 2:
         return nn.functional.linear(inputs, weight, bias)
     seeds, out_features = weight.shape[0], weight.shape[1]
+    if inputs.dim() < 2 or inputs.shape[0] != seeds:
+        raise ValueError(f"inputs of shape {tuple(inputs.shape)} for {seeds} seeds' layers: expected (S={seeds}, ...)")
     flat = inputs.reshape(seeds, -1, inputs.shape[-1])
     product = torch.bmm(flat, weight.mT) if bias is None else torch.baddbmm(bias.unsqueeze(1), flat, weight.mT)
     return product.view(*inputs.shape[:-1], out_features)
 
 
+def linear_weights(net: nn.Module) -> set[str]:
+    """The names of ``net``'s nn.Linear weights: those a stack keeps as (S, in, out)."""
+    return {f"{name}.weight" if name else "weight" for name, m in net.named_modules() if isinstance(m, nn.Linear)}
+
+
 class SeedsLinear(nn.Module):
-    """S seeds' ``nn.Linear`` layers as one. ``weight_in_out`` (S, in, out) is kept transposed: the
-    product reads it as it is, and the backward writes its gradient in that layout, where (S, out,
-    in) would take a transposing copy of every gradient on every step. ``weight`` is the view
-    (S, out, in) that code written for ``nn.Linear.weight`` reads (CommNet's folded mean)."""
+    """S seeds' ``nn.Linear`` layers as one: ``weight_in_out`` (S, in, out), ``bias`` (S, out) or
+    None. ``weight`` is its view (S, out, in), which code written for ``nn.Linear.weight`` reads
+    (CommNet's folded mean)."""
 
     def __init__(self, weight_in_out: torch.Tensor, bias: torch.Tensor | None):
         super().__init__()
@@ -53,8 +63,11 @@ class SeedsVmapped(nn.Module):
 
     def __init__(self, module: nn.Module, params: dict[str, torch.Tensor]):
         super().__init__()
-        self.module, self.params = module, params
-        self.transposed = {f"{name}.weight" for name, m in module.named_modules() if isinstance(m, nn.Linear)}
+        # A parameterless copy to call (functional_call gives it each seed's parameters), not a
+        # submodule: the stack's parameters are ``params``, not seed 0's.
+        object.__setattr__(self, "module", copy.deepcopy(module).to("meta"))
+        self.params = params
+        self.transposed = linear_weights(module)
         self._seeds = vmap(lambda params, *inputs: functional_call(self.module, params, inputs))
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
@@ -70,11 +83,15 @@ def _reads_parameters_itself(module: nn.Module) -> bool:
 
 def over_seeds(net: nn.Module, params: dict[str, torch.Tensor], prefix: str = "") -> nn.Module:
     """``net`` for S seeds at once: a copy whose parameter ``name`` is ``params[prefix + name]``,
-    stacked (S, ...), every nn.Linear weight as (S, in, out). Modules without parameters are shared
-    with ``net``."""
+    stacked (S, ...), every nn.Linear weight as (S, in, out). Modules without parameters are
+    shared with ``net``. A network with buffers is refused: they would be seed 0's for every seed."""
+    if prefix == "":
+        buffers = [name for name, _ in net.named_buffers()]
+        if buffers:
+            raise ValueError(f"{type(net).__name__} holds buffers {buffers}: its seeds cannot be stacked")
     if isinstance(net, nn.Linear):
-        return SeedsLinear(params[f"{prefix}weight"], params.get(f"{prefix}bias"))
-    if not any(True for _ in net.parameters()):
+        return SeedsLinear(params[f"{prefix}weight"], params[f"{prefix}bias"] if net.bias is not None else None)
+    if next(net.parameters(), None) is None:
         return net
     if _reads_parameters_itself(net):
         return SeedsVmapped(net, {name: params[prefix + name] for name, _ in net.named_parameters()})
