@@ -23,7 +23,6 @@ bench/results/fresh_memory.{json,md}.
 from __future__ import annotations
 
 import argparse
-import json
 import resource
 import statistics
 import time
@@ -31,7 +30,7 @@ from pathlib import Path
 
 import torch
 from _presets import run_preset
-from seeds_throughput import report_header
+from seeds_throughput import report_header, write_report
 
 from uam_torchrl.algorithms.base import REPLAYED_STEPS
 
@@ -175,12 +174,7 @@ def main() -> None:
         "rounds": args.rounds,
         "phases": measure(args.algo, args.seeds, args.episodes, args.rounds),
     }
-    text = table(report)
-    print(text)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
-    out.with_suffix(".md").write_text(text)
+    write_report(args.out, report, table(report))
 
 
 if __name__ == "__main__":

@@ -16,13 +16,12 @@ else on the machine. Prints the table and writes bench/results/seed_networks.{js
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 from pathlib import Path
 
 import torch
-from seeds_throughput import report_header, seeded_draws
+from seeds_throughput import report_header, seeded_draws, write_report
 from torch import nn
 from torch.func import functional_call, vmap
 
@@ -120,12 +119,7 @@ def main() -> None:
     for algo in args.algos.split(","):
         report["trainers"][algo] = measure(algo, args.seeds, args.rounds)
         print(f"{algo}: " + ", ".join(f"{k} {v:.2f} ms" for k, v in report["trainers"][algo]["ms_per_step"].items()))
-    text = table(report)
-    print(text)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
-    out.with_suffix(".md").write_text(text)
+    write_report(args.out, report, table(report))
 
 
 if __name__ == "__main__":

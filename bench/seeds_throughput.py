@@ -63,6 +63,16 @@ def report_header(benchmark: str, threads: int) -> dict:
     }
 
 
+def write_report(out: str | Path, report: dict, text: str) -> None:
+    """A bench's report as ``out``.json and its table as ``out``.md, the table printed too."""
+    print(text)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
+    out.with_suffix(".md").write_text(text)
+    print(f"-> {out.with_suffix('.json')}, {out.with_suffix('.md')}")
+
+
 def measure(algo: str, seeds: int, iterations: int, num_envs: int) -> dict:
     """Seconds per iteration (collection and update) of ``seeds`` seeds of ``algo``, after the first,
     and whether the seeds' update was one stacked step or seed by seed (``Algorithm.together``)."""
@@ -381,12 +391,7 @@ def main() -> None:
     if profiled:
         report["step_phases_seeds"] = counts[-1]
         report["step_phases"] = {algo: step_phases(algo, counts[-1]) for algo in profiled}
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
-    out.with_suffix(".md").write_text(table(report))
-    print(table(report))
-    print(f"-> {out.with_suffix('.json')}, {out.with_suffix('.md')}")
+    write_report(args.out, report, table(report))
 
 
 if __name__ == "__main__":

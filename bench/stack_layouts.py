@@ -18,13 +18,12 @@ bench/results/stack_layouts.{json,md}.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 from pathlib import Path
 
 import torch
-from seeds_throughput import report_header, seeded_draws
+from seeds_throughput import report_header, seeded_draws, write_report
 
 RESULTS = Path(__file__).parent / "results"
 SEEDS, STEPS = 10, 40
@@ -152,12 +151,7 @@ def main() -> None:
         ]
         for name in ("eager", "compiled"):
             lines.append(f"| {name} | {statistics.median(compiled[name]):.2f} | {min(compiled[name]):.2f} |")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
-    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
-    print(f"-> {out.with_suffix('.json')}, {out.with_suffix('.md')}")
+    write_report(args.out, report, "\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":

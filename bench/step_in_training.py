@@ -16,7 +16,6 @@ only timed like it. Prints a row per iteration and writes bench/results/step_in_
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import tempfile
 import time
@@ -24,7 +23,7 @@ from pathlib import Path
 
 import torch
 from _presets import run_preset
-from seeds_throughput import report_header
+from seeds_throughput import report_header, write_report
 
 from uam_torchrl.config import EvalConfig, LoggerConfig, TrainConfig
 from uam_torchrl.train import train
@@ -114,12 +113,7 @@ def main() -> None:
         "seeds": args.seeds,
         "iterations": measure(args.algo, args.seeds, args.iterations),
     }
-    text = table(report)
-    print(text)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
-    out.with_suffix(".md").write_text(text)
+    write_report(args.out, report, table(report))
 
 
 if __name__ == "__main__":
