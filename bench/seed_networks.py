@@ -6,11 +6,13 @@ before, ``torch.func.vmap`` over each seed's whole loss, measured side by side:
 For each trainer, S seeds are built as `seed=k` builds them and draw their mini-batches of one
 rollout (``seeded_draws``). Each round runs one whole gradient step (losses, backward, per-seed
 clipping, fused Adam) of each variant in turn, on the same mini-batch, cycling through the seeds'
-first 40 mini-batches: the variants alternate step by step, so the machine's drift (tens of % over
-minutes) falls on both alike. Reports the median ms per step. (One seed's own step is not timed
-here: between stacked steps its parameters are out of cache and it runs 20-30 % slower than in a
-run of its own; bench/seeds_throughput.py gives the gain against one seed.) Run it with nothing
-else on the machine. Prints the table and writes bench/results/seed_networks.{json,md}.
+first 40 mini-batches, and each variant's matrix products replayed alone (their shapes and
+strides as recorded below autograd and vmap): the variants alternate step by step, so the
+machine's drift (tens of % over minutes) falls on all alike. Reports the median ms per step. (One
+seed's own step is not timed here: between stacked steps its parameters are out of cache and it
+runs 20-30 % slower than in a run of its own; bench/seeds_throughput.py gives the gain against one
+seed.) Run it with nothing else on the machine. Prints the table and writes
+bench/results/seed_networks.{json,md}.
 """
 
 from __future__ import annotations
@@ -21,9 +23,11 @@ import time
 from pathlib import Path
 
 import torch
-from seeds_throughput import report_header, seeded_draws, write_report
+from seeds_throughput import _recorded_gemms, _replay, report_header, seeded_draws, write_report
 from torch import nn
 from torch.func import functional_call, vmap
+
+from uam_torchrl.algorithms.base import total_loss
 
 RESULTS = Path(__file__).parent / "results"
 BATCHES = 40  # the seeds' mini-batches cycled through (seeded_draws: 4 episodes x 10 agents each)
@@ -67,6 +71,12 @@ def measure(algo: str, seeds: int, rounds: int) -> dict:
         return step
 
     variants = {name: stacked_step(name) for name in losses}
+    # Each variant's matrix products (forward and backward) replayed alone, with their shapes and
+    # strides: whether the two run their products at the same speed.
+    for name, loss in losses.items():
+        loss = now if loss is None else loss
+        products = _recorded_gemms(lambda: total_loss(loss(samples[0])).sum().backward())
+        variants[f"{name}: its products alone"] = lambda i, products=products: _replay(products)
     times = {name: [] for name in variants}
     for round_ in range(rounds + 5):  # the first 5 warm up
         for name, step in variants.items():
@@ -88,12 +98,15 @@ def table(report: dict) -> str:
         f"{report['threads']} thread(s), S = {report['seeds']}, median of {report['rounds']} steps per "
         "variant, the variants alternating step by step):",
         "",
-        "| trainer | vmap over the whole loss (before), ms | networks over seeds (now), ms | now / before |",
-        "|---|---|---|---|",
+        "| trainer | vmap over the whole loss (before), ms | networks over seeds (now), ms | now / before "
+        "| their products alone: before, now, ms |",
+        "|---|---|---|---|---|",
     ]
     for algo, row in report["trainers"].items():
-        before, now = row["ms_per_step"].values()
-        lines.append(f"| {algo} | {before:.2f} | {now:.2f} | {now / before:.3f} |")
+        before, now, products_before, products_now = row["ms_per_step"].values()
+        lines.append(
+            f"| {algo} | {before:.2f} | {now:.2f} | {now / before:.3f} | {products_before:.2f}, {products_now:.2f} |"
+        )
     return "\n".join(lines) + "\n"
 
 

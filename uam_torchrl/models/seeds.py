@@ -3,9 +3,9 @@ parameter stacked along a leading seed dimension S, inputs (S, ...) with seed s'
 
 Each ``nn.Linear`` becomes a :class:`SeedsLinear`, one batched product (``baddbmm``) over the seeds;
 the rest of a network (activations, CommNet's sums over agents, the critic's broadcast to agents)
-runs unchanged on the extra leading dimension. That is plain tensor code, not ``torch.func.vmap``,
-whose per-operator batching made the stacked TD step 7-15 % slower
-(bench/results/seed_networks.md). A module reading parameters of its own outside ``nn.Linear``
+runs unchanged on the extra leading dimension. That is plain tensor code, not ``torch.func.vmap``:
+without vmap's per-operator batching the stacked TD step is 7-18 % faster
+(bench/results/seed_networks.md, docs/performance.md). A module reading parameters of its own outside ``nn.Linear``
 layers (IAC's PerAgentMLP) is vmapped over the seeds as a whole (:class:`SeedsVmapped`).
 
 Every nn.Linear weight of a stack is kept as (S, in, out) (:func:`linear_weights`): the product
