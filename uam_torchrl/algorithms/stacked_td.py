@@ -45,10 +45,10 @@ def _plain(net: nn.Module) -> nn.Module:
 
 
 def stacks(algo) -> bool:
-    """Whether ``algo``'s networks can step as a stack: not an actor with one network per agent
-    (``actor.share_params=false``), whose parameters sit in TensorDictParams outside nn.Linear."""
-    net = algo.actor_net.net if isinstance(algo.actor_net, RulePriorNet) else algo.actor_net
-    return not (isinstance(net, MultiAgentNetBase) and not net.share_params)
+    """Whether ``algo``'s networks can step as a stack: made plain, none is left a MultiAgentNetBase
+    (an actor with one network per agent, ``actor.share_params=false``, keeps its parameters in
+    TensorDictParams, which neither over_seeds nor functional_call can swap)."""
+    return not any(isinstance(module, MultiAgentNetBase) for module in _Nets(algo).modules())
 
 
 class _Concatenated(nn.Module):
