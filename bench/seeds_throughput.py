@@ -2,12 +2,13 @@
 one seed per process, for every trainer:
 
     python bench/seeds_throughput.py [--algos commnet_ctde,hybrid,dnn,iac,commnet_mappo,dqn]
-                                     [--seeds 1,2,5,10] [--iterations 3] [--repeats 2] [--threads 1]
+                                     [--seeds 1,2,5,10] [--iterations 3] [--untimed 1] [--repeats 2]
+                                     [--threads 1]
 
 Each point trains through the same code path as run.py (train(), CSV logger, no evaluation video)
 for ``--iterations`` of the paper's iterations (64 episodes each; Algorithm 1's 640 gradient
 steps for the TD learners), S = 1 as `run.py seed=0` runs and S > 1 as `seeds=[0..S-1]`, and
-times the iterations after the first (train_log.csv's collect_s and update_s: the collection of
+times the iterations after the first ``--untimed`` (train_log.csv's collect_s and update_s: the collection of
 every seed's episodes and the update of every seed). seed-iterations per second = S × iterations /
 time; the gain is that over S = 1's, measured in the same process one point after the other, and
 the whole series of points ``--repeats`` times (the machine's speed drifts by tens of % over
@@ -31,6 +32,7 @@ from pathlib import Path
 import torch
 from _presets import run_preset
 
+from uam_torchrl.algorithms.base import total_loss
 from uam_torchrl.config import EvalConfig, LoggerConfig, TrainConfig
 from uam_torchrl.rundir import TRAIN_LOG, seed_dir
 from uam_torchrl.train import train
@@ -40,11 +42,15 @@ TARGET = {"commnet_ctde": 2.5, "hybrid": 2.5, "dnn": 2.5}  # issue #27: seeds pe
 
 
 def cpu_model() -> str:
-    """The CPU's model name (the gains depend on it: docs/performance.md), from /proc/cpuinfo."""
+    """The CPU's model name, family and model (the gains depend on them, and a VM's model name can
+    be as bare as "AMD EPYC": docs/performance.md), from /proc/cpuinfo."""
     try:
+        fields = {}
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+            key, _, value = line.partition(":")
+            fields.setdefault(key.strip(), value.strip())
+        if "model name" in fields:
+            return f"{fields['model name']} (family {fields.get('cpu family', '?')}, model {fields.get('model', '?')})"
     except OSError:
         pass
     import platform
@@ -73,9 +79,10 @@ def write_report(out: str | Path, report: dict, text: str) -> None:
     print(f"-> {out.with_suffix('.json')}, {out.with_suffix('.md')}")
 
 
-def measure(algo: str, seeds: int, iterations: int, num_envs: int) -> dict:
-    """Seconds per iteration (collection and update) of ``seeds`` seeds of ``algo``, after the first,
-    and whether the seeds' update was one stacked step or seed by seed (``Algorithm.together``)."""
+def measure(algo: str, seeds: int, iterations: int, num_envs: int, untimed: int = 1) -> dict:
+    """Seconds per iteration (collection and update) of ``seeds`` seeds of ``algo``, after the first
+    ``untimed`` of ``iterations``, and whether the seeds' update was one stacked step or seed by seed
+    (``Algorithm.together``)."""
     together = f"seeds=[{','.join(map(str, range(seeds)))}]"
     run = run_preset([f"algo={algo}", "seed=0" if seeds == 1 else together])
     from uam_torchrl.algorithms import build_algorithm
@@ -89,7 +96,7 @@ def measure(algo: str, seeds: int, iterations: int, num_envs: int) -> dict:
         train(run, run_dir)
         log = Path(run_dir) / TRAIN_LOG if seeds == 1 else seed_dir(run_dir, 0) / TRAIN_LOG
         with open(log) as f:
-            rows = list(csv.DictReader(f))[1:]  # the first iteration warms up
+            rows = list(csv.DictReader(f))[untimed:]  # the first iteration warms up
     collect = sum(float(r["collect_s"]) for r in rows) / len(rows)
     update = sum(float(r["update_s"]) for r in rows) / len(rows)
     return {
@@ -98,7 +105,7 @@ def measure(algo: str, seeds: int, iterations: int, num_envs: int) -> dict:
         "collect_s_per_iteration": collect,
         "update_s_per_iteration": update,
         "seed_iterations_per_s": seeds / (collect + update),
-        "updates_per_iteration": int(rows[-1]["updates"]) // (len(rows) + 1),
+        "updates_per_iteration": int(rows[-1]["updates"]) // iterations,
     }
 
 
@@ -150,9 +157,6 @@ def step_phases(algo: str, seeds: int, steps: int = 40) -> dict:
     own = {key: c[0] for key, c in columns[0].items()}
     stacked = StackedTD(algos)
 
-    def total(out):
-        return (out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)).sum()
-
     def clear():
         for tensor in stacked.params.values():
             tensor.grad = None
@@ -160,7 +164,7 @@ def step_phases(algo: str, seeds: int, steps: int = 40) -> dict:
         algos[0].critic_optimizer.zero_grad(set_to_none=True)
 
     def backward():
-        total(stacked.losses(sample)).backward()
+        total_loss(stacked.losses(sample)).sum().backward()
 
     def clip():
         stacked._clip(stacked.parts["actor"][0])
@@ -172,7 +176,7 @@ def step_phases(algo: str, seeds: int, steps: int = 40) -> dict:
 
     single_losses = algos[0].losses
     stacked_gemms = _recorded_gemms(backward)
-    single_gemms = _recorded_gemms(lambda: total(single_losses(own)).backward())
+    single_gemms = _recorded_gemms(lambda: total_loss(single_losses(own)).sum().backward())
     clear()
     phases = {
         "stacked forward": lambda: stacked.losses(sample),
@@ -181,7 +185,7 @@ def step_phases(algo: str, seeds: int, steps: int = 40) -> dict:
         "stacked Adam (fused)": lambda: adam(),
         "whole stacked step": lambda: stacked._step(sample),
         "one seed's forward": lambda: single_losses(own),
-        "one seed's forward + backward": lambda: (clear(), total(single_losses(own)).backward()),
+        "one seed's forward + backward": lambda: (clear(), total_loss(single_losses(own)).sum().backward()),
         "one seed's whole step": lambda: algos[0]._step(own),
         # The matrix products of a forward + backward replayed alone, with their shapes and strides:
         # what the step would cost if everything else in it were free.
@@ -246,7 +250,8 @@ def table(report: dict) -> str:
         f"Seeds trained together (`python bench/seeds_throughput.py`, {report['date']}, "
         f"{report.get('cpu', 'CPU not recorded')}, torch {report['torch']}, "
         f"{report['threads']} thread(s), {report['iterations']} iterations of {report['num_envs']} episodes per point, "
-        f"the first not timed; the median of {report.get('repeats', 1)} repeat(s), S = 1 first in each, "
+        f"the first {report.get('untimed', 1)} not timed; "
+        f"the median of {report.get('repeats', 1)} repeat(s), S = 1 first in each, "
         "each repeat's gain in brackets):",
         "",
         "| trainer | S | update | s per iteration (collect + update) | collect share | seed-iterations per s | "
@@ -325,7 +330,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algos", default="commnet_ctde,hybrid,dnn,iac,commnet_mappo,dqn")
     parser.add_argument("--seeds", default="1,2,5,10")
-    parser.add_argument("--iterations", type=int, default=3, help="per point; the first is not timed")
+    parser.add_argument("--iterations", type=int, default=3, help="per point, --untimed of them first")
+    parser.add_argument(
+        "--untimed",
+        type=int,
+        default=1,
+        help="iterations not timed at the start of each point: 1 warms up; 7 fills the replay of the TD "
+        "learners (50 000 transitions, 7 680 an iteration), as 79 of a run's 86 iterations have it",
+    )
     parser.add_argument("--num-envs", type=int, default=64)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument(
@@ -346,8 +358,11 @@ def main() -> None:
     args = parser.parse_args()
     if args.repeats < 1:
         raise SystemExit(f"--repeats {args.repeats} is not allowed: expected >= 1")
-    if args.iterations < 2:
-        raise SystemExit(f"--iterations {args.iterations} is not allowed: the first is not timed; expected >= 2")
+    if args.untimed < 1 or args.iterations <= args.untimed:
+        raise SystemExit(
+            f"--iterations {args.iterations} --untimed {args.untimed} is not allowed: "
+            "expected --untimed >= 1 (the first iteration warms up) and --iterations > --untimed"
+        )
     torch.set_num_threads(args.threads)
     if args.force_stacked:
         from uam_torchrl.components import CriticConfig, IndependentCriticConfig
@@ -359,6 +374,7 @@ def main() -> None:
     report = {
         **report_header("seeds_throughput", args.threads),
         "iterations": args.iterations,
+        "untimed": args.untimed,
         "repeats": args.repeats,
         "num_envs": args.num_envs,
         "force_stacked": args.force_stacked,
@@ -369,7 +385,7 @@ def main() -> None:
         for repeat in range(args.repeats):
             points = []
             for seeds in counts:
-                point = measure(algo, seeds, args.iterations, args.num_envs)
+                point = measure(algo, seeds, args.iterations, args.num_envs, args.untimed)
                 alone = points[0] if points else point  # S = 1 of this repeat
                 point["gain"] = point["seed_iterations_per_s"] / alone["seed_iterations_per_s"]
                 points.append(point)
