@@ -1,4 +1,4 @@
-"""Two costs behind the stacked TD step (docs/performance.md, "On an AMD EPYC core"):
+"""Two costs behind the stacked TD step (docs/experiments/2026-12-17-seeds-together.md, "On an AMD EPYC core"):
 
     python bench/stack_layouts.py [--algo commnet_ctde] [--rounds 5] [--threads 1] [--compile]
 
