@@ -316,6 +316,16 @@ def _gemm_bound(report: dict, algo: str, phases: dict, seeds: int) -> str:
     gemm_s = many["updates_per_iteration"] * phases["stacked GEMMs alone"] / 1e3 / seeds
     floor = many["collect_s_per_iteration"] / seeds + gemm_s
     whole_s = many["updates_per_iteration"] * phases["whole stacked step"] / 1e3 / seeds
+    target = ""
+    if algo in TARGET:  # the step time the target leaves, beside the step as trained and as profiled
+        steps = many["updates_per_iteration"]
+        allowed_ms = (single_s * seeds / TARGET[algo] - many["collect_s_per_iteration"]) / steps * 1e3
+        trained_ms = many["update_s_per_iteration"] / steps * 1e3
+        target = (
+            f" The target's {TARGET[algo]}x leaves a stacked step {allowed_ms:.2f} ms with the collection as "
+            f"measured; it took {trained_ms:.2f} ms in training and {phases['whole stacked step']:.2f} in the "
+            f"profile, its products alone {phases['stacked GEMMs alone']:.2f}."
+        )
     return (
         f"A stacked step's matrix products ({phases['stacked MFLOP'] / seeds:.1f} MFLOP per seed-step, "
         f"{phases['stacked GEMMs alone']:.2f} ms replayed alone at S = {seeds}) cost {gemm_s:.2f} s per "
@@ -323,6 +333,7 @@ def _gemm_bound(report: dict, algo: str, phases: dict, seeds: int) -> str:
         f"With everything but those products free and the collection as measured "
         f"({many['collect_s_per_iteration'] / seeds:.2f} s per seed), a seed-iteration would take {floor:.2f} s "
         f"against S = 1's {single_s:.2f} s: at most {single_s / floor:.2f}x the seeds per core-hour on this core."
+        + target
     )
 
 
