@@ -26,15 +26,12 @@ import argparse
 import resource
 import statistics
 import time
-from pathlib import Path
 
 import torch
 from _presets import run_preset
-from seeds_throughput import report_header, write_report
+from _report import RESULTS, at_least, report_header, write_report
 
 from uam_torchrl.algorithms.base import REPLAYED_STEPS
-
-RESULTS = Path(__file__).parent / "results"
 
 
 def update_all_at_once(stacked, batches, streams) -> None:
@@ -161,10 +158,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", default=str(RESULTS / "fresh_memory"))
     args = parser.parse_args()
-    if args.rounds < 2:
-        raise SystemExit(f"--rounds {args.rounds} is not allowed: the first is not counted; expected >= 2")
-    if args.seeds < 1:
-        raise SystemExit(f"--seeds {args.seeds} is not allowed: expected >= 1")
+    at_least("--rounds", args.rounds, 2, "the first is not counted")
+    at_least("--seeds", args.seeds, 1)
     torch.set_num_threads(args.threads)
     report = {
         **report_header("fresh_memory", args.threads),

@@ -20,16 +20,15 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from pathlib import Path
 
 import torch
-from seeds_throughput import _recorded_gemms, _replay, report_header, seeded_draws, write_report
+from _report import RESULTS, at_least, report_header, write_report
+from seeds_throughput import _recorded_gemms, _replay, seeded_draws
 from torch import nn
 from torch.func import functional_call, vmap
 
 from uam_torchrl.algorithms.base import total_loss
 
-RESULTS = Path(__file__).parent / "results"
 BATCHES = 40  # the seeds' mini-batches cycled through (seeded_draws: 4 episodes x 10 agents each)
 
 
@@ -118,10 +117,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", default=str(RESULTS / "seed_networks"))
     args = parser.parse_args()
-    if args.seeds < 2:
-        raise SystemExit(f"--seeds {args.seeds} is not allowed: a stack has at least 2 seeds")
-    if args.rounds < 1:
-        raise SystemExit(f"--rounds {args.rounds} is not allowed: expected >= 1")
+    at_least("--seeds", args.seeds, 2, "a stack has at least 2 seeds")
+    at_least("--rounds", args.rounds, 1)
     torch.set_num_threads(args.threads)
     report = {
         **report_header("seed_networks", args.threads),

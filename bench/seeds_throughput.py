@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import statistics
 import tempfile
 import time
@@ -31,52 +30,14 @@ from pathlib import Path
 
 import torch
 from _presets import run_preset
+from _report import RESULTS, at_least, report_header, write_report
 
 from uam_torchrl.algorithms.base import total_loss
 from uam_torchrl.config import EvalConfig, LoggerConfig, TrainConfig
 from uam_torchrl.rundir import TRAIN_LOG, seed_dir
 from uam_torchrl.train import train
 
-RESULTS = Path(__file__).parent / "results"
 TARGET = {"commnet_ctde": 2.5, "hybrid": 2.5, "dnn": 2.5}  # issue #27: seeds per core-hour at S = 10
-
-
-def cpu_model() -> str:
-    """The CPU's model name, family and model (the gains depend on them, and a VM's model name can
-    be as bare as "AMD EPYC": docs/performance.md), from /proc/cpuinfo."""
-    try:
-        fields = {}
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            key, _, value = line.partition(":")
-            fields.setdefault(key.strip(), value.strip())
-        if "model name" in fields:
-            return f"{fields['model name']} (family {fields.get('cpu family', '?')}, model {fields.get('model', '?')})"
-    except OSError:
-        pass
-    import platform
-
-    return platform.processor() or platform.machine()
-
-
-def report_header(benchmark: str, threads: int) -> dict:
-    """What every bench report here starts with: its name, when, torch, the CPU and its threads."""
-    return {
-        "benchmark": benchmark,
-        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-        "torch": torch.__version__,
-        "cpu": cpu_model(),
-        "threads": threads,
-    }
-
-
-def write_report(out: str | Path, report: dict, text: str) -> None:
-    """A bench's report as ``out``.json and its table as ``out``.md, the table printed too."""
-    print(text)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
-    out.with_suffix(".md").write_text(text)
-    print(f"-> {out.with_suffix('.json')}, {out.with_suffix('.md')}")
 
 
 def measure(algo: str, seeds: int, iterations: int, num_envs: int, untimed: int = 1) -> dict:
@@ -367,8 +328,7 @@ def main() -> None:
         "--profile", default="commnet_ctde,iac", help="TD learners whose step is broken down at the largest S ('' none)"
     )
     args = parser.parse_args()
-    if args.repeats < 1:
-        raise SystemExit(f"--repeats {args.repeats} is not allowed: expected >= 1")
+    at_least("--repeats", args.repeats, 1)
     if args.untimed < 1 or args.iterations <= args.untimed:
         raise SystemExit(
             f"--iterations {args.iterations} --untimed {args.untimed} is not allowed: "

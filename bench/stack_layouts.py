@@ -20,12 +20,11 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from pathlib import Path
 
 import torch
-from seeds_throughput import report_header, seeded_draws, write_report
+from _report import RESULTS, at_least, report_header, write_report
+from seeds_throughput import seeded_draws
 
-RESULTS = Path(__file__).parent / "results"
 SEEDS, STEPS = 10, 40
 LAYOUTS = {"one stack of 10": (10,), "two stacks of 5": (5, 5), "five stacks of 2": (2,) * 5}
 
@@ -115,8 +114,7 @@ def main() -> None:
     parser.add_argument("--compile", action="store_true", help="also time the stacked step with torch.compile")
     parser.add_argument("--out", default=str(RESULTS / "stack_layouts"))
     args = parser.parse_args()
-    if args.rounds < 1:
-        raise SystemExit(f"--rounds {args.rounds} is not allowed; expected >= 1")
+    at_least("--rounds", args.rounds, 1)
     torch.set_num_threads(args.threads)
     report = {
         **report_header("stack_layouts", args.threads),

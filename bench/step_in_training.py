@@ -19,16 +19,14 @@ import argparse
 import statistics
 import tempfile
 import time
-from pathlib import Path
 
 import torch
 from _presets import run_preset
-from seeds_throughput import report_header, write_report
+from _report import RESULTS, at_least, report_header, write_report
 
 from uam_torchrl.config import EvalConfig, LoggerConfig, TrainConfig
 from uam_torchrl.train import train
 
-RESULTS = Path(__file__).parent / "results"
 LOOP_ROUNDS, LOOP_STEPS = 3, 40
 
 
@@ -102,10 +100,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", default=str(RESULTS / "step_in_training"))
     args = parser.parse_args()
-    if args.seeds < 2:
-        raise SystemExit(f"--seeds {args.seeds} is not allowed: a stack has at least 2 seeds")
-    if args.iterations < 1:
-        raise SystemExit(f"--iterations {args.iterations} is not allowed: expected >= 1")
+    at_least("--seeds", args.seeds, 2, "a stack has at least 2 seeds")
+    at_least("--iterations", args.iterations, 1)
     torch.set_num_threads(args.threads)
     report = {
         **report_header("step_in_training", args.threads),
