@@ -3,7 +3,7 @@ one seed per process, for every trainer:
 
     python bench/seeds_throughput.py [--algos commnet_ctde,hybrid,dnn,iac,commnet_mappo,dqn]
                                      [--seeds 1,2,5,10] [--iterations 3] [--untimed 1] [--repeats 2]
-                                     [--threads 1]
+                                     [--threads 1] [--device cpu] [--compile-step]
 
 Each point trains through the same code path as run.py (train(), CSV logger, no evaluation video)
 for ``--iterations`` of the paper's iterations (64 episodes each; Algorithm 1's 640 gradient
@@ -15,8 +15,11 @@ the whole series of points ``--repeats`` times (the machine's speed drifts by te
 minutes: each repeat's gain is against the S = 1 point just before it, and the table gives the
 median and each repeat's). With
 ``--threads 1`` (as make paper runs each job) a process is one core, so the gain is the gain in
-seeds per core-hour. Run it with nothing else on the machine. Prints the table and writes
-bench/results/seeds_throughput.{json,md}.
+seeds per core-hour. ``--device cuda`` runs every point and the profile on the GPU (``device=cuda``,
+each timed phase ended by a CUDA synchronisation): the gain is then in seeds per GPU-hour.
+``--compile-step`` adds to the profile the forward and backward of the loss through
+``torch.compile`` (Inductor), stacked and for one seed. Run it with nothing else on the machine.
+Prints the table and writes bench/results/seeds_throughput.{json,md}.
 """
 
 from __future__ import annotations
@@ -40,16 +43,17 @@ from uam_torchrl.train import train
 TARGET = {"commnet_ctde": 2.5, "hybrid": 2.5, "dnn": 2.5}  # issue #27: seeds per core-hour at S = 10
 
 
-def measure(algo: str, seeds: int, iterations: int, num_envs: int, untimed: int = 1) -> dict:
-    """Seconds per iteration (collection and update) of ``seeds`` seeds of ``algo``, after the first
-    ``untimed`` of ``iterations``, and whether the seeds' update was one stacked step or seed by seed
-    (``Algorithm.together``)."""
+def measure(algo: str, seeds: int, iterations: int, num_envs: int, untimed: int = 1, device: str = "cpu") -> dict:
+    """Seconds per iteration (collection and update) of ``seeds`` seeds of ``algo`` on ``device``,
+    after the first ``untimed`` of ``iterations``, and whether the seeds' update was one stacked step
+    or seed by seed (``Algorithm.together``). train() reads every iteration's logs from the device
+    before it times the next, so its times hold on a GPU too."""
     together = f"seeds=[{','.join(map(str, range(seeds)))}]"
-    run = run_preset([f"algo={algo}", "seed=0" if seeds == 1 else together])
+    run = run_preset([f"algo={algo}", "seed=0" if seeds == 1 else together, f"device={device}"])
     from uam_torchrl.algorithms import build_algorithm
     from uam_torchrl.env import UAMEnv
 
-    probe = [build_algorithm(run, UAMEnv(run.env, num_envs=1, seed=0)) for _ in range(min(seeds, 2))]
+    probe = [build_algorithm(run, UAMEnv(run.env, num_envs=1, device=run.device, seed=0)) for _ in range(min(seeds, 2))]
     stacked = seeds > 1 and type(probe[0]).together(probe) is not None
     run.train = TrainConfig(episodes=iterations * num_envs, num_envs=num_envs, checkpoint_every=10_000)
     run.logger, run.eval = LoggerConfig(), EvalConfig(episodes=2, num_envs=2, video=False)
@@ -82,17 +86,17 @@ def median_point(repeats: list[dict]) -> dict:
     return point
 
 
-def seeded_draws(algo: str, seeds: int) -> tuple[list, list[dict]]:
-    """``seeds`` seeds of ``algo`` on one env, seed k's algorithm built as `seed=k` builds it, and
-    each seed's mini-batch columns (``TDActorCritic.draws``) drawn in its own stream from its block of
-    one rollout (4 environments per seed)."""
+def seeded_draws(algo: str, seeds: int, device: str = "cpu") -> tuple[list, list[dict]]:
+    """``seeds`` seeds of ``algo`` on one env on ``device``, seed k's algorithm built as `seed=k`
+    builds it, and each seed's mini-batch columns (``TDActorCritic.draws``) drawn in its own stream
+    from its block of one rollout (4 environments per seed)."""
     from uam_torchrl.algorithms import build_algorithm
     from uam_torchrl.env import UAMEnv
     from uam_torchrl.seeds import Stream
     from uam_torchrl.train import seed_run
 
-    run = run_preset([f"algo={algo}"])
-    env = UAMEnv(run.env, num_envs=seeds * 4, seed=list(range(seeds)))
+    run = run_preset([f"algo={algo}", f"device={device}"])
+    env = UAMEnv(run.env, num_envs=seeds * 4, device=run.device, seed=list(range(seeds)))
     algos, streams = [], []
     for seed in range(seeds):
         torch.manual_seed(seed)
@@ -106,14 +110,16 @@ def seeded_draws(algo: str, seeds: int) -> tuple[list, list[dict]]:
     return algos, columns
 
 
-def step_phases(algo: str, seeds: int, steps: int = 40) -> dict:
-    """Where a stacked gradient step of ``seeds`` seeds spends its time (ms per step, best of 3
-    rounds of ``steps``): the vmapped forward of the loss, forward and backward, the per-seed
-    clipping and the fused Adam step; beside one seed's own step (forward, forward and backward,
-    optimize: clipping and Adam) on the same mini-batch."""
+def step_phases(algo: str, seeds: int, steps: int = 40, device: str = "cpu", compile_step: bool = False) -> dict:
+    """Where a stacked gradient step of ``seeds`` seeds spends its time on ``device`` (ms per step,
+    best of 3 rounds of ``steps``, each round ended by a synchronisation on a GPU): the vmapped
+    forward of the loss, forward and backward, the per-seed clipping and the fused Adam step; beside
+    one seed's own step (forward, forward and backward, optimize: clipping and Adam) on the same
+    mini-batch. ``compile_step``: also both forwards and backwards through ``torch.compile``, and the
+    seconds their first call took (the compile)."""
     from uam_torchrl.algorithms.stacked_td import StackedTD
 
-    algos, columns = seeded_draws(algo, seeds)
+    algos, columns = seeded_draws(algo, seeds, device)
     sample = {key: torch.stack([c[key][0] for c in columns]) for key in columns[0]}
     own = {key: c[0] for key, c in columns[0].items()}
     stacked = StackedTD(algos)
@@ -153,16 +159,30 @@ def step_phases(algo: str, seeds: int, steps: int = 40) -> dict:
         "stacked GEMMs alone": lambda: _replay(stacked_gemms),
         "one seed's GEMMs alone": lambda: _replay(single_gemms),
     }
+    result = {}
+    if compile_step:
+        compiled = torch.compile(lambda batch: total_loss(stacked.losses(batch)).sum())
+        compiled_single = torch.compile(lambda batch: total_loss(single_losses(batch)).sum())
+        phases["stacked forward + backward, torch.compile"] = lambda: (clear(), compiled(sample).backward())
+        phases["one seed's forward + backward, torch.compile"] = lambda: (clear(), compiled_single(own).backward())
+        for name, work, batch in (("stacked", compiled, sample), ("one seed", compiled_single, own)):
+            start = time.perf_counter()
+            clear()
+            work(batch).backward()
+            result[f"{name} compile s"] = time.perf_counter() - start
+    on_cpu = torch.device(device).type == "cpu"
+    synchronize = (lambda: None) if on_cpu else (lambda: torch.accelerator.synchronize(torch.device(device)))
     clear()
     backward()  # gradients for the clip and Adam timings
-    result = {}
     for name, phase in phases.items():
         phase()
         best = float("inf")
         for _ in range(3):
+            synchronize()
             start = time.perf_counter()
             for _ in range(steps):
                 phase()
+            synchronize()
             best = min(best, (time.perf_counter() - start) / steps * 1e3)
         result[name] = best
     result["stacked MFLOP"] = sum(_flops(call) for call in stacked_gemms) / 1e6
@@ -209,14 +229,14 @@ def _flops(call) -> int:
 def table(report: dict) -> str:
     lines = [
         f"Seeds trained together (`python bench/seeds_throughput.py`, {report['date']}, "
-        f"{report.get('cpu', 'CPU not recorded')}, torch {report['torch']}, "
+        f"{report.get('cpu', 'CPU not recorded')}, {_device_text(report)}torch {report['torch']}, "
         f"{report['threads']} thread(s), {report['iterations']} iterations of {report['num_envs']} episodes per point, "
         f"the first {report.get('untimed', 1)} not timed; "
         f"the median of {report.get('repeats', 1)} repeat(s), S = 1 first in each, "
         "each repeat's gain in brackets):",
         "",
         "| trainer | S | update | s per iteration (collect + update) | collect share | seed-iterations per s | "
-        "seeds per core-hour vs S = 1 |",
+        f"seeds per {'core' if report.get('device', 'cpu') == 'cpu' else 'GPU'}-hour vs S = 1 |",
         "|---|---|---|---|---|---|---|",
     ]
     for algo, points in report["algorithms"].items():
@@ -250,7 +270,7 @@ def table(report: dict) -> str:
             lines[-2] = lines[-2].replace("| ms per seed-step |", "| ms per seed-step | GFLOP/s of its products |")
             lines[-1] += "---|"
         for name, ms in phases.items():
-            if name.endswith("MFLOP"):
+            if name.endswith(("MFLOP", "compile s")):
                 continue
             stacked = name.startswith("stacked") or name.startswith("whole")
             per_seed = ms / seeds if stacked else ms
@@ -261,9 +281,22 @@ def table(report: dict) -> str:
             elif mflop:
                 row += " |"
             lines.append(row)
+        if "stacked compile s" in phases:
+            lines += [
+                "",
+                f"torch.compile's first forward and backward (the compile) took {phases['stacked compile s']:.1f} s "
+                f"stacked and {phases['one seed compile s']:.1f} s for one seed.",
+            ]
         if flops["stacked"] and "stacked GEMMs alone" in phases:
             lines += ["", _gemm_bound(report, algo, phases, seeds)]
     return "\n".join(lines) + "\n"
+
+
+def _device_text(report: dict) -> str:
+    """The GPU a report ran on, for its header (nothing for a CPU run)."""
+    if report.get("device", "cpu") == "cpu":
+        return ""
+    return f"on {report['device']}" + (f" ({report['gpu']})" if "gpu" in report else "") + ", "
 
 
 def _gemm_bound(report: dict, algo: str, phases: dict, seeds: int) -> str:
@@ -278,7 +311,7 @@ def _gemm_bound(report: dict, algo: str, phases: dict, seeds: int) -> str:
     floor = many["collect_s_per_iteration"] / seeds + gemm_s
     whole_s = many["updates_per_iteration"] * phases["whole stacked step"] / 1e3 / seeds
     target = ""
-    if algo in TARGET:  # the step time the target leaves, beside the step as trained and as profiled
+    if algo in TARGET and seeds == 10:  # the step time the target (at S = 10) leaves, beside the step as trained and as profiled
         steps = many["updates_per_iteration"]
         allowed_ms = (single_s * seeds / TARGET[algo] - many["collect_s_per_iteration"]) / steps * 1e3
         trained_ms = many["update_s_per_iteration"] / steps * 1e3
@@ -312,6 +345,12 @@ def main() -> None:
     )
     parser.add_argument("--num-envs", type=int, default=64)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--device", default="cpu", help="cpu, cuda or cuda:<index>, as run.py's device=")
+    parser.add_argument(
+        "--compile-step",
+        action="store_true",
+        help="the profile also times the loss's forward and backward through torch.compile (Inductor)",
+    )
     parser.add_argument(
         "--repeats",
         type=int,
@@ -334,6 +373,12 @@ def main() -> None:
             f"--iterations {args.iterations} --untimed {args.untimed} is not allowed: "
             "expected --untimed >= 1 (the first iteration warms up) and --iterations > --untimed"
         )
+    from uam_torchrl.config import check_device
+
+    try:
+        check_device(args.device)
+    except ValueError as error:
+        raise SystemExit(f"--device: {error}") from None
     torch.set_num_threads(args.threads)
     if args.force_stacked:
         from uam_torchrl.components import CriticConfig, IndependentCriticConfig
@@ -349,14 +394,17 @@ def main() -> None:
         "repeats": args.repeats,
         "num_envs": args.num_envs,
         "force_stacked": args.force_stacked,
+        "device": args.device,
         "algorithms": {},
     }
+    if args.device.startswith("cuda"):
+        report["gpu"] = torch.cuda.get_device_name(torch.device(args.device))
     for algo in args.algos.split(","):
         repeats = []
         for repeat in range(args.repeats):
             points = []
             for seeds in counts:
-                point = measure(algo, seeds, args.iterations, args.num_envs, args.untimed)
+                point = measure(algo, seeds, args.iterations, args.num_envs, args.untimed, args.device)
                 alone = points[0] if points else point  # S = 1 of this repeat
                 point["gain"] = point["seed_iterations_per_s"] / alone["seed_iterations_per_s"]
                 points.append(point)
@@ -377,7 +425,9 @@ def main() -> None:
     profiled = [algo for algo in args.profile.split(",") if algo]
     if profiled:
         report["step_phases_seeds"] = counts[-1]
-        report["step_phases"] = {algo: step_phases(algo, counts[-1]) for algo in profiled}
+        report["step_phases"] = {
+            algo: step_phases(algo, counts[-1], device=args.device, compile_step=args.compile_step) for algo in profiled
+        }
     write_report(args.out, report, table(report))
 
 
