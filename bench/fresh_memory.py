@@ -83,7 +83,7 @@ def measure(algo_name: str, seeds: int, episodes: int, rounds: int) -> dict:
         for seed in range(seeds):
             torch.manual_seed(seed)
             algos.append(build_algorithm(seed_run(run, seed), env))
-            streams.append(Stream(torch.get_rng_state()))
+            streams.append(Stream.current())
         return StackedTD(algos), streams
 
     if seeds > 1:

@@ -92,7 +92,7 @@ def seeded_draws(algo: str, seeds: int, device: str = "cpu") -> tuple[list, list
     from its block of one rollout (4 environments per seed)."""
     from uam_torchrl.algorithms import build_algorithm
     from uam_torchrl.env import UAMEnv
-    from uam_torchrl.seeds import Stream
+    from uam_torchrl.seeds import Stream, generators
     from uam_torchrl.train import seed_run
 
     run = run_preset([f"algo={algo}", f"device={device}"])
@@ -101,7 +101,7 @@ def seeded_draws(algo: str, seeds: int, device: str = "cpu") -> tuple[list, list
     for seed in range(seeds):
         torch.manual_seed(seed)
         algos.append(build_algorithm(seed_run(run, seed), env))
-        streams.append(Stream(torch.get_rng_state()))
+        streams.append(Stream.current(generators(run.device)))
     batch = env.rollout(env.num_steps, policy=algos[0].policy, break_when_any_done=False)
     columns = []
     for algo_k, stream, part in zip(algos, streams, batch.split(4)):
@@ -311,7 +311,8 @@ def _gemm_bound(report: dict, algo: str, phases: dict, seeds: int) -> str:
     floor = many["collect_s_per_iteration"] / seeds + gemm_s
     whole_s = many["updates_per_iteration"] * phases["whole stacked step"] / 1e3 / seeds
     target = ""
-    if algo in TARGET and seeds == 10:  # the step time the target (at S = 10) leaves, beside the step as trained and as profiled
+    # The step time the target (at S = 10) leaves, beside the step as trained and as profiled.
+    if algo in TARGET and seeds == 10:
         steps = many["updates_per_iteration"]
         allowed_ms = (single_s * seeds / TARGET[algo] - many["collect_s_per_iteration"]) / steps * 1e3
         trained_ms = many["update_s_per_iteration"] / steps * 1e3

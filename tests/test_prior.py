@@ -124,7 +124,7 @@ def test_seeds_stacked_step_with_a_prior_matches_each_seeds_own_step():
     for seed in range(2):
         torch.manual_seed(seed)
         algos.append(build_algorithm(run, env))
-        streams.append(Stream(torch.get_rng_state()))
+        streams.append(Stream.current())
     with torch.no_grad():
         batch = env.rollout(env.num_steps, policy=algos[0].policy, break_when_any_done=False)
     columns = []

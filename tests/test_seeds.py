@@ -23,7 +23,7 @@ from uam_torchrl.env import UAMEnv
 from uam_torchrl.eval_agents import read_evaluation
 from uam_torchrl.models.actors import LOGITS_KEY, MASK_KEY
 from uam_torchrl.rundir import is_finished, is_run_dir
-from uam_torchrl.seeds import SeedsPolicy, Stream
+from uam_torchrl.seeds import SeedsPolicy, Stream, generators
 from uam_torchrl.train import seed_run, train
 
 TINY = [o for o in FOUR_ITERATIONS if not o.startswith("algo=")]
@@ -107,6 +107,64 @@ def test_each_seeds_first_episodes_are_its_single_runs(algo, tmp_path):
     assert _log(tmp_path / "stacked" / "seed_3")[0]["episode_reward"] != single["episode_reward"]
 
 
+def _same_states(a: Stream, b: Stream) -> bool:
+    return all(torch.equal(x, y) for x, y in zip(a.get_state(), b.get_state(), strict=True))
+
+
+def test_a_stream_holds_each_of_its_generators_as_its_own():
+    """A seed's stream over two generators (the CPU's and a stand-in for a GPU's, as
+    ``generators("cuda")`` gives): inside it both draw as a run of its own would, from where it
+    stopped; outside it they are as they were; a state of the wrong length is refused, naming both."""
+    gpu_like = torch.Generator().manual_seed(7)
+    pair = (torch.default_generator, gpu_like)
+    torch.manual_seed(1)
+    stream = Stream.current(pair)
+    alone = [torch.rand(3), torch.rand(3, generator=gpu_like), torch.rand(2), torch.rand(2, generator=gpu_like)]
+    torch.manual_seed(99)
+    gpu_like.manual_seed(98)
+    outer = [generator.get_state() for generator in pair]
+    with stream:
+        drawn = [torch.rand(3), torch.rand(3, generator=gpu_like)]
+    assert all(torch.equal(g.get_state(), state) for g, state in zip(pair, outer))
+    with stream:
+        drawn += [torch.rand(2), torch.rand(2, generator=gpu_like)]
+    assert all(torch.equal(a, b) for a, b in zip(drawn, alone))
+    assert generators("cpu") == (torch.default_generator,)
+    with pytest.raises(ValueError, match=r"1 random states for a stream of 2 generators \(cpu, cpu\)"):
+        Stream([torch.get_rng_state()], pair)
+
+
+def test_a_checkpoint_holds_the_gpus_generator_beside_the_cpus():
+    """What a checkpoint keeps of a member's stream: on a CPU run the CPU generator alone (as
+    before); on CUDA also the GPU's ("torch_device", here a stand-in), restored on resume."""
+    from uam_torchrl.train import _restore_stream, _stream_checkpoint
+
+    assert set(_stream_checkpoint(Stream.current())) == {"torch"}
+    gpu_like = torch.Generator().manual_seed(5)
+    stream = Stream.current((torch.default_generator, gpu_like))
+    saved = _stream_checkpoint(stream)
+    assert set(saved) == {"torch", "torch_device"}
+    with stream:
+        after_save = [torch.rand(2), torch.rand(2, generator=gpu_like)]
+    _restore_stream(stream, saved)
+    with stream:
+        assert all(torch.equal(a, b) for a, b in zip([torch.rand(2), torch.rand(2, generator=gpu_like)], after_save))
+    _restore_stream(stream, {"torch": saved["torch"]})  # a checkpoint without it: the GPU's draws on
+    with stream:
+        assert torch.equal(torch.rand(2), after_save[0])
+        assert not torch.equal(torch.rand(2, generator=gpu_like), after_save[1])
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_a_stream_on_cuda_holds_the_gpus_generator():
+    torch.manual_seed(3)
+    stream = Stream.current(generators("cuda"))
+    alone = torch.rand(4, device="cuda")
+    torch.manual_seed(4)
+    with stream:
+        assert torch.equal(torch.rand(4, device="cuda"), alone)
+
+
 def _blocks_of_seeds(algo: str, seeds: list[int], per_seed: int):
     """An env of one block of ``per_seed`` sub-environments per seed, each seed's algorithm built
     as a run of seeds builds it, and the torch stream state each seed starts from (``algo``: the
@@ -132,7 +190,7 @@ def test_the_seeds_policy_samples_each_block_as_its_seeds_own_policy_bit_for_bit
     end where the seeds' own end."""
     per_seed = 3
     env, algos, states = _blocks_of_seeds(algo, [3, 1, 4], per_seed)
-    streams, own_streams = [Stream(s.clone()) for s in states], [Stream(s.clone()) for s in states]
+    streams, own_streams = [Stream([s]) for s in states], [Stream([s]) for s in states]
     policy = SeedsPolicy([a.policy for a in algos], streams, MASK_KEY, env.action_key)
     assert policy.distribution is not None
     keys = [env.action_key, ("agents", "action_log_prob"), LOGITS_KEY]
@@ -147,21 +205,21 @@ def test_the_seeds_policy_samples_each_block_as_its_seeds_own_policy_bit_for_bit
             for key in keys:
                 assert torch.equal(together.get(key), torch.cat([o.get(key) for o in own])), key
             td = env.step_mdp(env.step(together))
-    assert all(torch.equal(a.get_state(), b.get_state()) for a, b in zip(streams, own_streams))
+    assert all(_same_states(a, b) for a, b in zip(streams, own_streams))
 
 
 def test_the_seeds_policy_runs_dqns_epsilon_greedy_as_each_seeds_own_policy():
     """A policy that is no masked categorical actor (DQN's ε-greedy Q-network) runs whole on each
     block in its seed's stream: the actions are each seed's own policy's, bit for bit."""
     env, algos, states = _blocks_of_seeds("dqn", [0, 1], 2)
-    policy = SeedsPolicy([a.policy for a in algos], [Stream(s.clone()) for s in states], MASK_KEY, env.action_key)
+    policy = SeedsPolicy([a.policy for a in algos], [Stream([s]) for s in states], MASK_KEY, env.action_key)
     assert policy.distribution is None
     td = env.reset()
     with set_interaction_type(InteractionType.RANDOM):
         together = policy(td.clone()).get(env.action_key)
         own = []
         for algo, state, block in zip(algos, states, td.clone().split(2)):
-            with Stream(state.clone()):
+            with Stream([state]):
                 own.append(algo.policy(block).get(env.action_key))
     assert torch.equal(together, torch.cat(own))
 
@@ -174,13 +232,13 @@ def test_a_seed_whose_network_fails_acts_on_as_its_first_valid_action_and_leaves
     env, algos, states = _blocks_of_seeds("commnet_ctde", [0, 1, 2], per_seed)
     with torch.no_grad():
         next(algos[1].policy.parameters()).fill_(float("nan"))
-    policy = SeedsPolicy([a.policy for a in algos], [Stream(s.clone()) for s in states], MASK_KEY, env.action_key)
+    policy = SeedsPolicy([a.policy for a in algos], [Stream([s]) for s in states], MASK_KEY, env.action_key)
     td = env.reset()
     with set_interaction_type(InteractionType.RANDOM):
         together = policy(td.clone())
         own = []
         for algo, state, block in zip(algos, states, td.clone().split(per_seed)):
-            with Stream(state.clone()):
+            with Stream([state]):
                 own.append(algo.policy(block) if algo is not algos[1] else None)
     assert list(policy.failed) == [1] and "not finite" in str(policy.failed[1])
     blocks = together.split(per_seed)
@@ -219,7 +277,7 @@ def _seed_algos(algo: str, seeds: list[int], *overrides: str, **trainer):
         for seed in seeds:
             torch.manual_seed(seed)
             algos.append(build_algorithm(seed_run(run, seed), env))
-            streams.append(Stream(torch.get_rng_state()))
+            streams.append(Stream.current())
     torch.manual_seed(0)
     batch = env.rollout(env.num_steps, policy=built["stacked"][0][0].policy, break_when_any_done=False)
     return built["stacked"], built["single"], batch.split(1)
@@ -293,7 +351,7 @@ def test_a_stacked_update_matches_each_seeds_own_update(algo, steps):
                     scale = value.abs().max().item()
                     assert torch.allclose(mine[f"{part}_optimizer"]["state"][index][key], value, atol=1e-3 * scale), key
     for stream, single_stream in zip(streams, single_streams):  # the same replay draws
-        assert torch.equal(stream.get_state(), single_stream.get_state())
+        assert _same_states(stream, single_stream)
 
 
 def test_a_seed_that_goes_nan_leaves_the_others_as_they_were(tmp_path, monkeypatch):

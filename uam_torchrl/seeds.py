@@ -30,34 +30,72 @@ COMMIT = "seeds_commit.json"  # in the run's checkpoints/: the iteration every s
 STAGED = LATEST_CHECKPOINT + ".staged"  # in a seed's checkpoints/: its next latest.pt, before the commit
 
 
-class Stream:
-    """A seed's own torch random stream (action sampling, replay draws, mini-batch order): torch's
-    global generator holds it while the seed's code runs (``with stream:``), so that code draws
-    exactly as it would in a run of its own. ``Stream()`` is the global stream itself (a single run)."""
+def generators(device: str | torch.device) -> tuple[torch.Generator, ...]:
+    """torch's default generators that a run's code on ``device`` draws from: the CPU's (the replay's
+    and the mini-batches' draws on a CPU run, initial parameters), and on CUDA also the GPU's own,
+    from which action sampling and draws of tensors on the GPU come."""
+    device = torch.device(device)
+    if device.type != "cuda":
+        return (torch.default_generator,)
+    torch.cuda.init()  # the GPUs' default generators exist once CUDA is initialised
+    index = device.index if device.index is not None else torch.cuda.current_device()
+    return (torch.default_generator, torch.cuda.default_generators[index])
 
-    def __init__(self, state: torch.Tensor | None = None):
-        self._state = state
+
+class Stream:
+    """A seed's own torch random streams (action sampling, replay draws, mini-batch order): torch's
+    default ``generators`` (:func:`generators`: the CPU's, and the GPU's on CUDA) hold them while
+    the seed's code runs (``with stream:``), so that code draws exactly as it would in a run of its
+    own. ``Stream()`` is the generators themselves (a single run). A state is a list of the
+    generators' states, in their order."""
+
+    def __init__(
+        self,
+        states: Sequence[torch.Tensor] | None = None,
+        generators: Sequence[torch.Generator] = (torch.default_generator,),
+    ):
+        self._generators = tuple(generators)
+        self._states = None if states is None else self._checked(states)
         self._outer = None
 
+    @classmethod
+    def current(cls, generators: Sequence[torch.Generator] = (torch.default_generator,)) -> Stream:
+        """A stream of its own that starts where ``generators`` are now."""
+        return cls([generator.get_state() for generator in generators], generators)
+
+    def _checked(self, states: Sequence[torch.Tensor]) -> list[torch.Tensor]:
+        if len(states) != len(self._generators):
+            raise ValueError(
+                f"{len(states)} random states for a stream of {len(self._generators)} generators "
+                f"({', '.join(str(g.device) for g in self._generators)})"
+            )
+        return [state.clone() for state in states]
+
     def __enter__(self) -> Stream:
-        if self._state is not None:
-            self._outer = torch.get_rng_state()
-            torch.set_rng_state(self._state)
+        if self._states is not None:
+            self._outer = [generator.get_state() for generator in self._generators]
+            for generator, state in zip(self._generators, self._states):
+                generator.set_state(state)
         return self
 
     def __exit__(self, *exc) -> None:
-        if self._state is not None:
-            self._state = torch.get_rng_state()
-            torch.set_rng_state(self._outer)
+        if self._states is not None:
+            self._states = [generator.get_state() for generator in self._generators]
+            for generator, state in zip(self._generators, self._outer):
+                generator.set_state(state)
 
-    def get_state(self) -> torch.Tensor:
-        return torch.get_rng_state() if self._state is None else self._state.clone()
+    def get_state(self) -> list[torch.Tensor]:
+        if self._states is None:
+            return [generator.get_state() for generator in self._generators]
+        return [state.clone() for state in self._states]
 
-    def set_state(self, state: torch.Tensor) -> None:
-        if self._state is None:
-            torch.set_rng_state(state)
+    def set_state(self, states: Sequence[torch.Tensor]) -> None:
+        states = self._checked(states)
+        if self._states is None:
+            for generator, state in zip(self._generators, states):
+                generator.set_state(state)
         else:
-            self._state = state.clone()
+            self._states = states
 
 
 def _masked_categorical_parts(policy) -> tuple[TensorDictModuleBase, TensorDictModuleBase] | None:

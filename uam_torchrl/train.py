@@ -50,6 +50,7 @@ from uam_torchrl.seeds import (
     SeedsPolicy,
     Stream,
     commit_checkpoints,
+    generators,
     recover,
     stage_checkpoint,
 )
@@ -88,8 +89,28 @@ def _checkpoint_state(member: Member, env: UAMEnv, iteration: int) -> dict:
         "updates": member.algo.updates,
         # The env generator as it was before the reset that ended the last batch: the next collector
         # resets again, and must draw the same fresh episodes as the uninterrupted run did.
-        "rng": {"torch": member.stream.get_state(), "env": env_rng if env.seed_count == 1 else env_rng[member.block]},
+        "rng": {
+            **_stream_checkpoint(member.stream),
+            "env": env_rng if env.seed_count == 1 else env_rng[member.block],
+        },
     }
+
+
+def _stream_checkpoint(stream: Stream) -> dict:
+    """A member's torch random streams as its checkpoint holds them: "torch", the CPU generator's
+    state (the only one of a CPU run), and on CUDA "torch_device", the GPU generator's."""
+    cpu, *device = stream.get_state()
+    return {"torch": cpu, **({"torch_device": device[0]} if device else {})}
+
+
+def _restore_stream(stream: Stream, rng: dict) -> None:
+    """``stream`` as :func:`_stream_checkpoint` saved it in ``rng``; a CUDA run's checkpoint from
+    before its GPU generator was saved leaves that generator as it is."""
+    states = stream.get_state()
+    states[0] = rng["torch"]
+    if len(states) > 1 and "torch_device" in rng:
+        states[1] = rng["torch_device"]
+    stream.set_state(states)
 
 
 def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False, checkpoint: dict | None = None) -> dict:
@@ -112,7 +133,7 @@ def train(run: RunConfig, run_dir: str | Path, *, resume: bool = False, checkpoi
 def _train_single(run: RunConfig, run_dir: Path, *, resume: bool, checkpoint: dict | None) -> dict:
     torch.manual_seed(run.seed)
     env = UAMEnv(run.env, num_envs=run.train.num_envs, device=run.device, seed=run.seed)
-    member = Member(run, build_algorithm(run, env), run_dir, Stream())
+    member = Member(run, build_algorithm(run, env), run_dir, Stream(generators=generators(run.device)))
     state = None
     if resume:
         remove_interrupted_writes(run_dir / CHECKPOINTS)
@@ -156,7 +177,8 @@ def _train_seeds(run: RunConfig, run_dir: Path, *, resume: bool) -> dict:
             member_run = seed_run(run, seed)
             torch.manual_seed(seed)  # the seed's initial parameters, as `run.py seed=<seed>` draws them
             algo = build_algorithm(member_run, env)
-            member = Member(member_run, algo, dirs[seed], Stream(torch.get_rng_state()), block=len(members))
+            stream = Stream.current(generators(run.device))
+            member = Member(member_run, algo, dirs[seed], stream, block=len(members))
             dirs[seed].mkdir(parents=True, exist_ok=True)
             write_text_atomic(dirs[seed] / CONFIG, OmegaConf.to_yaml(OmegaConf.structured(member_run)))
             if state is not None:
@@ -187,7 +209,7 @@ def _restore(member: Member, state: dict) -> None:
     member.algo.load_replay_state_dict(state.get("replay"))
     member.start_iteration, member.episodes_done = state["iteration"], state["episodes"]
     member.algo.updates = state.get("updates", 0)
-    member.stream.set_state(state["rng"]["torch"])
+    _restore_stream(member.stream, state["rng"])
 
 
 def _iterations(member: Member) -> int:
