@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 TORCH_VERSION ?= 2.13.0
 STAMP := $(VENV)/.installed
 
-.PHONY: install install-browser run test test-quick lint bench paper soak clean
+.PHONY: install install-browser run test test-quick lint bench paper soak clean gpu-wheels
 
 install: $(STAMP)
 
@@ -47,6 +47,19 @@ bench: $(STAMP)
 	$(BIN)/python bench/profile_env.py
 	$(BIN)/python bench/profile_env.py --compile
 	$(BIN)/python bench/scale.py
+
+# What bench/gpu_check.sh needs on a GPU machine that its image lacks (it has a CUDA torch and
+# Python 3.12, and no registry): these wheels, pinned to the versions make install takes, into .whl/.
+# antlr4-python3-runtime (omegaconf's parser) is published as a source archive only: built here.
+GPU_WHEELS := torchrl==0.15.0 tensordict==0.15.7 pyvers==0.2.3 hoptorch==0.1.4 hydra-core==1.3.8 \
+	omegaconf==2.3.1 gymnasium==1.4.0 farama-notifications==0.0.6 pettingzoo==1.28.0
+gpu-wheels: $(STAMP)
+	mkdir -p .whl
+	$(BIN)/python -m pip download --quiet --no-deps --only-binary=:all: --python-version 3.12 \
+	  --implementation cp --platform manylinux_2_28_x86_64 --platform manylinux_2_17_x86_64 \
+	  --platform any -d .whl $(GPU_WHEELS)
+	$(BIN)/python -m pip wheel --quiet --no-deps -w .whl antlr4-python3-runtime==4.9.3
+	@ls .whl
 
 # 10^7 fuzzed agent-steps, every invariant of docs/environment.md (Section 14) after every step.
 soak: $(STAMP)

@@ -26,6 +26,11 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
 else:
     torch.set_num_threads(min(2, torch.get_num_threads()))
 
+# The devices a device-dependent test runs on: the CPU, and CUDA where this machine has it
+# (`pytest -k cuda` selects those; bench/gpu_check.sh runs them on a GPU machine).
+CUDA = pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA"))
+DEVICES = ["cpu", CUDA]
+
 DALLAS_SITES = {
     "A": {"id": "A", "name": "DFW Airport", "latitude": 32.8998, "longitude": -97.0403},
     "B": {"id": "B", "name": "Fort Worth", "latitude": 32.7555, "longitude": -97.3308},

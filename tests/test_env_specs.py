@@ -1,5 +1,6 @@
 import pytest
 import torch
+from conftest import DEVICES
 from torchrl.envs.utils import check_env_specs
 
 from uam_torchrl.env import AGENT_COUNTERS, EPISODE_COUNTERS, NUM_ACTIONS, EnvConfig, UAMEnv
@@ -66,3 +67,36 @@ def test_runs_on_cuda():
     td = env.rollout(5)
     assert td.device.type == "cuda" and td["agents", "observation"].is_cuda
     check_env_specs(env, seed=0)
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["eager", "compiled"])
+@pytest.mark.parametrize("device", DEVICES)
+def test_every_operation_on_holds_every_invariant_on_each_device(device, compiled):
+    """env=operations (reserve, vertiport capacity, charging curve, demand by time of day) on 64
+    environments through two automatic resets, random valid actions: the specs hold, and every
+    invariant of docs/environment.md §14 after every step, eager and compiled (Inductor: C++ on a
+    CPU, Triton on a GPU)."""
+    from omegaconf import OmegaConf
+
+    from uam_torchrl.cli import compose_config
+    from uam_torchrl.config import to_run_config
+    from uam_torchrl.env.actions import random_valid_action
+    from uam_torchrl.env.invariants import InvariantChecker
+
+    overrides = ["env=operations", "env.episode_length_s=600", f"env.compile={compiled}"]
+    composed = compose_config(overrides)
+    config = to_run_config(OmegaConf.masked_copy(composed, [k for k in composed if k != "hydra"])).env
+    env = UAMEnv(config, num_envs=64, device=device, seed=0)
+    check_env_specs(env, seed=0)
+    check = InvariantChecker(env)
+    generator = torch.Generator(device=device).manual_seed(0)
+    td, episodes_ended = env.reset(), 0
+    assert check.observation(td) == []
+    for _ in range(2 * env.num_steps + 3):
+        td["agents", "action"] = random_valid_action(td["agents", "action_mask"], generator)
+        out, td = env.step_and_maybe_reset(td)
+        assert check.transition(out, out["next"]) == []
+        assert check.observation(td) == []  # after the automatic resets too
+        episodes_ended += int(out["next", "done"].reshape(64, -1)[:, 0].sum())
+    assert episodes_ended == 2 * 64
+    assert td["agents", "observation"].device.type == torch.device(device).type

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import KILLABLE_RUN, ROOT, train_log_without_timing
+from conftest import DEVICES, KILLABLE_RUN, ROOT, train_log_without_timing
 from conftest import run_py as _run_py
 
 from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
@@ -199,13 +199,14 @@ def _seeds_finished(run_dir: Path) -> bool:
 
 
 @pytest.mark.slow
-def test_a_run_of_seeds_killed_at_random_moments_resumes_to_the_uninterrupted_one(tmp_path):
+@pytest.mark.parametrize("device", DEVICES)
+def test_a_run_of_seeds_killed_at_random_moments_resumes_to_the_uninterrupted_one(tmp_path, device):
     """Two seeds trained together (commnet_ctde, stacked updates), killed twice (while the seeds'
     checkpoints are staged, and just after a commit) and resumed after each: every
     seed's train_log.csv (timing aside), evaluation and final parameters are the uninterrupted run's,
-    bit for bit. A kill between the commit and the last rename lasts microseconds: the next test
-    makes that state by hand."""
-    args = ["algo=commnet_ctde", *EIGHT_ITERATIONS, "env.episode_length_s=900", "seeds=[0,1]"]
+    bit for bit (on CUDA too: the checkpoints hold the GPU generator). A kill between the commit and
+    the last rename lasts microseconds: the next test makes that state by hand."""
+    args = ["algo=commnet_ctde", *EIGHT_ITERATIONS, "env.episode_length_s=900", "seeds=[0,1]", f"device={device}"]
     run_dir, reference = _killed_and_resumed(tmp_path, args, ("write", "after"), 2)
     for seed in ("seed_0", "seed_1"):
         assert train_log_without_timing(run_dir / seed) == train_log_without_timing(reference / seed)

@@ -8,7 +8,7 @@ import json
 
 import pytest
 import torch
-from conftest import FOUR_ITERATIONS, assert_stacked_step_is_each_seeds_own, run_py
+from conftest import DEVICES, FOUR_ITERATIONS, assert_stacked_step_is_each_seeds_own, run_py
 from conftest import train_log_without_timing as _log
 from omegaconf import OmegaConf
 from tensordict.nn import InteractionType, set_interaction_type
@@ -86,12 +86,13 @@ def test_each_seed_starts_from_its_single_runs_parameters(algo, tmp_path):
 EPISODE_COLUMNS = ("episode_reward", "services", "landings", "passengers_served", "passengers_lost", "aircraft_lost")
 
 
+@pytest.mark.parametrize("device", DEVICES)
 @pytest.mark.parametrize("algo", ["commnet_ctde", "dqn", "commnet_mappo", "monte_carlo"])
-def test_each_seeds_first_episodes_are_its_single_runs(algo, tmp_path):
+def test_each_seeds_first_episodes_are_its_single_runs(algo, device, tmp_path):
     """Before any update, a seed in a stack acts and is simulated exactly as its single run: the
     first iteration's episodes (its own env stream, its own policy on its block, its own torch
-    stream) equal `run.py seed=<k>`'s, every agent's reward included."""
-    overrides = [f"algo={algo}", "train.episodes=2", "train.num_envs=2"]
+    streams: on CUDA the GPU generator's too) equal `run.py seed=<k>`'s, every agent's reward included."""
+    overrides = [f"algo={algo}", "train.episodes=2", "train.num_envs=2", f"device={device}"]
     train(_run(*overrides, "seeds=[3,1]"), tmp_path / "stacked")
     train(_run(*overrides, "seed=1"), tmp_path / "single")
     if algo == "monte_carlo":  # nothing trains: the evaluation is the seed's own
