@@ -92,6 +92,28 @@ def test_bad_cli_values_are_named(trained_run, tmp_path, args, message):
     assert not (tmp_path / "v.gif").exists()
 
 
+def test_a_gpu_runs_checkpoint_is_refused_without_cuda_and_replayed_with_device_cpu(trained_run, tmp_path):
+    """A checkpoint whose run trained on device=cuda, on a machine without CUDA: refused in one line
+    that names the device, and replayed on the CPU with device=cpu."""
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA: the checkpoint would replay on it")
+    from uam_torchrl.checkpoint import load_checkpoint
+
+    state = load_checkpoint(trained_run)
+    state["config"]["device"] = "cuda"
+    checkpoint = tmp_path / "cuda_run.pt"
+    torch.save(state, checkpoint)
+    refused = _cli(f"checkpoint={checkpoint}", f"out={tmp_path / 'refused.gif'}")
+    assert refused.returncode != 0 and "device = 'cuda' is not allowed here" in refused.stderr, refused.stderr[-2000:]
+    assert not (tmp_path / "refused.gif").exists()
+    out = tmp_path / "on_cpu.gif"
+    done = _cli(f"checkpoint={checkpoint}", "device=cpu", f"out={out}")
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert np.array_equal(_frames(out), _frames(trained_run / VIDEO_GIF))  # the CPU run's own episode
+
+
 def test_an_existing_video_is_never_overwritten(trained_run, tmp_path):
     out = tmp_path / "taken.gif"
     out.write_bytes(b"mine")

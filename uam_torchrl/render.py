@@ -257,16 +257,18 @@ def render_episode(
     return write_video(path, frames, fps)
 
 
-def evaluation_episode(checkpoint_path: str | Path, episode: int = 0):
+def evaluation_episode(checkpoint_path: str | Path, episode: int = 0, device: str | None = None):
     """(env, snapshots) of evaluation episode ``episode`` of a saved policy, replayed as evaluation
-    ran it: the checkpoint's ``eval`` settings, its seed and its batching of episodes."""
+    ran it: the checkpoint's ``eval`` settings, its seed and its batching of episodes; on ``device``
+    instead of the run's (a run trained on a GPU, replayed on a CPU: the episodes differ, as a CUDA
+    generator draws other numbers than the CPU's)."""
     import math
     from contextlib import closing
 
     from uam_torchrl.policy import load_policy
     from uam_torchrl.rollouts import evaluation_rollouts
 
-    loaded = load_policy(checkpoint_path)
+    loaded = load_policy(checkpoint_path, overrides=None if device is None else {"device": device})
     run = loaded.run
     if isinstance(episode, bool) or not isinstance(episode, int) or not 0 <= episode < run.eval.episodes:
         raise ValueError(
@@ -287,9 +289,9 @@ def main(argv: list[str]) -> None:
     overrides = OmegaConf.to_container(OmegaConf.from_dotlist(argv))
     usage = (
         "usage: python -m uam_torchrl.render checkpoint=<run dir or .pt file> [episode=0] [fps=4] "
-        "out=<file.gif|file.mp4>"
+        "[device=<the run's>] out=<file.gif|file.mp4>"
     )
-    unknown = sorted(set(overrides) - {"checkpoint", "episode", "out", "fps"})
+    unknown = sorted(set(overrides) - {"checkpoint", "episode", "out", "fps", "device"})
     if unknown or "checkpoint" not in overrides or "out" not in overrides:
         raise SystemExit(f"unknown argument(s) {unknown}; {usage}" if unknown else usage)
     out, fps = Path(str(overrides["out"])), overrides.get("fps", 4)
@@ -297,7 +299,8 @@ def main(argv: list[str]) -> None:
         raise SystemExit(f"{out} exists already; choose another out=<file> (results are never overwritten)")
     try:
         check_video_target(out, fps)  # before the episode is replayed
-        env, snapshots = evaluation_episode(Path(str(overrides["checkpoint"])), overrides.get("episode", 0))
+        checkpoint, device = Path(str(overrides["checkpoint"])), overrides.get("device")
+        env, snapshots = evaluation_episode(checkpoint, overrides.get("episode", 0), device)
         render_episode(env, snapshots, out, fps, progress=True)
     except (ValueError, FileNotFoundError) as error:
         raise SystemExit(str(error)) from None

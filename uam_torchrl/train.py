@@ -316,11 +316,13 @@ def _iterate(members: list[Member], env: UAMEnv, iterations: int, together_dir: 
         total_frames=remaining * frames_per_batch,
         device=run.device,
         auto_register_policy_transforms=False,
-        # Each iteration's batch in the collector's one buffer, not a fresh copy: the batch is read
-        # (stored in the replay, or learned from on-policy) before the next collection overwrites
-        # it, and a fresh copy of hundreds of MB per iteration is memory the kernel maps and zeroes
-        # anew, a seventh of the collection's time at 10 seeds (docs/performance.md).
-        return_same_td=True,
+        # On a CPU, each iteration's batch in the collector's one buffer, not a fresh copy: the batch
+        # is read (stored in the replay, or learned from on-policy) before the next collection
+        # overwrites it, and a fresh copy of hundreds of MB per iteration is memory the kernel maps
+        # and zeroes anew, a seventh of the collection's time at 10 seeds (docs/performance.md). On
+        # CUDA the caching allocator reuses its memory, and TorchRL would run the whole loop
+        # (updates, checkpoints) on a side stream of its own for the shared buffer.
+        return_same_td=torch.device(run.device).type == "cpu",
     )
     if start_iteration:  # again: building the collector runs the policy once (DQN draws ε-greedy there)
         for member, state in zip(members, streams_at_start):
