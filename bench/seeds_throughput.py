@@ -165,13 +165,15 @@ def step_phases(algo: str, seeds: int, steps: int = 40, device: str = "cpu", com
         compiled_single = torch.compile(lambda batch: total_loss(single_losses(batch)).sum())
         phases["stacked forward + backward, torch.compile"] = lambda: (clear(), compiled(sample).backward())
         phases["one seed's forward + backward, torch.compile"] = lambda: (clear(), compiled_single(own).backward())
+    on_cpu = torch.device(device).type == "cpu"
+    synchronize = (lambda: None) if on_cpu else (lambda: torch.accelerator.synchronize(torch.device(device)))
+    if compile_step:
         for name, work, batch in (("stacked", compiled, sample), ("one seed", compiled_single, own)):
             start = time.perf_counter()
             clear()
             work(batch).backward()
+            synchronize()
             result[f"{name} compile s"] = time.perf_counter() - start
-    on_cpu = torch.device(device).type == "cpu"
-    synchronize = (lambda: None) if on_cpu else (lambda: torch.accelerator.synchronize(torch.device(device)))
     clear()
     backward()  # gradients for the clip and Adam timings
     for name, phase in phases.items():
@@ -305,14 +307,15 @@ def _gemm_bound(report: dict, algo: str, phases: dict, seeds: int) -> str:
     points = {point["seeds"]: point for point in report["algorithms"].get(algo, [])}
     if 1 not in points or seeds not in points:
         return ""
+    unit = "core" if report.get("device", "cpu") == "cpu" else "GPU"
     one, many = points[1], points[seeds]
     single_s = one["collect_s_per_iteration"] + one["update_s_per_iteration"]
     gemm_s = many["updates_per_iteration"] * phases["stacked GEMMs alone"] / 1e3 / seeds
     floor = many["collect_s_per_iteration"] / seeds + gemm_s
     whole_s = many["updates_per_iteration"] * phases["whole stacked step"] / 1e3 / seeds
     target = ""
-    # The step time the target (at S = 10) leaves, beside the step as trained and as profiled.
-    if algo in TARGET and seeds == 10:
+    # The step time the target (seeds per core-hour at S = 10) leaves, beside the step as trained and profiled.
+    if algo in TARGET and seeds == 10 and unit == "core":
         steps = many["updates_per_iteration"]
         allowed_ms = (single_s * seeds / TARGET[algo] - many["collect_s_per_iteration"]) / steps * 1e3
         trained_ms = many["update_s_per_iteration"] / steps * 1e3
@@ -327,7 +330,7 @@ def _gemm_bound(report: dict, algo: str, phases: dict, seeds: int) -> str:
         f"seed-iteration of {many['updates_per_iteration']} steps, the whole stacked step {whole_s:.2f} s. "
         f"With everything but those products free and the collection as measured "
         f"({many['collect_s_per_iteration'] / seeds:.2f} s per seed), a seed-iteration would take {floor:.2f} s "
-        f"against S = 1's {single_s:.2f} s: at most {single_s / floor:.2f}x the seeds per core-hour on this core."
+        f"against S = 1's {single_s:.2f} s: at most {single_s / floor:.2f}x the seeds per {unit}-hour on this {unit}."
         + target
     )
 

@@ -80,9 +80,12 @@ def test_every_operation_on_holds_every_invariant_on_each_device(device, compile
 
     from uam_torchrl.cli import compose_config
     from uam_torchrl.config import to_run_config
+    from uam_torchrl.env import compile as step_compile
     from uam_torchrl.env.actions import random_valid_action
     from uam_torchrl.env.invariants import InvariantChecker
 
+    if compiled and step_compile.unavailable_reason(torch.device(device)) is not None:
+        pytest.skip(step_compile.unavailable_reason(torch.device(device)))
     overrides = ["env=operations", "env.episode_length_s=600", f"env.compile={compiled}"]
     composed = compose_config(overrides)
     config = to_run_config(OmegaConf.masked_copy(composed, [k for k in composed if k != "hydra"])).env
@@ -99,4 +102,5 @@ def test_every_operation_on_holds_every_invariant_on_each_device(device, compile
         assert check.observation(td) == []  # after the automatic resets too
         episodes_ended += int(out["next", "done"].reshape(64, -1)[:, 0].sum())
     assert episodes_ended == 2 * 64
+    assert env.compiled == compiled  # a compile that fails falls back to eager: not this test's case
     assert td["agents", "observation"].device.type == torch.device(device).type

@@ -106,7 +106,8 @@ def test_a_gpu_runs_checkpoint_is_refused_without_cuda_and_replayed_with_device_
     checkpoint = tmp_path / "cuda_run.pt"
     torch.save(state, checkpoint)
     refused = _cli(f"checkpoint={checkpoint}", f"out={tmp_path / 'refused.gif'}")
-    assert refused.returncode != 0 and "device = 'cuda' is not allowed here" in refused.stderr, refused.stderr[-2000:]
+    assert refused.returncode != 0, refused.stderr[-2000:]
+    assert refused.stderr.strip().splitlines()[-1].startswith("device = 'cuda' is not allowed here"), refused.stderr
     assert not (tmp_path / "refused.gif").exists()
     out = tmp_path / "on_cpu.gif"
     done = _cli(f"checkpoint={checkpoint}", "device=cpu", f"out={out}")

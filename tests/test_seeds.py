@@ -133,6 +133,8 @@ def test_a_stream_holds_each_of_its_generators_as_its_own():
     assert generators("cpu") == (torch.default_generator,)
     with pytest.raises(ValueError, match=r"1 random states for a stream of 2 generators \(cpu, cpu\)"):
         Stream([torch.get_rng_state()], pair)
+    with pytest.raises(TypeError, match="a list of generator states, one per generator; got one tensor"):
+        Stream(torch.get_rng_state())
 
 
 def test_a_checkpoint_holds_the_gpus_generator_beside_the_cpus():
@@ -154,6 +156,25 @@ def test_a_checkpoint_holds_the_gpus_generator_beside_the_cpus():
     with stream:
         assert torch.equal(torch.rand(2), after_save[0])
         assert not torch.equal(torch.rand(2, generator=gpu_like), after_save[1])
+
+
+@pytest.mark.parametrize("seeds", ["seed=0", "seeds=[0,1]"])
+def test_training_keeps_every_generator_of_the_device_in_each_checkpoint(seeds, tmp_path, monkeypatch):
+    """train() builds each member's stream over ``generators(run.device)`` and checkpoints all of
+    them: with a stand-in for the GPU's generator, a single run's and each seed's latest.pt hold its
+    state as "torch_device" (nothing draws from the stand-in, so it is the state it started in)."""
+    from uam_torchrl import train as training
+    from uam_torchrl.checkpoint import load_checkpoint
+
+    gpu_like = torch.Generator().manual_seed(11)
+    started = gpu_like.get_state()
+    monkeypatch.setattr(training, "generators", lambda device: (torch.default_generator, gpu_like))
+    train(_run("algo=commnet_ctde", seeds), tmp_path)
+    run_dirs = [tmp_path] if seeds == "seed=0" else [tmp_path / "seed_0", tmp_path / "seed_1"]
+    for run_dir in run_dirs:
+        rng = load_checkpoint(run_dir)["rng"]
+        assert set(rng) == {"torch", "torch_device", "env"}
+        assert torch.equal(rng["torch_device"], started)
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")

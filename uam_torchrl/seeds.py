@@ -33,7 +33,8 @@ STAGED = LATEST_CHECKPOINT + ".staged"  # in a seed's checkpoints/: its next lat
 def generators(device: str | torch.device) -> tuple[torch.Generator, ...]:
     """torch's default generators that a run's code on ``device`` draws from: the CPU's (the replay's
     and the mini-batches' draws on a CPU run, initial parameters), and on CUDA also the GPU's own,
-    from which action sampling and draws of tensors on the GPU come."""
+    from which action sampling and draws of tensors on the GPU come. On MPS torch gives no generator
+    object for the GPU's stream: only the CPU's is held there (docs/training.md)."""
     device = torch.device(device)
     if device.type != "cuda":
         return (torch.default_generator,)
@@ -64,6 +65,8 @@ class Stream:
         return cls([generator.get_state() for generator in generators], generators)
 
     def _checked(self, states: Sequence[torch.Tensor]) -> list[torch.Tensor]:
+        if isinstance(states, torch.Tensor):
+            raise TypeError("a Stream's state is a list of generator states, one per generator; got one tensor")
         if len(states) != len(self._generators):
             raise ValueError(
                 f"{len(states)} random states for a stream of {len(self._generators)} generators "
