@@ -130,8 +130,14 @@ def step_phases(algo: str, seeds: int, steps: int = 40, device: str = "cpu", com
         algos[0].actor_optimizer.zero_grad(set_to_none=True)
         algos[0].critic_optimizer.zero_grad(set_to_none=True)
 
+    def stacked_loss(batch):
+        return total_loss(stacked.losses(batch)).sum()
+
+    def single_loss(batch):
+        return total_loss(algos[0].losses(batch)).sum()
+
     def backward():
-        total_loss(stacked.losses(sample)).sum().backward()
+        stacked_loss(sample).backward()
 
     def clip():
         stacked._clip(stacked.parts["actor"][0])
@@ -141,9 +147,8 @@ def step_phases(algo: str, seeds: int, steps: int = 40, device: str = "cpu", com
         for optimizer in stacked.optimizers.values():
             optimizer.step()
 
-    single_losses = algos[0].losses
     stacked_gemms = _recorded_gemms(backward)
-    single_gemms = _recorded_gemms(lambda: total_loss(single_losses(own)).sum().backward())
+    single_gemms = _recorded_gemms(lambda: single_loss(own).backward())
     clear()
     phases = {
         "stacked forward": lambda: stacked.losses(sample),
@@ -151,29 +156,29 @@ def step_phases(algo: str, seeds: int, steps: int = 40, device: str = "cpu", com
         "stacked clip (per seed)": lambda: clip(),
         "stacked Adam (fused)": lambda: adam(),
         "whole stacked step": lambda: stacked._step(sample),
-        "one seed's forward": lambda: single_losses(own),
-        "one seed's forward + backward": lambda: (clear(), total_loss(single_losses(own)).sum().backward()),
+        "one seed's forward": lambda: algos[0].losses(own),
+        "one seed's forward + backward": lambda: (clear(), single_loss(own).backward()),
         "one seed's whole step": lambda: algos[0]._step(own),
         # The matrix products of a forward + backward replayed alone, with their shapes and strides:
         # what the step would cost if everything else in it were free.
         "stacked GEMMs alone": lambda: _replay(stacked_gemms),
         "one seed's GEMMs alone": lambda: _replay(single_gemms),
     }
-    result = {}
-    if compile_step:
-        compiled = torch.compile(lambda batch: total_loss(stacked.losses(batch)).sum())
-        compiled_single = torch.compile(lambda batch: total_loss(single_losses(batch)).sum())
-        phases["stacked forward + backward, torch.compile"] = lambda: (clear(), compiled(sample).backward())
-        phases["one seed's forward + backward, torch.compile"] = lambda: (clear(), compiled_single(own).backward())
     on_cpu = torch.device(device).type == "cpu"
     synchronize = (lambda: None) if on_cpu else (lambda: torch.accelerator.synchronize(torch.device(device)))
+    result = {}
     if compile_step:
-        for name, work, batch in (("stacked", compiled, sample), ("one seed", compiled_single, own)):
+        for phase, compile_key, loss, batch in (
+            ("stacked forward + backward, torch.compile", "stacked compile s", stacked_loss, sample),
+            ("one seed's forward + backward, torch.compile", "one seed compile s", single_loss, own),
+        ):
+            compiled = torch.compile(loss)
             start = time.perf_counter()
             clear()
-            work(batch).backward()
+            compiled(batch).backward()  # the compile
             synchronize()
-            result[f"{name} compile s"] = time.perf_counter() - start
+            result[compile_key] = time.perf_counter() - start
+            phases[phase] = lambda compiled=compiled, batch=batch: (clear(), compiled(batch).backward())
     clear()
     backward()  # gradients for the clip and Adam timings
     for name, phase in phases.items():

@@ -76,10 +76,7 @@ def test_every_operation_on_holds_every_invariant_on_each_device(device, compile
     environments through two automatic resets, random valid actions: the specs hold, and every
     invariant of docs/environment.md §14 after every step, eager and compiled (Inductor: C++ on a
     CPU, Triton on a GPU)."""
-    from omegaconf import OmegaConf
-
-    from uam_torchrl.cli import compose_config
-    from uam_torchrl.config import to_run_config
+    from uam_torchrl.cli import compose_config, composed_run
     from uam_torchrl.env import compile as step_compile
     from uam_torchrl.env.actions import random_valid_action
     from uam_torchrl.env.invariants import InvariantChecker
@@ -87,8 +84,7 @@ def test_every_operation_on_holds_every_invariant_on_each_device(device, compile
     if compiled and step_compile.unavailable_reason(torch.device(device)) is not None:
         pytest.skip(step_compile.unavailable_reason(torch.device(device)))
     overrides = ["env=operations", "env.episode_length_s=600", f"env.compile={compiled}"]
-    composed = compose_config(overrides)
-    config = to_run_config(OmegaConf.masked_copy(composed, [k for k in composed if k != "hydra"])).env
+    config = composed_run(compose_config(overrides)).env
     env = UAMEnv(config, num_envs=64, device=device, seed=0)
     check_env_specs(env, seed=0)
     check = InvariantChecker(env)

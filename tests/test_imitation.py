@@ -10,12 +10,10 @@ import json
 import pytest
 import torch
 from conftest import FOUR_ITERATIONS, train_log_without_timing
-from omegaconf import OmegaConf
 
 from uam_torchrl.algorithms import build_algorithm
 from uam_torchrl.algorithms.fixed import fixed_policy
-from uam_torchrl.cli import compose_config
-from uam_torchrl.config import to_run_config
+from uam_torchrl.cli import compose_config, composed_run
 from uam_torchrl.env import UAMEnv
 from uam_torchrl.imitation import _agreement, _labelled, discounted_returns, imitate
 from uam_torchrl.rundir import IMITATION_DIR, IMITATION_LOG, METRICS, seed_dir
@@ -27,7 +25,7 @@ IMITATE = ["train.imitate=greedy_local", "train.imitation.rounds=2", "train.imit
 
 def _run(*overrides: str):
     cfg = compose_config([*TINY, *overrides])
-    return to_run_config(OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"]))
+    return composed_run(cfg)
 
 
 def _rows(path) -> list[dict]:

@@ -7,14 +7,12 @@ from __future__ import annotations
 import pytest
 import torch
 from conftest import FOUR_ITERATIONS, assert_stacked_step_is_each_seeds_own
-from omegaconf import OmegaConf
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from uam_torchrl.algorithms import build_algorithm
 from uam_torchrl.algorithms.fixed import fixed_policy
 from uam_torchrl.algorithms.stacked_td import StackedTD
-from uam_torchrl.cli import compose_config
-from uam_torchrl.config import to_run_config
+from uam_torchrl.cli import compose_config, composed_run
 from uam_torchrl.env import UAMEnv
 from uam_torchrl.models import CommNet, HybridActorNet, mlp_actor_net
 from uam_torchrl.models.actors import LOGITS_KEY
@@ -27,7 +25,7 @@ PRIOR = "actor.prior=greedy_local"
 
 def _run(*overrides: str):
     cfg = compose_config([*TINY, *overrides])
-    return to_run_config(OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"]))
+    return composed_run(cfg)
 
 
 @pytest.mark.parametrize(

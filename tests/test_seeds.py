@@ -17,8 +17,7 @@ from uam_torchrl import train as train_module
 from uam_torchrl.algorithms import build_algorithm
 from uam_torchrl.algorithms.stacked_td import StackedTD
 from uam_torchrl.checkpoint import load_checkpoint
-from uam_torchrl.cli import compose_config
-from uam_torchrl.config import to_run_config
+from uam_torchrl.cli import compose_config, composed_run
 from uam_torchrl.env import UAMEnv
 from uam_torchrl.eval_agents import read_evaluation
 from uam_torchrl.models.actors import LOGITS_KEY, MASK_KEY
@@ -31,7 +30,7 @@ TINY = [o for o in FOUR_ITERATIONS if not o.startswith("algo=")]
 
 def _run(*overrides: str):
     cfg = compose_config([*TINY, *overrides])
-    return to_run_config(OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"]))
+    return composed_run(cfg)
 
 
 def test_each_block_of_an_env_of_seeds_is_that_seeds_own_env():

@@ -27,7 +27,7 @@ import sys
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf, read_write
@@ -35,6 +35,9 @@ from omegaconf import DictConfig, OmegaConf, read_write
 from uam_torchrl import rundir
 from uam_torchrl.components import GROUPS
 from uam_torchrl.errors import full_errors, one_line
+
+if TYPE_CHECKING:
+    from uam_torchrl.config import RunConfig
 
 REFUSED, FAILED = 2, 1
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
@@ -95,6 +98,13 @@ def compose_config(overrides: list[str]) -> DictConfig:
         cfg = hydra.compose_config("config", overrides, run_mode=RunMode.RUN, with_log_configuration=False)
     HydraConfig.instance().set_config(cfg)  # ${hydra:...} resolves as in the run (name_composition)
     return cfg
+
+
+def composed_run(cfg: DictConfig) -> RunConfig:
+    """The typed run config of a composed config (:func:`compose_config`), its ``hydra`` node left out."""
+    from uam_torchrl.config import to_run_config
+
+    return to_run_config(OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"]))
 
 
 def name_composition(argv: list[str]) -> list[str]:
@@ -205,7 +215,7 @@ def prepare(argv: list[str]) -> Prepared:
     resume = next((o.value() for o in parsed if o.key_or_group == "resume"), None)
     if resume is None:
         cfg = compose_config(argv)
-        run = to_run_config(OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"]))
+        run = composed_run(cfg)
         _check_buildable(run)
         run_dir = Path(str(cfg.hydra.run.dir))  # resolved once: the directory checked is the one made
         refuse_used_run_dir(run_dir, key="hydra.run.dir")
@@ -221,7 +231,7 @@ def prepare(argv: list[str]) -> Prepared:
     run_dir = Path(str(resume))
     # Hydra runs in the resumed directory (no extra outputs/<date>/ one) and leaves its .hydra/ record alone.
     cfg = compose_config([*argv, f"hydra.run.dir={_quote(str(run_dir))}", "hydra.output_subdir=null"])
-    given = to_run_config(OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"]))
+    given = composed_run(cfg)
     if not run_dir.is_dir():
         raise FileNotFoundError(
             f"resume = {resume!r}: no such directory; expected a run directory (outputs/<date>/<run>)"

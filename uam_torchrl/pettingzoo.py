@@ -49,7 +49,7 @@ class UAMParallelEnv(ParallelEnv):
         self.config = self._env.config
         self.possible_agents = [f"{AGENT_PREFIX}{j}" for j in range(self._env.num_agents)]
         self.agents: list[str] = []
-        low, high = (bound.numpy() for bound in self._env.observation_bounds())
+        low, high = (bound.cpu().numpy() for bound in self._env.observation_bounds())
         # One space object per agent, returned by every call (PettingZoo's convention).
         self.observation_spaces = {
             agent: spaces.Dict(
@@ -61,7 +61,7 @@ class UAMParallelEnv(ParallelEnv):
             for agent in self.possible_agents
         }
         self.action_spaces = {agent: spaces.Discrete(NUM_ACTIONS) for agent in self.possible_agents}
-        state_low, state_high = (bound.numpy() for bound in self._env.state_bounds())
+        state_low, state_high = (bound.cpu().numpy() for bound in self._env.state_bounds())
         self.state_space = spaces.Box(state_low, state_high, dtype=np.float32)
         self._last: TensorDict | None = None
         self._previous: TensorDict | None = None  # the step before, for what changed (rendering)

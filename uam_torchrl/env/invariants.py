@@ -34,9 +34,8 @@ class InvariantChecker:
         self.queue_limit = cfg.demand.queue_capacity * env.num_vertiports
         self.pomdp = cfg.obs_mode == "pomdp"
         self.lost_allowed = cfg.depletion == "lost"
-        # The bounds are built on the CPU (the PettingZoo spaces read them): here beside the env's tensors.
-        self.obs_low, self.obs_high = (bound.to(env.device) for bound in env.observation_bounds())
-        self.state_low, self.state_high = (bound.to(env.device) for bound in env.state_bounds())
+        self.obs_low, self.obs_high = env.observation_bounds()
+        self.state_low, self.state_high = env.state_bounds()
         j = env.num_agents
         self._others = torch.tensor(
             [[k for k in range(j) if k != a] for a in range(j)], dtype=torch.long, device=env.device

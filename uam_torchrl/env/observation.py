@@ -56,8 +56,9 @@ def layout_bounds(env: EnvBase, layout) -> tuple[torch.Tensor, torch.Tensor]:
             high[layout[field.name]] = 1.0
         else:
             low[layout[field.name]], high[layout[field.name]] = bounds[field.name]
-    # float32 rounding of a distance on the diagonal must not leave the range
-    return low, torch.nextafter(high, torch.tensor(math.inf))
+    # float32 rounding of a distance on the diagonal must not leave the range; on the env's device,
+    # beside the observations they bound
+    return low.to(env.device), torch.nextafter(high, torch.tensor(math.inf)).to(env.device)
 
 
 def _within_range(env: EnvBase, distance_m: torch.Tensor) -> torch.Tensor:

@@ -316,11 +316,11 @@ class UAMEnv(EnvBase):
         return observation.field_bounds(self)
 
     def observation_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """(low, high) of one agent's observation vector, each of shape (obs_layout.size,)."""
+        """(low, high) of one agent's observation vector, each of shape (obs_layout.size,), on the env's device."""
         return observation.layout_bounds(self, self.obs_layout)
 
     def state_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """(low, high) of the global state vector, each of shape (state_layout.size,)."""
+        """(low, high) of the global state vector, each of shape (state_layout.size,), on the env's device."""
         return observation.layout_bounds(self, self.state_layout)
 
     def _allocate_state(self) -> None:
