@@ -9,11 +9,15 @@ STAMP := $(VENV)/.installed
 
 install: $(STAMP)
 
-# torch first and pinned: an unpinned torch would pull a multi-GB CUDA build.
+# torch first and pinned, from whatever index pip is configured with: on Linux PyPI serves a
+# multi-GB CUDA build. TORCH_INDEX_URL (empty: pip's own index) is passed as --index-url to the
+# torch install alone; `make install TORCH_INDEX_URL=https://download.pytorch.org/whl/cpu` takes
+# the CPU build.
+TORCH_INDEX_URL ?=
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet torch==$(TORCH_VERSION)
+	$(BIN)/python -m pip install --quiet $(if $(TORCH_INDEX_URL),--index-url $(TORCH_INDEX_URL) )torch==$(TORCH_VERSION)
 	$(BIN)/python -m pip install --quiet -e ".[test]"
 	touch $(STAMP)
 
@@ -72,7 +76,7 @@ soak: $(STAMP)
 #   paper_learners POMDP, 5 seeds (trained together): the architectural claims under PPO
 # (each sweep's algorithms are listed once, in conf/experiment/<sweep>.yaml)
 # A stopped `make paper` continues with PAPER_DIR=multirun/paper-<its date> make paper: finished jobs
-# are skipped and cut ones resumed. docs/results.md says how long each took on 2 CPU cores. A failed job does not stop the others; the
+# are skipped and cut ones resumed. Each sweep's wall time goes to $(PAPER_DIR)/wall_time.txt. A failed job does not stop the others; the
 # report names it and make still exits non-zero. One sweep alone: PAPER_SWEEPS=paper_fomdp make paper.
 PAPER_STAMP := $(shell date +%Y%m%d-%H%M%S)
 PAPER_DIR ?= multirun/paper-$(PAPER_STAMP)
