@@ -2,7 +2,7 @@
 
     python bench/scale.py [--agents 10 30 100 300 1000] [--vertiports 5 20 100] [--agent-slots 40960]
                           [--seconds 3] [--train-agents 10 100 1000] [--train-slots 2000]
-                          [--out bench/results/scale.json]
+                          [--threads 2] [--out bench/results/scale.json]
 
 Each point runs in its own process (so its peak memory is its own): J aircraft on a map of N
 vertiports (N = 5: the Dallas map; otherwise a generated city, seed 0), num_envs = agent-slots / J
@@ -56,7 +56,9 @@ def _map_file(num_vertiports: int, directory: Path) -> str:
     return str(out)
 
 
-def measure_point(agents: int, vertiports: int, num_envs: int, nearest: bool, seconds: float, maps: Path) -> dict:
+def measure_point(
+    agents: int, vertiports: int, num_envs: int, nearest: bool, seconds: float, maps: Path, threads: int = 2
+) -> dict:
     """One point, in this process: the rate of the whole loop and the peak memory it took."""
     import torch
 
@@ -64,7 +66,7 @@ def measure_point(agents: int, vertiports: int, num_envs: int, nearest: bool, se
     from uam_torchrl.env.actions import random_valid_action
     from uam_torchrl.env.config import ObservationConfig
 
-    torch.set_num_threads(2)
+    torch.set_num_threads(threads)
     map_file = _map_file(vertiports, maps)
     before_mib = _rss_mib()
     # The eager step: the scaling law of the tensor code itself (bench/env_throughput.py has the
@@ -108,7 +110,7 @@ def measure_point(agents: int, vertiports: int, num_envs: int, nearest: bool, se
     }
 
 
-def measure_training(agents: int, maps: Path, iterations: int = 2, slots: int = 2_000) -> dict:
+def measure_training(agents: int, maps: Path, iterations: int = 2, slots: int = 2_000, threads: int = 2) -> dict:
     """commnet_mappo on the 20-site city with the k-nearest observation: agent-frames/s of training,
     num_envs = slots / agents (at least 2)."""
     import csv
@@ -118,7 +120,7 @@ def measure_training(agents: int, maps: Path, iterations: int = 2, slots: int = 
     from uam_torchrl.config import to_run_config
     from uam_torchrl.train import train
 
-    torch.set_num_threads(2)
+    torch.set_num_threads(threads)
     num_envs = max(2, slots // agents)
     run = to_run_config(
         {
@@ -255,6 +257,8 @@ def _measure_all(args) -> tuple[list[dict], list[dict]]:
                         [
                             "--seconds",
                             str(args.seconds),
+                            "--threads",
+                            str(args.threads),
                             "--point",
                             str(j),
                             str(n),
@@ -275,7 +279,9 @@ def _measure_all(args) -> tuple[list[dict], list[dict]]:
                         f"J={j:5d} N={n:4d} envs={b:5d} {'k-nearest' if nearest else 'paper    '}: {shown}", flush=True
                     )
         for j in args.train_agents:
-            row = _subprocess(["--train-point", str(j), maps, "--train-slots", str(args.train_slots)])
+            row = _subprocess(
+                ["--train-point", str(j), maps, "--train-slots", str(args.train_slots), "--threads", str(args.threads)]
+            )
             row.setdefault("agents", j)
             training.append(row)
             print(
@@ -294,6 +300,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=3.0)
     parser.add_argument("--train-agents", type=int, nargs="*", default=[10, 100, 1000])
     parser.add_argument("--train-slots", type=int, default=2_000, help="num_envs × J of each training row")
+    # 2: what every figure of bench/results/scale.json was measured with; 1 where cores are shared (the tests).
+    parser.add_argument("--threads", type=int, default=2, help="torch intra-op threads of each point's process")
     parser.add_argument("--out", type=Path, default=RESULTS / "scale.json")
     summarize_help = "rewrite the fits, table and figure of an earlier --out JSON without measuring"
     parser.add_argument("--summarize", type=Path, default=None, help=summarize_help)
@@ -302,12 +310,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.point:
         j, n, b, nearest, maps = args.point
-        print(json.dumps(measure_point(int(j), int(n), int(b), nearest == "1", args.seconds, Path(maps))))
+        print(json.dumps(measure_point(int(j), int(n), int(b), nearest == "1", args.seconds, Path(maps), args.threads)))
         return 0
     if args.train_point:
         j, maps = args.train_point
-        print(json.dumps(measure_training(int(j), Path(maps), slots=args.train_slots)))
+        print(json.dumps(measure_training(int(j), Path(maps), slots=args.train_slots, threads=args.threads)))
         return 0
+    if args.threads < 1:
+        parser.error(f"--threads = {args.threads} is not allowed; expected an integer >= 1")
     for name in ("agents", "vertiports", "train_agents"):
         bad = [v for v in getattr(args, name) if v < (2 if name == "vertiports" else 1)]
         if bad:
