@@ -77,29 +77,43 @@ CASES = [
         r"logger.wandb_mode = 'cloud' is not allowed; expected one of \('offline', 'online'\)",
     ),
     # The env's values.
-    (["env.num_agents=0"], r"EnvConfig.num_agents = 0 is not allowed; expected an integer >= 1"),
-    (["env.dt_s=-30"], r"EnvConfig.dt_s = -30.0 .*> 0"),
-    (["env.episode_length_s=100"], r"EnvConfig.episode_length_s = 100.0 .*whole number"),
-    (["env.observation_range_m=0"], r"EnvConfig.observation_range_m = 0.0"),
+    (["env.num_agents=0"], r"env.num_agents = 0 is not allowed; expected an integer >= 1"),
+    (["env.dt_s=-30"], r"env.dt_s = -30.0 .*> 0"),
+    (["env.episode_length_s=100"], r"env.episode_length_s = 100.0 .*whole number"),
+    (["env.observation_range_m=0"], r"env.observation_range_m = 0.0"),
     (["env.compile=maybe"], r"env.compile=maybe .*Value 'maybe' is not a valid bool"),
-    (["env.collision_distance_m=-1"], r"EnvConfig.collision_distance_m = -1.0 .*>= 0"),
-    (["env.landing_radius_m=nan"], r"EnvConfig.landing_radius_m = nan .*finite"),
-    (["env.initial_pads=anywhere"], r"EnvConfig.initial_pads = 'anywhere' .*'random', 'round_robin'"),
-    (["env.obs_mode=partial"], r"EnvConfig.obs_mode = 'partial' is not allowed; expected one of \('pomdp', 'fomdp'\)"),
-    (["env.aircraft.seats=0"], r"EnvConfig.aircraft.seats = 0 .*integer >= 1"),
-    (["env.aircraft.cruise_speed_m_s=-1"], r"EnvConfig.aircraft.cruise_speed_m_s = -1.0"),
-    (["env.battery.capacity_kwh=0"], r"EnvConfig.battery.capacity_kwh = 0.0 .*> 0"),
-    (["env.battery.initial_soc=1.5"], r"EnvConfig.battery.initial_soc = 1.5 .*\(0, 1\]"),
-    (["env.demand.queue_capacity=0"], r"EnvConfig.demand.queue_capacity = 0"),
-    (["env.demand.patience_s=0"], r"EnvConfig.demand.patience_s = 0.0 .*> 0"),
-    (["env.demand.demand_scale=-1"], r"EnvConfig.demand.demand_scale = -1.0 .*>= 0"),
+    (["env.collision_distance_m=-1"], r"env.collision_distance_m = -1.0 .*>= 0"),
+    (["env.landing_radius_m=nan"], r"env.landing_radius_m = nan .*finite"),
+    (["env.initial_pads=anywhere"], r"env.initial_pads = 'anywhere' .*'random', 'round_robin'"),
+    (["env.obs_mode=partial"], r"env.obs_mode = 'partial' is not allowed; expected one of \('pomdp', 'fomdp'\)"),
+    (["env.aircraft.seats=0"], r"env.aircraft.seats = 0 .*integer >= 1"),
+    (["env.aircraft.cruise_speed_m_s=-1"], r"env.aircraft.cruise_speed_m_s = -1.0"),
+    (["env.battery.capacity_kwh=0"], r"env.battery.capacity_kwh = 0.0 .*> 0"),
+    (["env.battery.initial_soc=1.5"], r"env.battery.initial_soc = 1.5 .*\(0, 1\]"),
+    (["env.demand.queue_capacity=0"], r"env.demand.queue_capacity = 0"),
+    (["env.demand.patience_s=0"], r"env.demand.patience_s = 0.0 .*> 0"),
+    (["env.demand.demand_scale=-1"], r"env.demand.demand_scale = -1.0 .*>= 0"),
     (["env.demand.arrivals_per_h=[1.0,2.0]"], r"arrivals_per_h = \[1.0, 2.0\] .*5 vertiports"),
-    (["env.reward.service=inf"], r"EnvConfig.reward.service = inf .*finite"),
+    (["env.reward.service=inf"], r"env.reward.service = inf .*finite"),
     (
         ["env.observation.nearest_aircraft=0"],
-        r"EnvConfig.observation.nearest_aircraft = 0 is not allowed; expected an integer >= 1",
+        r"env.observation.nearest_aircraft = 0 is not allowed; expected an integer >= 1",
     ),
-    (["env.reward.shaping=dense"], r"EnvConfig.reward.shaping = 'dense'"),
+    (["env.reward.shaping=dense"], r"env.reward.shaping = 'dense'"),
+    (["env.reserve.soc=1.5"], r"error: env.reserve.soc = 1.5 is not allowed; expected a share in \[0, 1\)$"),
+    (["env.map_file=''"], r"error: env.map_file = '' is not allowed; expected a map name or path$"),
+    (["env.capacity.stands=-1"], r"error: env.capacity.stands = -1 is not allowed"),
+    # Values that break an assumption of the simulator, with the bound and why (docs/environment.md §4).
+    (
+        ["env.landing_radius_m=1e9"],
+        r"env.landing_radius_m = 1000000000.0 is not allowed for map .*dallas.yaml: it exceeds the area's "
+        r"half-width of 32000 m, so it no longer limits where an aircraft may land; expected at most 32000 m",
+    ),
+    (
+        ["env.dt_s=120"],
+        r"env.landing_radius_m = 4000.0 is not allowed with moves of 8851 m \(cruise_speed_m_s × dt_s\): a move "
+        r"longer than a landing disc is wide \(8000 m\) can pass over a pad .*expected landing_radius_m >= 4426 m",
+    ),
     # The map: a name, a path, and each kind of bad field (blamed on its own site).
     (["env.map_file=atlantis"], r"env.map_file = 'atlantis' is not a packaged map \(dallas, dfw_metro\)"),
     (["env.map_file={missing_map}"], r"env.map_file = '.*missing.yaml': map file .* does not exist"),
@@ -177,6 +191,12 @@ CASES = [
         r"no checkpoint in .*zipbroken/checkpoints loads: .*latest.pt: not a readable checkpoint \(RuntimeError",
     ),
     (["resume={foreign}"], r"foreign/checkpoints/latest.pt: not a checkpoint of this project \(no 'iteration' entry\)"),
+    (
+        ["resume={hostile}"],
+        r"no checkpoint in .*hostile/checkpoints loads: .*latest.pt: refused unread: it holds posix.system, which "
+        r"the safe loader does not run",
+    ),
+    (["resume={configless}"], r"configless/checkpoints/latest.pt: .*its 'config' entry is a NoneType, expected a dict"),
     # an old checkpoint's flat algo node (the layout before the trainer/actor/critic groups)
     (["resume={impossible}"], r"Key 'gamma' not in 'AlgoConfig'"),
     # Seeds trained together (seeds=[...]).
@@ -218,9 +238,13 @@ def workspace(finished_run, tmp_path_factory) -> tuple[Path, dict[str, str]]:
             (root / name / "checkpoints" / file).write_bytes(data)
     (root / "foreign" / "checkpoints").mkdir(parents=True)
     torch.save({"weights": torch.zeros(2)}, root / "foreign" / "checkpoints" / "latest.pt")
+    for name, change in {"hostile": {"notes": _Payload(root / "code_ran")}, "configless": {"config": None}}.items():
+        shutil.copytree(root / "cut", root / name)
+        for file in (root / name / "checkpoints").glob("*.pt"):
+            torch.save({**torch.load(file, weights_only=True), **change}, file)
     (root / "impossible" / "checkpoints").mkdir(parents=True)
     torch.save(
-        {"iteration": 2, "config": {"algo": {"name": "dnn", "gamma": 1.5}}},
+        {"iteration": 2, "config": {"algo": {"name": "dnn", "gamma": 1.5}}, "algo": {}},
         root / "impossible" / "checkpoints" / "latest.pt",
     )
     maps = root / "maps"
@@ -234,11 +258,26 @@ def workspace(finished_run, tmp_path_factory) -> tuple[Path, dict[str, str]]:
         "missing_map": str(maps / "missing.yaml"),
         **{
             name: str(root / name)
-            for name in ("finished", "cut", "empty", "notes", "truncated", "zipbroken", "foreign", "impossible")
+            for name in (
+                *("finished", "cut", "empty", "notes", "truncated", "zipbroken", "foreign", "impossible"),
+                *("hostile", "configless"),
+            )
         },
         **{name: str(maps / f"{name}.yaml") for name in [*MAPS, "not_yaml", "top_list"]},
     }
     return root, paths
+
+
+class _Payload:
+    """Unpickled, it would run a command that leaves ``marker`` (the safe loader never unpickles it)."""
+
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def __reduce__(self):
+        import os
+
+        return os.system, (f"touch {self.marker}",)
 
 
 def _must_not_run(prepared):
@@ -262,6 +301,7 @@ def test_a_bad_input_is_one_line_and_changes_nothing(workspace, argv, message, c
     assert len(lines) == 1 and lines[0].startswith("run.py: error: "), lines
     assert re.search(message, lines[0]), lines[0]
     assert _tree(root) == before
+    assert not (root / "code_ran").exists()  # no checkpoint's code ran
 
 
 def test_a_job_killed_before_hydra_wrote_its_config_can_be_run_again_not_resumed(tmp_path, capsys):
@@ -302,6 +342,20 @@ def test_hydra_full_error_shows_the_traceback(tmp_path):
     assert done.returncode != 0
     assert "Traceback (most recent call last)" in done.stderr and "trainer.gamma = 1.5 is not allowed" in done.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("value", ["0", "true", "yes", " 1", ""])
+def test_hydra_full_error_is_read_as_hydra_reads_it(value, monkeypatch, capsys):
+    """Only HYDRA_FULL_ERROR=1 shows tracebacks (hydra/_internal/utils.py reads the exact "1"): any
+    other value leaves the one-line refusal."""
+    monkeypatch.setenv("HYDRA_FULL_ERROR", value)
+    assert cli.main([*SMOKE, "trainer.gamma=1.5"], job=_must_not_run) == cli.REFUSED
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "run.py: error: trainer.gamma = 1.5 is not allowed; expected a number in [0, 1]"
+    ]
+    monkeypatch.setenv("HYDRA_FULL_ERROR", "1")
+    with pytest.raises(ValueError, match=r"trainer.gamma = 1.5"):
+        cli.main([*SMOKE, "trainer.gamma=1.5"], job=_must_not_run)
 
 
 def test_a_failure_while_running_is_one_line_that_points_to_its_traceback(capsys, tmp_path, monkeypatch):

@@ -27,9 +27,9 @@ def test_obs_group_sets_the_observability(mode):
 
 
 def test_mistyped_keys_and_values_are_named():
-    with pytest.raises(ValueError, match="at 'obs_modee': Key 'obs_modee' not in 'EnvConfig'"):
+    with pytest.raises(ValueError, match="EnvConfig.obs_modee is not allowed: Key 'obs_modee' not in 'EnvConfig'"):
         env_config_from_mapping({"obs_modee": "pomdp"})
-    with pytest.raises(ValueError, match="at 'demand.queue_capacity'.*'many'"):
+    with pytest.raises(ValueError, match="EnvConfig.demand.queue_capacity is not allowed: .*'many'"):
         env_config_from_mapping({"demand": {"queue_capacity": "many"}})
     with pytest.raises(ValueError, match="EnvConfig.obs_mode = 'full' is not allowed"):
         env_config_from_mapping({"obs_mode": "full"})

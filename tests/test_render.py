@@ -106,8 +106,11 @@ def test_a_gpu_runs_checkpoint_is_refused_without_cuda_and_replayed_with_device_
     checkpoint = tmp_path / "cuda_run.pt"
     torch.save(state, checkpoint)
     refused = _cli(f"checkpoint={checkpoint}", f"out={tmp_path / 'refused.gif'}")
-    assert refused.returncode != 0, refused.stderr[-2000:]
-    assert refused.stderr.strip().splitlines()[-1].startswith("device = 'cuda' is not allowed here"), refused.stderr
+    assert refused.returncode == 2, refused.stderr[-2000:]
+    assert refused.stderr.strip().splitlines() == [
+        "python -m uam_torchrl.render: error: " + refused.stderr.split("error: ", 1)[1].strip()
+    ]
+    assert "error: device = 'cuda' is not allowed here" in refused.stderr, refused.stderr
     assert not (tmp_path / "refused.gif").exists()
     out = tmp_path / "on_cpu.gif"
     done = _cli(f"checkpoint={checkpoint}", "device=cpu", f"out={out}")

@@ -246,20 +246,20 @@ def test_checkpoint_round_trip_and_resume(tmp_path):
 
 
 def test_checkpoints_are_written_atomically(tmp_path, monkeypatch):
-    save_checkpoint(tmp_path, {"iteration": 1, "value": 1}, 1)
+    save_checkpoint(tmp_path, {"iteration": 1, "config": {}, "algo": {}, "value": 1}, 1)
 
     def crash(*args, **kwargs):
         raise OSError("disk full")
 
     monkeypatch.setattr(torch, "save", crash)
     with pytest.raises(OSError, match="disk full"):
-        save_checkpoint(tmp_path, {"iteration": 2, "value": 2}, 2)
+        save_checkpoint(tmp_path, {"iteration": 2, "config": {}, "algo": {}, "value": 2}, 2)
     assert load_checkpoint(tmp_path)["value"] == 1  # the previous checkpoint survives intact
     assert sorted(p.name for p in tmp_path.iterdir()) == ["iter_000001.pt", "latest.pt"]  # no temp files left
 
 
 @pytest.mark.slow
-def test_evaluate_cli_writes_metrics_next_to_the_run(tmp_path):
+def test_evaluate_cli_writes_metrics_next_to_the_run(tmp_path, capsys):
     run = compose_run("algo=dnn")
     train(run, tmp_path)
     cmd = [sys.executable, "-m", "uam_torchrl.evaluate", f"checkpoint={tmp_path}", "eval.episodes=3", "eval.num_envs=3"]
@@ -272,12 +272,15 @@ def test_evaluate_cli_writes_metrics_next_to_the_run(tmp_path):
     # CLI's exit with its one line, as `python -m` gives it (the command itself ran above).
     from uam_torchrl.evaluate import main as evaluate_main
 
+    capsys.readouterr()  # the training's progress bars
     for argv, message in (
         (cmd[3:], "never overwritten"),
         ([cmd[3], "eval.episodez=3"], "Could not override 'eval.episodez'"),
     ):
-        with pytest.raises(SystemExit, match=message):
+        with pytest.raises(SystemExit) as refused:
             evaluate_main(argv)
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert refused.value.code == 2 and len(lines) == 1 and message in lines[0], lines
     assert read_evaluation(out.parent) == metrics
     assert metrics["eval_exploration"] == "deterministic"
     # Sampled actions, as in training: a directory of their own beside the first evaluation.

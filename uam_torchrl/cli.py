@@ -34,12 +34,11 @@ from omegaconf import DictConfig, OmegaConf, read_write
 
 from uam_torchrl import rundir
 from uam_torchrl.components import GROUPS
-from uam_torchrl.errors import full_errors, one_line
+from uam_torchrl.errors import FAILED, REFUSED, full_errors, one_line
 
 if TYPE_CHECKING:
     from uam_torchrl.config import RunConfig
 
-REFUSED, FAILED = 2, 1
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 # Keys a resume accepts beside resume=: how it runs, never what it computes.
 RESUME_KEEPS = ("threads",)
@@ -185,9 +184,18 @@ def _check_buildable(run) -> None:
     against the env's specs."""
     from uam_torchrl.algorithms import build_algorithm
     from uam_torchrl.env import UAMEnv
+    from uam_torchrl.env.config import keys_as_typed
 
     run.validate_training()
-    build_algorithm(run, UAMEnv(run.env, num_envs=1, device=run.device, seed=run.seed))
+    from uam_torchrl.memory import check_evaluation_fits, check_training_fits, env_step_bytes
+
+    with keys_as_typed("env"):  # the env's checks against its map, in the command line's words
+        env = UAMEnv(run.env, num_envs=1, device=run.device, seed=run.seed)
+    build_algorithm(run, env)
+    # Before hours of training: its batches, and the evaluation at its end, must fit in memory.
+    step_bytes = env_step_bytes(env)
+    check_training_fits(step_bytes, env.num_steps, run)
+    check_evaluation_fits(step_bytes, env.num_steps, run.eval, run.device)
 
 
 @dataclass

@@ -24,7 +24,7 @@ from uam_torchrl.components import (
     component_schema,
     dispatch_rules,
 )
-from uam_torchrl.env.config import EnvConfig, check_choice, check_int, check_number
+from uam_torchrl.env.config import EnvConfig, check_choice, check_int, check_number, keys_as_typed
 
 
 @dataclass
@@ -326,13 +326,15 @@ def _component(group: str, node) -> Any:
 
 
 def to_run_config(cfg: DictConfig | dict) -> RunConfig:
-    """Typed, validated RunConfig from a Hydra/OmegaConf config or a saved one."""
+    """Typed, validated RunConfig from a Hydra/OmegaConf config or a saved one. Its refusals name
+    env keys as the command line does (``env.reserve.soc``)."""
     container = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
     parts = {group: container.get(group) for group in GROUPS}
     container.update(dict.fromkeys(GROUPS))  # typed per choice below, not by RunConfig's Any
     schema = OmegaConf.structured(RunConfig)
-    run = OmegaConf.to_object(OmegaConf.merge(schema, container))
-    for group, node in parts.items():
-        setattr(run, group, _component(group, node))
-    run.validate()
+    with keys_as_typed("env"):
+        run = OmegaConf.to_object(OmegaConf.merge(schema, container))
+        for group, node in parts.items():
+            setattr(run, group, _component(group, node))
+        run.validate()
     return run

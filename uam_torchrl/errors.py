@@ -5,14 +5,30 @@ module), so none has to import another's command line for it."""
 from __future__ import annotations
 
 import os
+import sys
+from typing import NoReturn
 
 from hydra.errors import HydraException
 from omegaconf.errors import OmegaConfBaseException
 
+# Exit codes of every entry point: a refused input (nothing was run or written), a failure while running.
+REFUSED, FAILED = 2, 1
+
+
+def refuse(program: str, error: BaseException) -> NoReturn:
+    """Exit as every entry point refuses a bad input: one line on stderr, ``program: error: ...``, and
+    exit code 2; with HYDRA_FULL_ERROR=1 the traceback instead."""
+    if full_errors():
+        raise error
+    print(f"{program}: error: {one_line(error)}", file=sys.stderr)
+    raise SystemExit(REFUSED)
+
 
 def full_errors() -> bool:
-    """Whether HYDRA_FULL_ERROR asks for tracebacks instead of one-line refusals."""
-    return os.environ.get("HYDRA_FULL_ERROR", "").strip() not in ("", "0")
+    """Whether HYDRA_FULL_ERROR asks for tracebacks instead of one-line refusals: as Hydra reads it
+    (hydra/_internal/utils.py), only the exact value "1" does, so `HYDRA_FULL_ERROR=0`, `=true` or
+    `= 1` leave every entry point as Hydra's own errors are."""
+    return os.environ.get("HYDRA_FULL_ERROR") == "1"
 
 
 def one_line(error: BaseException) -> str:

@@ -63,8 +63,14 @@ def read_agents_csv(path: str | Path) -> dict:
     "energy_kwh_over_time": [agent][step]}``."""
     with Path(path).open(newline="") as f:
         reader = csv.reader(f)
-        header = next(reader)
-        rows = sorted((list(map(float, row)) for row in reader), key=lambda row: row[0])
+        header = next(reader, None)
+        if not header or header[0] != "agent":
+            found = "empty" if header is None else f"its first column is {header[0]!r}"
+            raise ValueError(f"{path}: not an eval_agents.csv ({found}; expected a header row starting with 'agent')")
+        try:
+            rows = sorted((list(map(float, row)) for row in reader), key=lambda row: row[0])
+        except (ValueError, IndexError) as error:
+            raise ValueError(f"{path}: row {reader.line_num} is not a row of numbers ({error})") from None
     grouped: dict[str, dict[str, list[float]]] = {}
     for k, column in enumerate(header[1:], start=1):
         key, _, name = column.partition(".")

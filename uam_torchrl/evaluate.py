@@ -30,8 +30,9 @@ from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
 from uam_torchrl.config import EvalConfig, RunConfig
 from uam_torchrl.env import EnvConfig
 from uam_torchrl.eval_agents import split_per_agent, write_agents_csv
+from uam_torchrl.memory import check_evaluation_fits, env_step_bytes
 from uam_torchrl.metrics import episode_values
-from uam_torchrl.policy import LoadedPolicy, built_policy, run_config
+from uam_torchrl.policy import LoadedPolicy, built_policy, check_saved_config, run_config
 from uam_torchrl.rollouts import evaluation_rollouts
 from uam_torchrl.rundir import (
     AGENTS_CSV,
@@ -246,13 +247,16 @@ def prepare_evaluation(
     """(the saved policy with the run config to evaluate it with, where the evaluation goes), or the
     refusal: an unreadable checkpoint, a bad override, a finished evaluation at ``out``."""
     state = load_checkpoint(checkpoint_path)
+    check_saved_config(state, checkpoint_path)
     run = run_config(state, overrides)
     target = Path(out) if out is not None else evaluation_dir(Path(checkpoint_path), state, run)
     if is_finished(target):  # refused before anything is built or played
         raise FileExistsError(
             f"{target / METRICS} exists already; choose another out=<dir> (results are never overwritten)"
         )
-    return built_policy(run, state, checkpoint_path), target
+    loaded = built_policy(run, state, checkpoint_path)
+    check_evaluation_fits(env_step_bytes(loaded.env), loaded.env.num_steps, run.eval, run.device)
+    return loaded, target
 
 
 def evaluate_checkpoint(
@@ -270,7 +274,7 @@ def _evaluate_prepared(loaded: LoadedPolicy, target: Path) -> tuple[dict, Path]:
 
 
 def main(argv: list[str]) -> None:
-    from uam_torchrl.errors import full_errors, one_line
+    from uam_torchrl.errors import refuse
 
     # checkpoint= and out= say what to evaluate and where; every other argument is a Hydra
     # override of the run's own config.
@@ -281,12 +285,10 @@ def main(argv: list[str]) -> None:
             "[eval.episodes=N] [eval.seed=S] [eval.exploration=deterministic|random] [out=<dir>]"
         )
     overrides = [arg for arg in argv if not arg.startswith(("checkpoint=", "out="))]
-    try:  # refusals are one line (HYDRA_FULL_ERROR=1: the traceback); a failure while evaluating is not caught
+    try:  # refusals are one line, exit 2 (HYDRA_FULL_ERROR=1: the traceback); a failure while evaluating is not caught
         prepared = prepare_evaluation(Path(own["checkpoint"]), overrides, own.get("out"))
     except (OSError, CheckpointError, ValueError, HydraException, OmegaConfBaseException) as error:
-        if full_errors():
-            raise
-        raise SystemExit(f"python -m uam_torchrl.evaluate: error: {one_line(error)}") from None
+        refuse("python -m uam_torchrl.evaluate", error)
     metrics, target = _evaluate_prepared(*prepared)
     print(
         json.dumps(

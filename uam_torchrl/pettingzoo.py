@@ -28,24 +28,34 @@ from pettingzoo import ParallelEnv
 from tensordict import TensorDict
 
 from uam_torchrl.env import AGENT_COUNTERS, GROUP, NUM_ACTIONS, EnvConfig, UAMEnv
+from uam_torchrl.env.config import env_config_from_mapping, keys_as_typed
 
 RENDER_MODES = ("rgb_array", "human")
 AGENT_PREFIX = "uam_"
 
 
-def parallel_env(config: EnvConfig | None = None, render_mode: str | None = None) -> UAMParallelEnv:
-    """A PettingZoo ParallelEnv over one simulator instance (``config``: default ``EnvConfig()``)."""
+def parallel_env(config: EnvConfig | dict | None = None, render_mode: str | None = None) -> UAMParallelEnv:
+    """A PettingZoo ParallelEnv over one simulator instance (``config``: an ``EnvConfig``, a dict of
+    its settings as the ``env`` group takes them, e.g. ``{"reserve": {"minutes": 20}}``, or None for
+    the defaults). A refused setting is named under ``config`` (``config.reserve.soc = 1.5 ...``)."""
     return UAMParallelEnv(config, render_mode=render_mode)
 
 
 class UAMParallelEnv(ParallelEnv):
     metadata = {"name": "uam_v0", "render_modes": list(RENDER_MODES), "render_fps": 4, "is_parallelizable": True}
 
-    def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None):
+    def __init__(self, config: EnvConfig | dict | None = None, render_mode: str | None = None):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode = {render_mode!r} is not allowed; expected None or one of {RENDER_MODES}")
+        if config is not None and not isinstance(config, (EnvConfig, dict)):
+            raise ValueError(
+                f"config = {config!r} is not allowed; expected an EnvConfig, a dict of its settings, or None"
+            )
         self.render_mode = render_mode
-        self._env = UAMEnv(config, num_envs=1)
+        with keys_as_typed("config"):
+            if isinstance(config, dict):
+                config = env_config_from_mapping(config)
+            self._env = UAMEnv(config, num_envs=1)
         self.config = self._env.config
         self.possible_agents = [f"{AGENT_PREFIX}{j}" for j in range(self._env.num_agents)]
         self.agents: list[str] = []

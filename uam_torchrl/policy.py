@@ -13,7 +13,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from uam_torchrl.checkpoint import load_checkpoint
+from uam_torchrl.checkpoint import CheckpointError, load_checkpoint, saved_iterations
 from uam_torchrl.config import RunConfig, to_run_config
 from uam_torchrl.rundir import checkpoints_dir, iteration_file
 
@@ -27,6 +27,7 @@ class LoadedPolicy:
     algo: "Algorithm"  # noqa: F821 (uam_torchrl.algorithms, imported when the policy is built)
     state: dict
     path: Path  # what was loaded from: a run directory, a checkpoints folder or a .pt file
+    env: "UAMEnv | None" = None  # noqa: F821 (the one-env env the algorithm was built on)
 
     @property
     def policy(self):
@@ -55,7 +56,14 @@ def checkpoint_path(source: str | Path, iteration: int | None = None) -> Path:
         raise ValueError(f"iteration = {iteration!r} is not allowed; expected an integer >= 0")
     if source.is_file():
         raise ValueError(f"iteration = {iteration} names a checkpoint of a run; {source} is one file already")
-    return iteration_file(checkpoints_dir(source), iteration)
+    path = iteration_file(checkpoints_dir(source), iteration)
+    if not path.is_file():
+        saved = saved_iterations(source)
+        raise FileNotFoundError(
+            f"iteration = {iteration}: no checkpoint {path}; "
+            + (f"the run has iterations {saved}" if saved else f"{source} holds no iteration checkpoint")
+        )
+    return path
 
 
 def run_config(state: dict, overrides: dict | list[str] | None = None) -> RunConfig:
@@ -80,7 +88,23 @@ def load_policy(
     config on an evaluation env (``eval.seed``, one env), holding the checkpoint's weights."""
     path = checkpoint_path(run_dir_or_checkpoint, iteration)
     state = load_checkpoint(path)
+    check_saved_config(state, path)
     return built_policy(run_config(state, overrides), state, path)
+
+
+def check_saved_config(state: dict, path: str | Path) -> None:
+    """Refuse a checkpoint whose own config no longer validates (a value or key this version does
+    not allow), naming the checkpoint: before any override of the user's is applied, so that a
+    refusal of those is the user's and this one the file's."""
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from uam_torchrl.errors import one_line
+
+    try:  # on this machine's CPU: whether the run's device is here is this machine's, not the file's
+        to_run_config(OmegaConf.merge(OmegaConf.create(state["config"]), {"device": "cpu"}))
+    except (ValueError, TypeError, KeyError, HydraException, OmegaConfBaseException) as error:
+        raise CheckpointError(f"{path}: its saved config no longer validates: {one_line(error)}") from None
 
 
 def built_policy(run: RunConfig, state: dict, path: Path) -> LoadedPolicy:
@@ -88,7 +112,16 @@ def built_policy(run: RunConfig, state: dict, path: Path) -> LoadedPolicy:
     of checkpoint ``state`` (loaded from ``path``)."""
     from uam_torchrl.algorithms import build_algorithm
     from uam_torchrl.env import UAMEnv
+    from uam_torchrl.env.config import keys_as_typed
 
-    algo = build_algorithm(run, UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed))
-    algo.load_state_dict(state["algo"])
-    return LoadedPolicy(run=run, algo=algo, state=state, path=Path(path))
+    with keys_as_typed("env"):  # the env's checks against its map, named as evaluate's overrides are
+        env = UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed)
+    algo = build_algorithm(run, env)
+    try:
+        algo.load_state_dict(state["algo"])
+    except (RuntimeError, KeyError, ValueError, TypeError) as error:  # torch's size and key mismatches
+        reason = (str(error).strip().splitlines() or [type(error).__name__])[0]
+        raise CheckpointError(
+            f"{path}: its 'algo' weights do not fit the networks its config builds ({reason})"
+        ) from None
+    return LoadedPolicy(run=run, algo=algo, state=state, path=Path(path), env=env)

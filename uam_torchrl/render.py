@@ -286,6 +286,8 @@ def evaluation_episode(checkpoint_path: str | Path, episode: int = 0, device: st
 def main(argv: list[str]) -> None:
     from omegaconf import OmegaConf
 
+    from uam_torchrl.errors import refuse
+
     overrides = OmegaConf.to_container(OmegaConf.from_dotlist(argv))
     usage = (
         "usage: python -m uam_torchrl.render checkpoint=<run dir or .pt file> [episode=0] [fps=4] "
@@ -293,17 +295,22 @@ def main(argv: list[str]) -> None:
     )
     unknown = sorted(set(overrides) - {"checkpoint", "episode", "out", "fps", "device"})
     if unknown or "checkpoint" not in overrides or "out" not in overrides:
-        raise SystemExit(f"unknown argument(s) {unknown}; {usage}" if unknown else usage)
+        refuse(
+            "python -m uam_torchrl.render", ValueError(f"unknown argument(s) {unknown}; {usage}" if unknown else usage)
+        )
     out, fps = Path(str(overrides["out"])), overrides.get("fps", 4)
     if out.exists():
-        raise SystemExit(f"{out} exists already; choose another out=<file> (results are never overwritten)")
+        refuse(
+            "python -m uam_torchrl.render",
+            FileExistsError(f"{out} exists already; choose another out=<file> (results are never overwritten)"),
+        )
     try:
         check_video_target(out, fps)  # before the episode is replayed
         checkpoint, device = Path(str(overrides["checkpoint"])), overrides.get("device")
         env, snapshots = evaluation_episode(checkpoint, overrides.get("episode", 0), device)
         render_episode(env, snapshots, out, fps, progress=True)
-    except (ValueError, FileNotFoundError) as error:
-        raise SystemExit(str(error)) from None
+    except (ValueError, OSError) as error:  # CheckpointError, a bad argument, a missing file: one line, exit 2
+        refuse("python -m uam_torchrl.render", error)
     print(f"wrote {out} ({len(snapshots)} frames)")
 
 

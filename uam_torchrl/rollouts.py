@@ -17,8 +17,11 @@ def evaluation_rollouts(policy, env_config: EnvConfig, eval_config: EvalConfig, 
     """Yield (env, rollout) per round: ``eval_config.num_envs`` episodes at a time (at most
     ``episodes``) on one env seeded with ``eval_config.seed``; the rollouts have shape (num_envs, T).
     Episode k is environment k % num_envs of round k // num_envs."""
+    from uam_torchrl.memory import check_evaluation_fits, env_step_bytes
+
     num_envs = min(eval_config.num_envs, eval_config.episodes)
     env = UAMEnv(env_config, num_envs=num_envs, device=device, seed=eval_config.seed)
+    check_evaluation_fits(env_step_bytes(env), env.num_steps, eval_config, device)  # before the rollout
     with set_exploration_type(ExplorationType[eval_config.exploration.upper()]):
         for _ in range(math.ceil(eval_config.episodes / num_envs)):
             yield env, env.rollout(env.num_steps, policy=policy, break_when_any_done=False)

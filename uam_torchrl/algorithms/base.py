@@ -11,6 +11,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs.transforms import DoneTransform
 
+from uam_torchrl.checkpoint import plain_to_tensordict, tensordict_to_plain
 from uam_torchrl.env import GROUP, UAMEnv
 
 # Diagnostics a loss may output, logged as train/<name> beside the losses (mean over a batch's
@@ -147,10 +148,11 @@ def replay_buffer(config, env: UAMEnv, *, fixed_batch: bool = True) -> TensorDic
 
 def replay_state(replay: TensorDictReplayBuffer) -> dict:
     """The stored transitions and the write position, without the unfilled rest of the storage
-    (TorchRL's own state_dict saves all ``replay_size`` slots: 177 MB for 500 transitions)."""
+    (TorchRL's own state_dict saves all ``replay_size`` slots: 177 MB for 500 transitions). The
+    transitions as plain tensors (``tensordict_to_plain``): a checkpoint loads without unpickling code."""
     filled = len(replay)
     return {
-        "transitions": replay.storage[:filled].clone() if filled else None,
+        "transitions": tensordict_to_plain(replay.storage[:filled].clone()) if filled else None,
         "cursor": replay._writer._cursor,
         "write_count": replay._writer._write_count,
     }
@@ -161,12 +163,13 @@ def load_replay_state(replay: TensorDictReplayBuffer, state: dict) -> None:
     next write goes where it would have gone."""
     replay.empty()
     if state["transitions"] is not None:
-        if len(state["transitions"]) > replay.storage.max_size:
+        transitions = plain_to_tensordict(state["transitions"])
+        if len(transitions) > replay.storage.max_size:
             raise ValueError(
-                f"the checkpoint's replay holds {len(state['transitions'])} transitions, "
+                f"the checkpoint's replay holds {len(transitions)} transitions, "
                 f"more than trainer.replay_size = {replay.storage.max_size}"
             )
-        replay.extend(state["transitions"].to(replay.storage.device))
+        replay.extend(transitions.to(replay.storage.device))
     replay._writer._cursor = state["cursor"]
     replay._writer._write_count = state["write_count"]
 

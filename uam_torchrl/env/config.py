@@ -6,8 +6,10 @@ Sources of the defaults are listed in docs/environment.md.
 from __future__ import annotations
 
 import math
+import re
+from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any, List, Optional
+from typing import Any, Iterator, List, Optional
 
 from uam_torchrl.env.demand import DEMAND_PROFILES
 from uam_torchrl.env.energy import AircraftParams, BatteryParams
@@ -16,6 +18,27 @@ OBS_MODES = ("pomdp", "fomdp")
 INITIAL_PAD_MODES = ("random", "round_robin")
 SHAPING_MODES = ("paper", "potential")
 DEPLETION_MODES = ("lost", "none")
+# The root every refusal of an env setting names its key under: the schema's name, as a Python user
+# who built ``EnvConfig(...)`` typed it; :func:`keys_as_typed` renames it where the user typed another.
+SCHEMA_ROOT = "EnvConfig"
+_SCHEMA_KEY = re.compile(rf"\b{SCHEMA_ROOT}(?=[.:\s]|$)")
+
+
+@contextmanager
+def keys_as_typed(root: str) -> Iterator[None]:
+    """Refusals of env settings raised inside name their keys under ``root``, as the user typed them:
+    ``env`` on the command line (``env.reserve.soc = 1.5 is not allowed``), a constructor's own
+    argument name in Python. The same exception type, message otherwise unchanged."""
+    try:
+        yield
+    except ValueError as error:
+        message = str(error.args[0]) if error.args else ""
+        if not _SCHEMA_KEY.search(message):
+            raise
+        renamed = type(error)(_SCHEMA_KEY.sub(root, message), *error.args[1:])
+        for note in getattr(error, "__notes__", []):
+            renamed.add_note(note)
+        raise renamed.with_traceback(error.__traceback__) from error.__cause__
 
 
 def check_number(where: str, value, *, low: float | None = None, strict: bool = True, high: float | None = None):
@@ -327,4 +350,4 @@ def env_config_from_mapping(mapping) -> EnvConfig:
         return OmegaConf.to_object(merged)
     except OmegaConfBaseException as err:
         reason = str(err).splitlines()[0]
-        raise ValueError(f"invalid environment config at '{err.full_key}': {reason}") from None
+        raise ValueError(f"{SCHEMA_ROOT}.{err.full_key} is not allowed: {reason}") from None

@@ -199,8 +199,8 @@ def _read_metrics(path: Path) -> dict:
     if agents_csv.is_file():
         try:
             metrics.update(read_agents_csv(agents_csv))
-        except (OSError, UnicodeDecodeError, ValueError, StopIteration) as error:
-            raise ReportError(f"{agents_csv} cannot be read ({error}); evaluate the run again or remove it") from None
+        except (OSError, UnicodeDecodeError, ValueError) as error:
+            raise ReportError(f"{error}; evaluate the run again or remove it") from None
     missing = [key for key in REQUIRED_METRICS if key not in metrics]
     if missing:
         raise ReportError(f"{path} lacks {', '.join(missing)}; it was not written by uam_torchrl.evaluate")
