@@ -6,6 +6,7 @@ from __future__ import annotations
 import functools
 import heapq
 import math
+from typing import Sequence
 
 from uam_torchrl.env.actions import MOVE_ACTIONS, MOVE_DIRECTIONS, Action
 from uam_torchrl.env.map import VertiportMap
@@ -39,8 +40,12 @@ def shortest_route(
     landing_radius_m: float,
     half_width_m: float,
     max_expansions: int | None = None,
+    rivals_xy: Sequence[tuple[float, float]] = (),
 ) -> list[Action] | None:
-    """Fewest horizontal moves from ``start_xy`` to within ``landing_radius_m`` of ``goal_xy``.
+    """Fewest horizontal moves from ``start_xy`` to within ``landing_radius_m`` of ``goal_xy``, at a
+    point no farther from ``goal_xy`` than from any of ``rivals_xy``: where LAND, which takes the
+    nearest pad, lands on the goal (the other pads of the map; on a map whose landing discs do not
+    overlap every point of the disc qualifies, and the condition changes nothing).
 
     A* over the positions reachable by the eight moves, never leaving [-Γ, Γ]². The heuristic is
     :func:`octagon_gauge`: n moves stay inside the regular octagon of circumradius n·step whose
@@ -56,8 +61,17 @@ def shortest_route(
         max_expansions = route_search_limit(step_m, half_width_m)
     disc_m = landing_radius_m / _COS_22_5
 
+    # Each rival k bounds the goal's landing region by the half-plane nearer the goal than k: the
+    # distance to it, (|x - goal|² - |x - k|²) / (2 |goal - k|), is a second lower bound on what is
+    # left to fly (admissible: the search re-expands a position it reaches more cheaply later).
+    rivals = [(rx, ry, 2 * math.hypot(rx - goal_xy[0], ry - goal_xy[1])) for rx, ry in rivals_xy]
+
     def remaining_steps(x: float, y: float) -> int:
         gap = octagon_gauge(goal_xy[0] - x, goal_xy[1] - y) - disc_m
+        if gap < step_m:  # near the disc, where the rivals' bound can be the larger (far off, it costs only time)
+            to_goal_sq = (goal_xy[0] - x) ** 2 + (goal_xy[1] - y) ** 2
+            for rx, ry, twice_apart in rivals:
+                gap = max(gap, (to_goal_sq - (rx - x) ** 2 - (ry - y) ** 2) / twice_apart)
         return max(0, math.ceil(gap / step_m - 1e-9))
 
     def key(x: float, y: float) -> tuple[int, int]:
@@ -73,7 +87,7 @@ def shortest_route(
         node = key(x, y)
         if cost > best_cost[node]:
             continue
-        if h == 0 and math.hypot(goal_xy[0] - x, goal_xy[1] - y) <= landing_radius_m:  # h = 0 inside the disc
+        if h == 0 and _lands_on_goal(x, y, goal_xy, landing_radius_m, rivals_xy):  # h = 0 inside the disc
             route: list[Action] = []
             while parents[node][0] is not None:
                 node, action = parents[node]
@@ -93,6 +107,11 @@ def shortest_route(
     return None
 
 
+def _lands_on_goal(x: float, y: float, goal_xy, landing_radius_m: float, rivals_xy) -> bool:
+    to_goal_m = math.hypot(goal_xy[0] - x, goal_xy[1] - y)
+    return to_goal_m <= landing_radius_m and all(to_goal_m <= math.hypot(rx - x, ry - y) for rx, ry in rivals_xy)
+
+
 @functools.lru_cache(maxsize=32)
 def route_steps(vertiport_map: VertiportMap, step_m: float, landing_radius_m: float) -> tuple:
     """Fewest moves between every ordered pair of vertiports (None where no route was found)."""
@@ -107,6 +126,8 @@ def route_steps(vertiport_map: VertiportMap, step_m: float, landing_radius_m: fl
                     step_m=step_m,
                     landing_radius_m=landing_radius_m,
                     half_width_m=vertiport_map.area_half_width_m,
+                    # Only a pad within 2·radius of j can be nearer than j somewhere in j's disc.
+                    rivals_xy=[p for k, p in enumerate(xy) if k != j and math.dist(p, goal) < 2 * landing_radius_m],
                 )
                 steps[i][j] = None if route is None else len(route)
     return tuple(map(tuple, steps))

@@ -150,7 +150,9 @@ class UAMEnv(EnvBase):
         self.hover_step_kwh = energy_kwh(hover_power_w(cfg.aircraft), cfg.dt_s)
         self.cruise_step_kwh = energy_kwh(cruise_power_w(cfg.aircraft), cfg.dt_s)
 
-        # route_steps[i][j]: fewest moves from pad i to within the landing radius of pad j.
+        self._check_landing_radius_within_area()
+        # route_steps[i][j]: fewest moves from pad i to where LAND lands on pad j (within the landing
+        # radius of j, and j the nearest pad: on a map whose discs overlap, not every point of j's disc).
         self.route_steps = routes = route_steps(vmap, self.step_m, cfg.landing_radius_m)
         unreachable = [(vmap.ids[i], vmap.ids[j]) for i in range(n) for j in range(n) if routes[i][j] is None]
         if unreachable:
@@ -168,6 +170,7 @@ class UAMEnv(EnvBase):
         self.takeoff_min_kwh = torch.tensor(takeoff_min_kwh, dtype=torch.float32, device=dev)
         self._setup_energy_reserve()
         self._setup_capacity()
+        self._check_move_within_landing_disc()
 
         rates = cfg.demand.arrivals_per_h
         if rates is None:
@@ -206,6 +209,28 @@ class UAMEnv(EnvBase):
         self._position_scale = torch.tensor(
             [self.half_width_m, self.half_width_m, cfg.aircraft.cruise_altitude_m], device=dev
         )
+
+    def _check_landing_radius_within_area(self) -> None:
+        """A landing disc no wider than the area (docs/environment.md §4); checked before the routes,
+        whose search such a radius would only slow down."""
+        r, half_width_m = self.config.landing_radius_m, self.half_width_m
+        if r > half_width_m:
+            raise ValueError(
+                f"EnvConfig.landing_radius_m = {r!r} is not allowed for map {self.vertiport_map.source}: it exceeds "
+                f"the area's half-width of {half_width_m:.0f} m, so it no longer limits where an aircraft may land; "
+                f"expected at most {half_width_m:.0f} m"
+            )
+
+    def _check_move_within_landing_disc(self) -> None:
+        """No move longer than a landing disc is wide (docs/environment.md §4). Discs of two pads may
+        overlap: LAND takes the nearest pad, and the routes end where it is the destination."""
+        r, s = self.config.landing_radius_m, self.step_m
+        if s > 2 * r:
+            raise ValueError(
+                f"EnvConfig.landing_radius_m = {r!r} is not allowed with moves of {s:.0f} m (cruise_speed_m_s × dt_s): "
+                f"a move longer than a landing disc is wide ({2 * r:.0f} m) can pass over a pad without ever coming "
+                f"within reach of it; expected landing_radius_m >= {s / 2:.0f} m or a shorter dt_s"
+            )
 
     def _setup_energy_reserve(self) -> None:
         """The reserve and, when it is on, the diversion rule (env/reserve.py) and what a take-off
