@@ -177,7 +177,9 @@ def _env_state(env: UAMEnv) -> list[torch.Tensor]:
     return [getattr(env, name).clone() for name in ENV_STATE] + [v.clone() for v in env.counters.values()]
 
 
-def soak(agent_steps: int, seed: int = 0, log=print) -> dict:
+def soak(agent_steps: int, seed: int = 0, log=print, configs=random_config) -> dict:
+    """``configs(rng, directory, index)``: each config's rules (random_config; a test may hold some
+    rule on, so that a fault planted in it cannot go unmet)."""
     rng = random.Random(seed)
     violations: Counter[str] = Counter()
     examples: dict[str, str] = {}
@@ -188,7 +190,7 @@ def soak(agent_steps: int, seed: int = 0, log=print) -> dict:
         index = 0
         while totals["agent_steps"] < agent_steps:
             index += 1
-            config = random_config(rng, Path(maps), index)
+            config = configs(rng, Path(maps), index)
             num_envs = rng.choice([1, 4, 16, 64, 64, 256])
             try:
                 env = UAMEnv(config, num_envs=num_envs, seed=rng.randrange(2**31))

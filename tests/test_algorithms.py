@@ -38,6 +38,26 @@ def test_greedy_dispatcher_serves_passengers_and_keeps_the_fleet():
     assert summarize(raw, algo="monte_carlo", obs="pomdp", seed=0)["aircraft_lost_per_episode"] > 5
 
 
+# Services per episode of the rules on one fixed small evaluation: the default rules (POMDP), the 8
+# episodes of eval.seed 2023 in 8 environments, measured (the same with ATen's scalar and AVX2
+# kernels). Across these episodes services vary by sigma = 6.5 (greedy) and 9.0 (greedy_local) an
+# episode. A decision that another CPU's float rounding flipped would change the rest of its episode,
+# as much as drawing another episode: 2 sigma / 8 = 2.2 % and 2.7 % of the mean. 3 % allows that for
+# one episode of the eight; a broken rule moves them all (to 0 with the destination by argmin, to
+# 41 and 65 with no charging threshold). The clauses one at a time: tests/test_rules_greedy.py.
+RULE_SERVICES = {"greedy": 74.625, "greedy_local": 83.75}
+SERVICES_RTOL = 0.03
+
+
+@pytest.mark.parametrize("rule", sorted(RULE_SERVICES))
+def test_the_rules_serve_as_measured_on_a_fixed_evaluation(rule):
+    config = EnvConfig()
+    policy = fixed_policy(rule, UAMEnv(config, num_envs=1, seed=0))
+    raw = run_episodes(policy, config, EvalConfig(episodes=8, num_envs=8))
+    services = raw["services"].sum(-1).mean().item()
+    assert services == pytest.approx(RULE_SERVICES[rule], rel=SERVICES_RTOL)
+
+
 def test_dqn_explores_only_valid_actions_and_anneals_epsilon():
     env = UAMEnv(num_envs=4, seed=0)
     config = Components(

@@ -34,12 +34,18 @@ def test_greedy_local_reads_only_what_an_actor_reads():
 
 def test_with_every_queue_seen_the_local_rule_decides_as_greedy():
     """FOMDP with vertiport_queues: an agent sees every pad's queue, which is all greedy reads of the
-    state, so both rules take the same action on every step of greedy's own episodes."""
+    state, so both rules take the same action on every step of greedy's own episodes. Both run one
+    ``dispatch``: what this proves is that the local rule rebuilds greedy's inputs (positions, queues)
+    from the observation alone, on episodes that take every kind of decision. What each clause of
+    ``dispatch`` decides: tests/test_rules_greedy.py."""
     env = _env("fomdp", queues=True)
     greedy, local = fixed_policy("greedy", env), fixed_policy("greedy_local", env)
     rollout = _play(env, greedy)
     replayed = local(rollout.exclude((GROUP, "action")).clone())
     assert torch.equal(replayed[GROUP, "action"], rollout[GROUP, "action"])
+    taken = set(rollout[GROUP, "action"].unique().tolist())
+    assert {Action.HOLD, Action.TAKE_OFF, Action.LAND} < taken and len(taken) > 5  # and several moves
+    assert rollout["next", GROUP, "info", "services"][:, -1].sum() > 0
 
 
 def test_without_the_queues_an_empty_aircraft_waits_on_its_pad():

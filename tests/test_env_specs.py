@@ -75,7 +75,10 @@ def test_every_operation_on_holds_every_invariant_on_each_device(device, compile
     """env=operations (reserve, vertiport capacity, charging curve, demand by time of day) on 64
     environments through two automatic resets, random valid actions: the specs hold, and every
     invariant of docs/environment.md §14 after every step, eager and compiled (Inductor: C++ on a
-    CPU, Triton on a GPU)."""
+    CPU, Triton on a GPU). Batteries start half full, so that within the 10-minute episodes aircraft
+    reach their reserve: the rules those invariants guard are met, not just off the path (diversions,
+    emergency landings, charger queues and FATO waits are counted above zero; with full batteries
+    random flight diverts no one in 20 steps)."""
     from uam_torchrl.cli import compose_config, composed_run
     from uam_torchrl.env import compile as step_compile
     from uam_torchrl.env.actions import random_valid_action
@@ -83,20 +86,25 @@ def test_every_operation_on_holds_every_invariant_on_each_device(device, compile
 
     if compiled and step_compile.unavailable_reason(torch.device(device)) is not None:
         pytest.skip(step_compile.unavailable_reason(torch.device(device)))
-    overrides = ["env=operations", "env.episode_length_s=600", f"env.compile={compiled}"]
+    overrides = ["env=operations", "env.episode_length_s=600", "env.battery.initial_soc=0.5", f"env.compile={compiled}"]
     config = composed_run(compose_config(overrides)).env
     env = UAMEnv(config, num_envs=64, device=device, seed=0)
     check_env_specs(env, seed=0)
     check = InvariantChecker(env)
     generator = torch.Generator(device=device).manual_seed(0)
     td, episodes_ended = env.reset(), 0
+    engaged = dict.fromkeys(("diversions", "emergency_landings", "charger_wait_steps", "fato_waits"), 0.0)
     assert check.observation(td) == []
     for _ in range(2 * env.num_steps + 3):
         td["agents", "action"] = random_valid_action(td["agents", "action_mask"], generator)
         out, td = env.step_and_maybe_reset(td)
         assert check.transition(out, out["next"]) == []
         assert check.observation(td) == []  # after the automatic resets too
-        episodes_ended += int(out["next", "done"].reshape(64, -1)[:, 0].sum())
+        ended = out["next", "done"].reshape(64, -1)[:, 0]
+        episodes_ended += int(ended.sum())
+        for name in engaged:  # each finished episode's totals
+            engaged[name] += float(out["next", "agents", "info", name][ended].sum())
     assert episodes_ended == 2 * 64
+    assert all(count > 0 for count in engaged.values()), engaged
     assert env.compiled == compiled  # a compile that fails falls back to eager: not this test's case
     assert td["agents", "observation"].device.type == torch.device(device).type

@@ -1,5 +1,6 @@
 """The soak (bench/soak.py) at 10^5 agent-steps, and proof that its checks can fail: each planted fault
-is named by the invariant it breaks."""
+is named by the invariant it breaks, the operations rules' (vertiport capacity, energy reserve) too,
+in an emitted tensordict and in the simulator's own rules under a soak."""
 
 from __future__ import annotations
 
@@ -11,8 +12,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from uam_torchrl.env import EnvConfig, UAMEnv
+from uam_torchrl.env import EnvConfig, UAMEnv, capacity
 from uam_torchrl.env.actions import random_valid_action
+from uam_torchrl.env.config import CapacityConfig, ReserveConfig
+from uam_torchrl.env.energy import BatteryParams
 from uam_torchrl.env.invariants import InvariantChecker
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,6 +91,72 @@ def test_each_planted_fault_is_named(key, change, name):
     assert any(f.startswith(name) for f in failed), failed
 
 
+def _operations() -> EnvConfig:
+    """A 20 % reserve, small vertiports (1 FATO, 2 stands, 1 charger: 10 stands for 10 aircraft) and
+    half-full batteries, so that in 20 steps aircraft reach the reserve and queue for the pads."""
+    return EnvConfig(
+        reserve=ReserveConfig(soc=0.2),
+        capacity=CapacityConfig(fatos=1, stands=2, chargers=1),
+        battery=BatteryParams(initial_soc=0.5),
+        episode_length_s=600.0,
+    )
+
+
+def _stepped_operations():
+    env = UAMEnv(_operations(), num_envs=3, seed=0)
+    td = env.reset()
+    generator = torch.Generator().manual_seed(0)
+    for _ in range(4):
+        td["agents", "action"] = random_valid_action(td["agents", "action_mask"], generator)
+        out = env.step(td)
+        before, td = td, out["next"].exclude(("agents", "reward"))
+    airborne = out["next", "agents", "info", "position_m"][..., 2] > 0
+    assert airborne.any() and (env.pad >= 0).any()  # the faults below need both
+    return env, before, out["next"]
+
+
+def _all_on_pad_zero(env, td):
+    env.pad = torch.where(env.pad >= 0, 0, env.pad)  # every grounded aircraft on pad 0's 2 stands
+    return td
+
+
+def _busy(resource: str):
+    def plant(env, td):
+        env.step_use[resource] = env.step_use[resource] + 5  # 5 more take-offs + landings, or chargers
+        return td
+
+    return plant
+
+
+def _airborne_below_reserve(env, td):
+    airborne = td["agents", "info", "position_m"][..., 2] > 0
+    return _break(td, ("agents", "info", "energy_kwh"), lambda e: torch.where(airborne, env.reserve_kwh / 2, e))
+
+
+def _breach_counted(env, td):
+    return _break(td, ("agents", "info", "reserve_breaches"), lambda x: x + 1)
+
+
+# The capacity checks read the env's own state (what the tensordict just emitted came from), so
+# their faults are planted there; the reserve's in the tensordict.
+OPERATIONS_FAULTS = [
+    (_all_on_pad_zero, "no vertiport over its stands (emergencies aside)"),
+    (_busy("fato"), "no vertiport over its FATOs in a step (emergencies aside)"),
+    (_busy("charging"), "no vertiport over its chargers"),
+    (_airborne_below_reserve, "no aircraft in the air below the energy reserve"),
+    (_breach_counted, "no reserve breach counted"),
+]
+
+
+@pytest.mark.parametrize("plant,name", OPERATIONS_FAULTS, ids=[f[1][:40] for f in OPERATIONS_FAULTS])
+def test_each_planted_operations_fault_is_named(plant, name):
+    env, before, after = _stepped_operations()
+    check = InvariantChecker(env)
+    assert check.transition(before, after) == []
+    failed = check.transition(before, plant(env, after.clone()))
+    assert any(f.startswith(name) for f in failed), failed
+
+
 def test_transition_faults_are_named():
     env, before, after = _stepped()
     check = InvariantChecker(env)
@@ -141,3 +210,40 @@ def test_the_soak_reports_a_fault_planted_in_the_simulator(monkeypatch):
     report = soak(5_000, seed=1, log=lambda *_: None)
     assert report["violations"].get("passenger conservation", 0) > 0
     assert report["violation_count"] >= report["violations"]["passenger conservation"]
+
+
+def _operations_configs(rng, directory, index):
+    return _operations()
+
+
+def _no_diversion(self, nearest_m):
+    return torch.zeros_like(self.diverted)
+
+
+def _admit_everyone(action, *args):
+    nobody = torch.zeros_like(action, dtype=torch.bool)
+    return {"emergency": nobody, "refused_landing": nobody, "waits": nobody}
+
+
+# (where, the rule replaced by a broken one, the invariant it breaks): each soak holds the operations
+# rules on (_operations), so a broken rule meets aircraft that need it at once: 1 500 agent-steps (one
+# config) showed every one 11 to 146 times under each of soak seeds 0..4, and the control none.
+SIMULATOR_FAULTS = [
+    ((capacity, "allocate_chargers"), lambda wants, *_: wants, "no vertiport over its chargers"),
+    ((capacity, "share_fatos"), _admit_everyone, "no vertiport over its FATOs in a step (emergencies aside)"),
+    ((capacity, "placed_on_stands"), lambda pads, stands: pads, "no vertiport over its stands (emergencies aside)"),
+    ((UAMEnv, "_diversion"), _no_diversion, "no aircraft in the air below the energy reserve"),
+]
+
+
+def test_an_operations_soak_without_a_fault_breaks_no_invariant():
+    """The control of the next test: its soak, unbroken, reports nothing."""
+    report = soak(1_500, seed=0, log=lambda *_: None, configs=_operations_configs)
+    assert report["violation_count"] == 0, report["violations"]
+
+
+@pytest.mark.parametrize("where,broken,name", SIMULATOR_FAULTS, ids=[f[0][1] for f in SIMULATOR_FAULTS])
+def test_the_soak_reports_an_operations_rule_broken_in_the_simulator(monkeypatch, where, broken, name):
+    monkeypatch.setattr(*where, broken)
+    report = soak(1_500, seed=0, log=lambda *_: None, configs=_operations_configs)
+    assert report["violations"].get(name, 0) > 0, report["violations"]
