@@ -73,7 +73,9 @@ def random_map(rng: random.Random, directory: Path, index: int) -> str:
 
 def random_config(rng: random.Random, directory: Path, index: int) -> EnvConfig:
     dt_s = rng.choice([10.0, 15.0, 30.0, 60.0])
-    landing_radius_m = rng.choice([1_600.0, 4_000.0, 10_000.0])
+    # A move may not be longer than a landing disc is wide (docs/environment.md §4): r >= v·dt / 2.
+    step_m = AircraftParams().cruise_speed_m_s * dt_s
+    landing_radius_m = rng.choice([r for r in (1_600.0, 4_000.0, 10_000.0) if 2 * r >= step_m])
     # An energy reserve needs a landing radius beyond about half a move (EnvConfig.reserve).
     reserve = ReserveConfig()
     if landing_radius_m > min_landing_radius_m(AircraftParams().cruise_speed_m_s * dt_s):
