@@ -39,8 +39,8 @@ def test_a_short_soak_breaks_no_invariant(tmp_path):
     assert f"{report['agent_steps']:,} agent-steps" in done.stdout and "0 invariant violations" in done.stdout
 
 
-def _stepped(obs_mode: str = "pomdp"):
-    env = UAMEnv(EnvConfig(obs_mode=obs_mode, episode_length_s=300.0), num_envs=3, seed=0)
+def _four_random_steps(env: UAMEnv):
+    """(the env, the input of its fourth random step, that step's output)."""
     td = env.reset()
     generator = torch.Generator().manual_seed(0)
     for _ in range(4):
@@ -48,6 +48,10 @@ def _stepped(obs_mode: str = "pomdp"):
         out = env.step(td)
         before, td = td, out["next"].exclude(("agents", "reward"))
     return env, before, out["next"]
+
+
+def _stepped(obs_mode: str = "pomdp"):
+    return _four_random_steps(UAMEnv(EnvConfig(obs_mode=obs_mode, episode_length_s=300.0), num_envs=3, seed=0))
 
 
 def _break(td, key, change):
@@ -103,16 +107,10 @@ def _operations() -> EnvConfig:
 
 
 def _stepped_operations():
-    env = UAMEnv(_operations(), num_envs=3, seed=0)
-    td = env.reset()
-    generator = torch.Generator().manual_seed(0)
-    for _ in range(4):
-        td["agents", "action"] = random_valid_action(td["agents", "action_mask"], generator)
-        out = env.step(td)
-        before, td = td, out["next"].exclude(("agents", "reward"))
-    airborne = out["next", "agents", "info", "position_m"][..., 2] > 0
+    env, before, after = _four_random_steps(UAMEnv(_operations(), num_envs=3, seed=0))
+    airborne = after["agents", "info", "position_m"][..., 2] > 0
     assert airborne.any() and (env.pad >= 0).any()  # the faults below need both
-    return env, before, out["next"]
+    return env, before, after
 
 
 def _all_on_pad_zero(env, td):
