@@ -54,6 +54,14 @@ def save_checkpoint(directory: str | Path, state: dict, iteration: int, *, lates
     return target
 
 
+def complete_iteration_file(directory: str | Path, state: dict) -> None:
+    """Write ``state``'s iter_XXXXXX.pt (``state`` without its replay) if it is missing: what a kill
+    after latest.pt's rename and before the iteration file's write leaves out (save_checkpoint)."""
+    target = iteration_file(Path(directory), state["iteration"])
+    if not target.is_file():
+        _atomic_save({k: v for k, v in state.items() if k != "replay"}, target)
+
+
 def drop_resume_only(directory: str | Path, iteration: int) -> None:
     """A finished run needs no replay memory: latest.pt becomes a copy of its last iteration file."""
     directory = Path(directory)

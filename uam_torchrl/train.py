@@ -24,6 +24,7 @@ from tqdm import tqdm
 from uam_torchrl.algorithms import Algorithm, build_algorithm
 from uam_torchrl.checkpoint import (
     best_window_iteration,
+    complete_iteration_file,
     drop_resume_only,
     load_checkpoint,
     save_checkpoint,
@@ -71,6 +72,7 @@ class Member:
     logger: RunLogger | None = None
     failure: str | None = None  # why it stopped (its error.txt); the other seeds go on
     metrics: dict | None = None  # its evaluation, once done
+    restored: bool = False  # resumed from a checkpoint (of start_iteration), not from the start
 
 
 def seed_run(run: RunConfig, seed: int) -> RunConfig:
@@ -205,6 +207,10 @@ def _train_seeds(run: RunConfig, run_dir: Path, *, resume: bool) -> dict:
 
 
 def _restore(member: Member, state: dict) -> None:
+    # A kill between latest.pt's rename and its iteration file's write left only latest.pt: the
+    # iteration file is written from it now (it is latest.pt without the replay), as keep_best needs.
+    complete_iteration_file(member.run_dir / CHECKPOINTS, state)
+    member.restored = True
     member.algo.load_state_dict(state["algo"])
     member.algo.load_replay_state_dict(state.get("replay"))
     member.start_iteration, member.episodes_done = state["iteration"], state["episodes"]
@@ -268,7 +274,10 @@ def _train_members(members: list[Member], env: UAMEnv, *, resumed: bool, togethe
         for member in members:
             if member.failure is None:
                 with member.stream:
-                    _finish(member, env, last, checkpoint=not member.algo.trainable or not remaining)
+                    # A run with nothing left to train saves its checkpoint, unless it was resumed from
+                    # that very checkpoint: saved again, it would hold this env's generators, not the run's.
+                    nothing_left = not member.algo.trainable or not remaining
+                    _finish(member, env, last, checkpoint=nothing_left and not member.restored)
     finally:
         for member in members:
             member.logger.close()
