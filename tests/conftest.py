@@ -103,6 +103,19 @@ def run_py(cwd: Path, *args: str, **kwargs) -> subprocess.CompletedProcess:
     )
 
 
+KILLED_RUN = ROOT / "tests" / "killed_run.py"
+
+
+def killed_run_py(cwd: Path, kill: tuple[str, str, int], *args: str, **kwargs) -> subprocess.CompletedProcess:
+    """``python run.py args`` in ``cwd``, SIGKILLed by itself at ``kill`` = (when, file name, nth write
+    of it in the process) through tests/killed_run.py; fails unless the kill happened."""
+    when, name, nth = kill
+    command = [sys.executable, str(KILLED_RUN), when, name, str(nth), str(ROOT / "run.py"), *args]
+    done = subprocess.run(command, capture_output=True, text=True, cwd=cwd, **kwargs)
+    assert done.returncode == -9, f"not killed at {kill} (exit code {done.returncode}):\n{done.stderr[-3000:]}"
+    return done
+
+
 @pytest.fixture(scope="session")
 def finished_run(tmp_path_factory) -> Path:
     """A finished FOUR_ITERATIONS run; copy it before changing anything in it."""

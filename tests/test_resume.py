@@ -1,20 +1,19 @@
 """Resuming a run that was cut short: from latest.pt, else the newest iter_*.pt that loads, else from
 the start; log rows after the checkpoint are not repeated; temp files of killed writes go away;
-unreadable checkpoints are named."""
+unreadable checkpoints are named; a run (and a run of seeds) SIGKILLed at chosen writes
+(tests/killed_run.py) resumes to the uninterrupted run's bits."""
 
 from __future__ import annotations
 
 import csv
-import random
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 import torch
-from conftest import DEVICES, KILLABLE_RUN, ROOT, train_log_without_timing
+from conftest import DEVICES, FOUR_ITERATIONS, KILLABLE_RUN, ROOT, killed_run_py, train_log_without_timing
 from conftest import run_py as _run_py
 
 from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
@@ -125,95 +124,122 @@ def test_the_evaluate_cli_names_each_unreadable_checkpoint_in_one_line(tmp_path)
         assert f"not a readable checkpoint ({reason}" in stderr
 
 
-def _newest_checkpoint(run_dir: Path) -> int:
-    names = sorted((run_dir / "checkpoints").glob("iter_*.pt")) if (run_dir / "checkpoints").is_dir() else []
-    return int(names[-1].stem[5:]) if names else 0
+# The killable smoke run with 4 iterations, each checkpointed: a run of seeds killed at two of them.
+FOUR_CHECKPOINTS = [*(o for o in KILLABLE_RUN if not o.startswith("train.episodes=")), "train.episodes=8"]
 
 
-def _checkpoint_dirs(run_dir: Path) -> list[Path]:
-    """Where a run (or each seed of a run of seeds) writes its checkpoints."""
-    return [run_dir / "checkpoints", *sorted(run_dir.glob("seed_*/checkpoints"))]
-
-
-def _writing(run_dir: Path, pattern: str) -> bool:
-    return any(d.is_dir() and any(d.glob(pattern)) for d in _checkpoint_dirs(run_dir))
-
-
-def _kill(proc: subprocess.Popen, run_dir: Path, rng: random.Random, mode: str) -> None:
-    """SIGKILL ``proc``: at a random moment ("random"), while it writes a checkpoint ("write": a
-    temporary file exists, in a run of seeds also a seed's staged checkpoint), or just after its next
-    checkpoint ("after")."""
-    start = time.monotonic()
-    done_before = max(_newest_checkpoint(d.parent) for d in _checkpoint_dirs(run_dir))
-    deadline = start + rng.uniform(0.3, 4.0)
-    while proc.poll() is None and time.monotonic() < start + 25:  # then a kill at whatever moment
-        if mode == "random" and time.monotonic() >= deadline:
-            break
-        if mode == "write" and _writing(run_dir, ".*.tmp"):
-            break
-        if mode == "after" and max(_newest_checkpoint(d.parent) for d in _checkpoint_dirs(run_dir)) > done_before:
-            time.sleep(rng.uniform(0.0, 0.2))
-            break
-        time.sleep(0.002)
-    proc.kill()
-    proc.wait()
-
-
-KILLS = 3  # one of each kind
-# The killable smoke run, 8 iterations: a kill cycle (a process start) gets an iteration or two done.
-EIGHT_ITERATIONS = [*(o for o in KILLABLE_RUN if not o.startswith("train.episodes=")), "train.episodes=16"]
-
-
-def _killed_and_resumed(tmp_path: Path, args: list[str], modes: tuple[str, ...], kills_wanted: int):
-    """The run of ``args`` killed ``kills_wanted`` times (cycling through ``modes``) and resumed after
-    each, beside the same run uninterrupted; returns (the killed run's directory, the reference's)."""
+def _start_reference(tmp_path: Path, args: list[str]) -> tuple[Path, subprocess.Popen]:
+    """The run of ``args`` never interrupted, started beside the killed one (on the second core)."""
     reference = tmp_path / "reference"
     with open(tmp_path / "reference_stderr.txt", "w") as stderr:
-        uninterrupted = subprocess.Popen(
-            [sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={reference}"],
-            stdout=subprocess.DEVNULL,
-            stderr=stderr,
-            cwd=tmp_path,
-        )
-    run_dir, rng, kills = tmp_path / "killed", random.Random(0), 0
-    command = [sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={run_dir}"]
-    while kills < kills_wanted and not (run_dir / "metrics.json").exists() and not _seeds_finished(run_dir):
-        with open(tmp_path / "stderr.txt", "w") as stderr:
-            proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr, cwd=tmp_path)
-            _kill(proc, run_dir, rng, modes[kills % len(modes)])
-        assert proc.returncode in (0, -9), (tmp_path / "stderr.txt").read_text()[-3000:]
-        kills += proc.returncode == -9
-        if (run_dir / "config.yaml").is_file() or (run_dir / ".hydra" / "config.yaml").is_file():
-            command = [sys.executable, str(ROOT / "run.py"), f"resume={run_dir}"]
-    if not (run_dir / "metrics.json").exists() and not _seeds_finished(run_dir):
-        done = _run_py(tmp_path, f"resume={run_dir}")
-        assert done.returncode == 0, done.stderr[-3000:]
+        command = [sys.executable, str(ROOT / "run.py"), *args, f"hydra.run.dir={reference}"]
+        return reference, subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr, cwd=tmp_path)
+
+
+def _wait(tmp_path: Path, uninterrupted: subprocess.Popen) -> None:
     assert uninterrupted.wait() == 0, (tmp_path / "reference_stderr.txt").read_text()[-3000:]
-    assert kills == kills_wanted
-    return run_dir, reference
 
 
-def _seeds_finished(run_dir: Path) -> bool:
-    seeds = sorted(run_dir.glob("seed_*"))
-    return bool(seeds) and all((d / "metrics.json").is_file() for d in seeds)
+def _resume_to_the_end(run_dir: Path) -> None:
+    done = _run_py(run_dir.parent, f"resume={run_dir}")
+    assert done.returncode == 0, done.stderr[-3000:]
+
+
+def _assert_same(mine, theirs, where: str) -> None:
+    """``mine`` holds what ``theirs`` holds, every tensor bit for bit (dtype too)."""
+    if isinstance(theirs, torch.Tensor):
+        assert isinstance(mine, torch.Tensor) and mine.dtype == theirs.dtype, where
+        assert torch.equal(mine, theirs), where
+    elif isinstance(theirs, dict):
+        assert isinstance(mine, dict) and mine.keys() == theirs.keys(), where
+        for key, value in theirs.items():
+            _assert_same(mine[key], value, f"{where}[{key!r}]")
+    elif isinstance(theirs, (list, tuple)):
+        assert type(mine) is type(theirs) and len(mine) == len(theirs), where
+        for k, (a, b) in enumerate(zip(mine, theirs)):
+            _assert_same(a, b, f"{where}[{k}]")
+    else:
+        assert mine == theirs, where
+
+
+def _assert_resumed_to(run_dir: Path, reference: Path) -> None:
+    """The killed and resumed run is the uninterrupted one: its train_log.csv (timing aside), its
+    evaluation (metrics.json, eval_agents.csv), and every iteration's checkpoint (config, parameters,
+    Adam's state, counters, random states), tensors bit for bit; no temporary file left."""
+    assert train_log_without_timing(run_dir) == train_log_without_timing(reference)
+    assert read_evaluation(run_dir) == read_evaluation(reference)
+    names = sorted(p.name for p in (reference / "checkpoints").glob("iter_*.pt"))
+    assert names and sorted(p.name for p in (run_dir / "checkpoints").glob("iter_*.pt")) == names
+    for name in names:
+        _assert_same(*(load_checkpoint(d / "checkpoints" / name) for d in (run_dir, reference)), name)
+    assert not list((run_dir / "checkpoints").glob(".*.tmp"))
+
+
+@pytest.mark.slow
+def test_a_run_killed_before_inside_and_after_a_checkpoint_write_resumes_to_the_uninterrupted_run(
+    tmp_path, finished_run
+):
+    """The finished FOUR_ITERATIONS run again (checkpoints at iterations 2 and 4), SIGKILLed three times
+    at chosen writes (tests/killed_run.py) and resumed after each: before a checkpoint's write starts
+    (the state just after the previous checkpoint, plus log rows past it), inside one (its temporary
+    file written in full, not renamed), and just after latest.pt's rename (its iteration file not yet
+    written); in a row, so they compose. The resumed run is the
+    uninterrupted one (the session's finished_run, no run of its own): train_log.csv (timing aside,
+    no row twice), evaluation, and every iteration's checkpoint, bit for bit."""
+    run_dir = tmp_path / "killed"
+    checkpoints = run_dir / "checkpoints"
+    # Before iteration 4's latest.pt (the 2nd of this process): rows 3 and 4 logged past checkpoint 2.
+    killed_run_py(tmp_path, ("before", "latest.pt", 2), *FOUR_ITERATIONS, f"hydra.run.dir={run_dir}")
+    assert _iterations(run_dir) == [1, 2, 3, 4] and load_checkpoint(run_dir)["iteration"] == 2
+    assert not list(checkpoints.glob(".*.tmp"))
+    # Resumed at 2 (rows 3 and 4 dropped, logged again), killed inside iteration 4's latest.pt: a
+    # whole temporary file beside the previous latest.pt, which the next resume removes.
+    killed_run_py(tmp_path, ("inside", "latest.pt", 1), f"resume={run_dir}")
+    assert _iterations(run_dir) == [1, 2, 3, 4] and load_checkpoint(run_dir)["iteration"] == 2
+    assert len(list(checkpoints.glob(".latest.pt.*.tmp"))) == 1
+    # Resumed at 2 again, killed just after iteration 4's latest.pt is renamed: its iteration file
+    # was never written, and nothing is left to train. The resume writes iter_000004.pt from
+    # latest.pt and evaluates, without saving iteration 4 again (with this process's env generators).
+    killed_run_py(tmp_path, ("after", "latest.pt", 1), f"resume={run_dir}")
+    assert load_checkpoint(run_dir)["iteration"] == 4 and not (checkpoints / "iter_000004.pt").exists()
+    _resume_to_the_end(run_dir)
+    _assert_resumed_to(run_dir, finished_run)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("device", DEVICES)
-def test_a_run_of_seeds_killed_at_random_moments_resumes_to_the_uninterrupted_one(tmp_path, device):
-    """Two seeds trained together (commnet_ctde, stacked updates), killed twice (while the seeds'
-    checkpoints are staged, and just after a commit) and resumed after each: every
-    seed's train_log.csv (timing aside), evaluation and final parameters are the uninterrupted run's,
-    bit for bit (on CUDA too: the checkpoints hold the GPU generator). A kill between the commit and
-    the last rename lasts microseconds: the next test makes that state by hand."""
-    args = ["algo=commnet_ctde", *EIGHT_ITERATIONS, "env.episode_length_s=900", "seeds=[0,1]", f"device={device}"]
-    run_dir, reference = _killed_and_resumed(tmp_path, args, ("write", "after"), 2)
+def test_a_run_of_seeds_killed_in_its_commit_resumes_to_the_uninterrupted_one(tmp_path, device):
+    """Two seeds trained together (commnet_ctde, stacked updates), SIGKILLed at chosen writes of the
+    seeds' commit (seeds.py: each seed's staged checkpoint, then the commit file, then seed by seed
+    the rename to latest.pt and the iteration file), resumed after each: inside seed 1's staged
+    checkpoint (seed 0's staged whole, not committed: rolled back), and after the commit file,
+    between the seeds' renames, just after seed 0's iteration file is renamed (rolled forward).
+    Every seed is the uninterrupted run's: train_log.csv (timing aside), evaluation and every
+    iteration's checkpoint, bit for bit (on CUDA too: the checkpoints hold the GPU generator)."""
+    from uam_torchrl.seeds import STAGED, committed_iteration
+
+    args = ["algo=commnet_ctde", *FOUR_CHECKPOINTS, "env.episode_length_s=900", "seeds=[0,1]", f"device={device}"]
+    reference, uninterrupted = _start_reference(tmp_path, args)
+    run_dir = tmp_path / "killed"
+    seeds = [run_dir / "seed_0" / "checkpoints", run_dir / "seed_1" / "checkpoints"]
+    # Two staged writes an iteration, seed 0's first: the 4th is seed 1's of iteration 2.
+    killed_run_py(tmp_path, ("inside", STAGED, 4), *args, f"hydra.run.dir={run_dir}")
+    assert committed_iteration(run_dir) == 1 and load_checkpoint(seeds[0] / STAGED)["iteration"] == 2
+    assert not (seeds[1] / STAGED).exists() and len(list(seeds[1].glob(f".{STAGED}.*.tmp"))) == 1
+    # Resumed at 1, killed inside iteration 3's commit, between its renames: the commit file written,
+    # seed 0's staged checkpoint its latest.pt and its iteration file whole, seed 1's still staged.
+    # Rolled back, seed 1 would resume at 2 and seed 0 at 3, each in a stack of its own: not the
+    # uninterrupted run's bits.
+    killed_run_py(tmp_path, ("after", "iter_000003.pt", 1), f"resume={run_dir}")
+    assert committed_iteration(run_dir) == 3
+    assert load_checkpoint(seeds[0] / "latest.pt")["iteration"] == 3 and not (seeds[0] / STAGED).exists()
+    assert load_checkpoint(seeds[1] / STAGED)["iteration"] == 3 and not (seeds[1] / "iter_000003.pt").exists()
+    assert load_checkpoint(seeds[1] / "latest.pt")["iteration"] == 2
+    _resume_to_the_end(run_dir)
+    _wait(tmp_path, uninterrupted)
     for seed in ("seed_0", "seed_1"):
-        assert train_log_without_timing(run_dir / seed) == train_log_without_timing(reference / seed)
-        assert read_evaluation(run_dir / seed) == read_evaluation(reference / seed)
-        mine, theirs = load_checkpoint(run_dir / seed)["algo"], load_checkpoint(reference / seed)["algo"]
-        assert all(torch.equal(mine["actor"][k], theirs["actor"][k]) for k in theirs["actor"])
-        assert not list((run_dir / seed / "checkpoints").glob("latest.pt.staged"))
+        _assert_resumed_to(run_dir / seed, reference / seed)
+        assert not (run_dir / seed / "checkpoints" / STAGED).exists()
 
 
 def test_a_kill_inside_a_commit_of_seeds_rolls_forward_after_it_and_back_before_it(tmp_path):
@@ -245,21 +271,6 @@ def test_a_kill_inside_a_commit_of_seeds_rolls_forward_after_it_and_back_before_
     assert load_checkpoint(seeds[0] / "checkpoints" / "latest.pt")["iteration"] == 2
     assert not (seeds[0] / "checkpoints" / STAGED).exists()
     assert not (seeds[0] / "checkpoints" / "iter_000003.pt").exists()
-
-
-@pytest.mark.slow
-def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_run(tmp_path):
-    """3 SIGKILLs, one of each kind (at a random moment, while a checkpoint is written, just after
-    one), a resume after each: the same train_log.csv (timing columns aside) and the same metrics.json
-    as the run that was never killed. Still proves each kind of kill resumes to the same bits and
-    that kills in a row compose (was 12 kills of a 24-iteration run, then 6: each kill costs a
-    process start, and the run of seeds' kill test covers the same kinds again). The
-    uninterrupted reference runs beside the killed one, on the second core."""
-    args = ["algo=commnet_ctde", *EIGHT_ITERATIONS, "env.episode_length_s=900"]
-    run_dir, reference = _killed_and_resumed(tmp_path, args, ("random", "write", "after"), KILLS)
-    assert train_log_without_timing(run_dir) == train_log_without_timing(reference)
-    assert read_evaluation(run_dir) == read_evaluation(reference)  # metrics.json and eval_agents.csv
-    assert not list((run_dir / "checkpoints").glob(".*.tmp"))
 
 
 def test_a_resumed_logger_drops_what_was_logged_after_the_checkpoint(tmp_path):

@@ -288,20 +288,20 @@ def test_a_seed_updated_on_its_own_is_its_single_run_bit_for_bit(algo, tmp_path)
     assert read_evaluation(tmp_path / "stacked" / "seed_1") == read_evaluation(tmp_path / "single")
 
 
-def _seed_algos(algo: str, seeds: list[int], *overrides: str, **trainer):
+def _seed_algos(algo: str, seeds: list[int], *overrides: str, copies: int = 2, **trainer):
     """The seeds' algorithms and streams as a stacked run builds them, the same built again as
-    their single runs build them, and a 1-env episode each."""
+    their single runs build them (``copies - 1`` times), and a 1-env episode each."""
     run = _run(f"algo={algo}", *overrides, *[f"trainer.{k}={v}" for k, v in trainer.items()])
     env = UAMEnv(run.env, num_envs=len(seeds), seed=seeds)
-    built = {"stacked": ([], []), "single": ([], [])}
-    for algos, streams in built.values():
+    built = [([], []) for _ in range(copies)]
+    for algos, streams in built:
         for seed in seeds:
             torch.manual_seed(seed)
             algos.append(build_algorithm(seed_run(run, seed), env))
             streams.append(Stream.current())
     torch.manual_seed(0)
-    batch = env.rollout(env.num_steps, policy=built["stacked"][0][0].policy, break_when_any_done=False)
-    return built["stacked"], built["single"], batch.split(1)
+    batch = env.rollout(env.num_steps, policy=built[0][0][0].policy, break_when_any_done=False)
+    return *built, batch.split(1)
 
 
 @pytest.mark.parametrize(
@@ -335,32 +335,88 @@ def test_an_actor_with_a_network_per_agent_updates_its_seeds_one_by_one():
     assert type(algos[0]).together(_seed_algos("dnn", [0, 1])[0][0]) is not None
 
 
+def _one_ulp_away(algos, generator: torch.Generator) -> None:
+    """Every float parameter of each algorithm's actor and critic moved by one ulp (the next float32
+    up or down, at random): the smallest change float arithmetic can make."""
+    for algo in algos:
+        state = algo.state_dict()
+        for part in ("actor", "critic"):
+            for key, value in state[part].items():
+                if value.is_floating_point():
+                    up = torch.randint(0, 2, value.shape, generator=generator, dtype=torch.bool)
+                    inf = torch.tensor(float("inf"), dtype=value.dtype)
+                    state[part][key] = torch.where(up, value.nextafter(inf), value.nextafter(-inf))
+        algo.load_state_dict(state)
+
+
+def _updated(algos, streams, batches) -> list[dict]:
+    logs = []
+    for algo, stream, batch in zip(algos, streams, batches):
+        with stream:
+            logs.append(algo.update(batch.clone()))
+    return logs
+
+
+def _log_distance(logs: list[dict], others: list[dict]) -> float:
+    """The largest difference of two updates' logs, relative where a value exceeds 1 (pytest.approx's
+    rel=abs=tolerance test passes at this tolerance)."""
+    return max(abs(a[name] - b[name]) / max(1.0, abs(b[name])) for a, b in zip(logs, others) for name in b)
+
+
+def _parameter_distance(algos, others, part: str) -> float:
+    """The largest difference of a ``part`` parameter between each algorithm and its counterpart."""
+    distance = 0.0
+    for algo, other in zip(algos, others):
+        mine = algo.state_dict()[part]
+        for key, value in other.state_dict()[part].items():
+            distance = max(distance, (mine[key] - value).abs().max().item())
+    return distance
+
+
 @pytest.mark.parametrize("algo", ["commnet_ctde", "hybrid", "dnn", "iac"])
 @pytest.mark.parametrize("steps", [1, 10])
 def test_a_stacked_update_matches_each_seeds_own_update(algo, steps):
-    """The same batch, the same replay draws: one stacked gradient step (and ten) gives each seed
-    the losses and gradient norms of its own update to 1e-6, and its parameters and Adam moments
-    to within 1/500 of a step (lr). Not 1e-6: in its first steps Adam moves an element by about
-    lr · g / (|g| + 1e-8), so where g is ~1e-7 the 1e-9 rounding of a batched matrix product
-    changes the step by a percent: up to 3e-6 for the critic's lr of 2.5e-3 (hybrid, measured).
-    After ten steps those differences have compounded, and by how much depends on the CPU's matrix
-    products (on an AMD EPYC: logs 4e-5 apart, parameters 0.6 % of lr): there to 1e-4 and 1/100 of lr,
-    still far below what one seed's batch or optimizer in another's place would give."""
-    (algos, streams), (singles, single_streams), batches = _seed_algos(algo, [0, 1], updates_per_episode=steps)
-    expected = []
-    for single, stream, batch in zip(singles, single_streams, batches):
-        with stream:
-            expected.append(single.update(batch.clone()))
+    """The same batch, the same replay draws (the seeds' streams end equal): one stacked gradient
+    step gives each seed the losses and gradient norms of its own update to 1e-6, and its parameters
+    and Adam moments to within 1/500 of a step (lr). Not 1e-6: in its first steps Adam moves an
+    element by about lr · g / (|g| + 1e-8), so where g is ~1e-7 the 1e-9 rounding of a batched
+    matrix product changes the step by a percent: up to 3e-6 for the critic's lr of 2.5e-3 (hybrid,
+    measured).
+
+    Ten steps: each step's rounding difference changes the next steps' gradients, and Adam turns a
+    rounding of a gradient near 0 into a share of lr, so the differences compound, by how much
+    depending on the CPU's matrix products (on an AMD EPYC with AVX-512: logs 8e-6 apart, iac's
+    critic 0.6 % of lr, beyond 1e-6 and 1/500). No fixed tolerance is float rounding's on every CPU,
+    so the test measures that growth on the CPU it runs on: G, how far the seeds' own ten steps
+    end from the same ten steps started one ulp away (_one_ulp_away), for the logs and per network.
+    The stacked update rounds differently at each of the ten steps, and each such difference grows
+    over the steps after it, no more than the ten over which G grew: to first order (an estimate,
+    not a bound) the stacked result lies within steps · G of the seed's own; never below one step's
+    1e-6 and 1/500 of lr. Measured on that CPU: G from 3e-4 lr (commnet_ctde's actor) to 0.28 lr
+    (iac's critic: an element near a gradient's sign change), the stacked difference at most 1.9 G
+    (logs: 3.5 G). Ten steps that each reuse the first mini-batch instead of drawing their own end
+    12 to 16 lr away (measured): the tolerance must stay under half of ten whole steps, where it
+    could no longer tell such a bug from rounding, or the test fails."""
+    built = _seed_algos(algo, [0, 1], copies=3, updates_per_episode=steps)
+    (algos, streams), (singles, single_streams), (nudged, nudged_streams), batches = built
+    expected = _updated(singles, single_streams, batches)
     stacked = StackedTD(algos)
     got = stacked.update([b.clone() for b in batches], streams)
     stacked.write_back()
-    log_tolerance, step_share = (1e-6, 1 / 500) if steps == 1 else (1e-4, 1 / 100)
+    config = algos[0].config
+    lr = {"actor": config.lr_actor, "critic": config.lr_critic}
+    log_tolerance, step = 1e-6, {part: lr[part] / 500 for part in lr}
+    if steps > 1:
+        _one_ulp_away(nudged, torch.Generator().manual_seed(0))
+        nudged_logs = _updated(nudged, nudged_streams, batches)
+        log_tolerance = max(log_tolerance, steps * _log_distance(nudged_logs, expected))
+        for part in step:
+            step[part] = max(step[part], steps * _parameter_distance(nudged, singles, part))
+            assert step[part] < steps * lr[part] / 2, f"{part}: float rounding alone moves ten steps too far"
     for seed_logs, single_logs in zip(got, expected):
         assert set(seed_logs) == set(single_logs)
         for name, value in single_logs.items():
             assert seed_logs[name] == pytest.approx(value, rel=log_tolerance, abs=log_tolerance), name
-    config = algos[0].config
-    step = {"actor": config.lr_actor * step_share, "critic": config.lr_critic * step_share}
     for algo_k, single in zip(algos, singles):
         assert algo_k.updates == single.updates == steps
         mine, theirs = algo_k.state_dict(), single.state_dict()

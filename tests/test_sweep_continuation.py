@@ -4,17 +4,15 @@ result, and a job directory holding another config is refused (issue #27, item 3
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
-from conftest import KILLABLE_RUN, ROOT
+from conftest import KILLABLE_RUN, ROOT, killed_run_py
 from test_run_fingerprint import EPISODE_COLUMNS
 
+from uam_torchrl.checkpoint import load_checkpoint
 from uam_torchrl.eval_agents import read_evaluation
 from uam_torchrl.loggers import CSVLog
 
@@ -40,14 +38,10 @@ def _files(run_dir: Path) -> dict[str, int]:
 def test_a_killed_sweep_run_again_skips_finished_jobs_and_resumes_the_cut_one(tmp_path):
     reference, cut = tmp_path / "reference", tmp_path / "cut"
     uninterrupted = _sweep(reference)  # beside the cut sweep, on the other core
-    killed = _sweep(cut, start_new_session=True)
-    checkpoint = cut / CUT_JOB / "checkpoints" / "iter_000004.pt"
-    deadline = time.monotonic() + 300
-    while not checkpoint.exists() and killed.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert killed.poll() is None, "the sweep ended before it could be killed: " + killed.stderr.read()[-2000:]
-    os.killpg(killed.pid, signal.SIGKILL)
-    killed.wait()
+    # The sweep SIGKILLs itself just after the cut job's iteration-4 checkpoint is whole, at that
+    # write on any machine (tests/killed_run.py; Hydra's basic launcher runs the jobs in its process).
+    killed_run_py(tmp_path, ("after", "iter_000004.pt", 1), *SWEEP, f"hydra.sweep.dir={cut}")
+    assert load_checkpoint(cut / CUT_JOB)["iteration"] == 4
     assert not (cut / CUT_JOB / "metrics.json").exists()
     finished_job = cut / "0_monte_carlo_pomdp_seed0"
     before = _files(finished_job)
