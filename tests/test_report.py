@@ -290,9 +290,7 @@ def test_a_failed_job_is_named_and_the_others_reported(tmp_path):
     done = sweep(directory, "algo=monte_carlo", "env.battery.initial_soc=1.0,1.5", "obs=pomdp")
     assert done.returncode == 1  # Hydra runs every job, then reports the failure: one line naming it
     assert (
-        done.stderr.strip()
-        .splitlines()[-1]
-        .startswith("run.py: error: EnvConfig.battery.initial_soc = 1.5 is not allowed")
+        done.stderr.strip().splitlines()[-1].startswith("run.py: error: env.battery.initial_soc = 1.5 is not allowed")
     )
     runs, failed = discover(directory)
     assert len(runs) == 1 and len(failed) == 1

@@ -176,12 +176,16 @@ def test_truncated_importance_weights_stop_pushing_actions_the_policy_no_longer_
 
 
 def test_a_checkpointed_replay_holds_only_its_transitions_and_refills_the_same_slots(tmp_path):
+    from uam_torchrl.checkpoint import plain_to_tensordict
+
     env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=2, seed=0)
     config = td(replay=True, replay_size=25, updates_per_episode=1, replay_batch_size=8)
     algo = build_algorithm(config, env)
     algo.update(env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False))  # 2·10 of 25 slots
     state = algo.replay_state_dict()
-    assert len(state["transitions"]) == 2 * env.num_steps and "replay" not in algo.state_dict()
+    assert "replay" not in algo.state_dict()
+    assert state["transitions"]["batch_size"] == [2 * env.num_steps]  # stored as plain tensors (checkpoint.py)
+    assert len(plain_to_tensordict(state["transitions"])) == 2 * env.num_steps
 
     torch.save(state, tmp_path / "small.pt")
     big = build_algorithm(
