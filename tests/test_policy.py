@@ -77,3 +77,16 @@ def test_the_per_agent_csv_reads_back_exactly(tmp_path):
     (tmp_path / AGENTS_CSV).unlink()  # an evaluation written before the split: metrics.json as it is
     (tmp_path / METRICS).write_text(json.dumps(summary))
     assert read_evaluation(tmp_path) == summary
+
+
+def test_an_empty_or_foreign_eval_agents_csv_is_refused_by_name(tmp_path):
+    path = tmp_path / AGENTS_CSV
+    path.write_text("")
+    with pytest.raises(ValueError, match=rf"^{path}: not an eval_agents.csv \(empty; expected a header row starting"):
+        read_agents_csv(path)
+    path.write_text("episode,services\n0,1\n")
+    with pytest.raises(ValueError, match=r"not an eval_agents.csv \(its first column is 'episode'"):
+        read_agents_csv(path)
+    path.write_text("agent,per_agent.services\n0,many\n")
+    with pytest.raises(ValueError, match=rf"^{path}: row 2 is not a row of numbers"):
+        read_agents_csv(path)
