@@ -51,6 +51,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/profile_env.py
 	$(BIN)/python bench/profile_env.py --compile
 	$(BIN)/python bench/scale.py
+	$(BIN)/python bench/rollout_memory.py
 
 # What bench/gpu_check.sh needs on a GPU machine that its image lacks (it has a CUDA torch and
 # Python 3.12, and no registry): these wheels, pinned to the versions make install takes, into .whl/.

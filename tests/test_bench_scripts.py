@@ -63,6 +63,16 @@ def _soak(out: Path) -> tuple[list[str], Path]:
     return ["--agent-steps", "1000", "--threads", "1", "--out"], out / "soak.json"
 
 
+def _rollout_memory(out: Path) -> tuple[list[str], Path]:
+    return ["--points", "4x2", "--out"], out / "rollout_memory"
+
+
+def _check_rollout_memory(out: Path) -> None:
+    (point,) = json.loads(out.with_suffix(".json").read_text())["points"]
+    assert point["num_agents"] == 4 and point["estimate_bytes"] == point["rollout_bytes"] > 0, point
+    assert out.with_suffix(".md").read_text().startswith("| aircraft | envs |")
+
+
 def _check_env_throughput(report_file: Path) -> None:
     report = json.loads(report_file.read_text())
     assert report["benchmark"] == "env_throughput" and {"date", "torch", "threads", "cpu", "targets"} <= set(report)
@@ -111,6 +121,7 @@ TINY = {
     ("bench/profile_env.py", "--compile"): (_profile, _check_profile(compiled=True)),
     ("bench/scale.py",): (_scale, _check_scale),
     ("bench/soak.py",): (_soak, _check_soak),
+    ("bench/rollout_memory.py",): (_rollout_memory, _check_rollout_memory),
 }
 
 
@@ -142,7 +153,8 @@ def test_each_command_runs_at_a_tiny_size(target, words, tmp_path):
         timeout=300,
     )
     assert done.returncode == 0, f"make {target}: {shlex.join(words)}\n{done.stdout[-2000:]}\n{done.stderr[-3000:]}"
-    assert report_file.exists(), f"{shlex.join(words)} wrote no {report_file.name}:\n{done.stdout[-2000:]}"
+    written = report_file if report_file.suffix else report_file.with_suffix(".json")
+    assert written.exists(), f"{shlex.join(words)} wrote no {written.name}:\n{done.stdout[-2000:]}"
     check(report_file)
     assert _results() == committed, "it wrote into bench/results/ besides its --output"
 
