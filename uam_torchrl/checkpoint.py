@@ -18,6 +18,7 @@ from uam_torchrl.rundir import (
     atomic_write,
     checkpoints_dir,
     iteration_file,
+    iteration_of,
 )
 
 
@@ -158,10 +159,8 @@ def load_checkpoint(path: str | Path) -> dict:
 
 def saved_iterations(directory: str | Path) -> list[int]:
     """The iterations with an iter_XXXXXX.pt in the checkpoints folder of ``directory``, in order."""
-    folder = checkpoints_dir(Path(directory))
-    return sorted(
-        int(p.stem.split("_", 1)[1]) for p in folder.glob(ITERATION_GLOB) if p.stem.split("_", 1)[1].isdigit()
-    )
+    iterations = (iteration_of(p) for p in checkpoints_dir(Path(directory)).glob(ITERATION_GLOB))
+    return sorted(k for k in iterations if k is not None)
 
 
 # The replay memory is a TensorDict, which torch's weights-only unpickler refuses (it is rebuilt by
@@ -190,22 +189,17 @@ def plain_to_tensordict(plain: dict | TensorDictBase) -> TensorDictBase:
     return TensorDict(fields, batch_size=plain["batch_size"])
 
 
-def _upgraded(state: object) -> object:
-    """``state`` with every tensordict in it as :func:`tensordict_to_plain` stores it."""
+def _upgraded(state: object) -> tuple[object, int]:
+    """(``state`` with every tensordict in it as :func:`tensordict_to_plain` stores it, how many)."""
     if is_tensor_collection(state):
-        return tensordict_to_plain(state)
+        return tensordict_to_plain(state), 1
     if isinstance(state, dict):
-        return {key: _upgraded(value) for key, value in state.items()}
+        pairs = {key: _upgraded(value) for key, value in state.items()}
+        return {key: value for key, (value, _) in pairs.items()}, sum(count for _, count in pairs.values())
     if isinstance(state, (list, tuple)):
-        return type(state)(_upgraded(value) for value in state)
-    return state
-
-
-def _holds_tensordict(state: object) -> bool:
-    if is_tensor_collection(state):
-        return True
-    values = state.values() if isinstance(state, dict) else state if isinstance(state, (list, tuple)) else ()
-    return any(_holds_tensordict(value) for value in values)
+        pairs = [_upgraded(value) for value in state]
+        return type(state)(value for value, _ in pairs), sum(count for _, count in pairs)
+    return state, 0
 
 
 def upgrade(path: Path) -> str:
@@ -225,11 +219,13 @@ def upgrade(path: Path) -> str:
             file=sys.stderr,
         )
         state = torch.load(path, map_location="cpu", weights_only=False)
+        upgraded, _ = _upgraded(state)
     else:
-        if not _holds_tensordict(state):
+        upgraded, converted = _upgraded(state)
+        if not converted:
             return f"{path}: in today's layout already; left as it is"
     buffer = io.BytesIO()
-    torch.save(_upgraded(state), buffer)
+    torch.save(upgraded, buffer)
     try:
         torch.load(io.BytesIO(buffer.getvalue()), map_location="cpu", weights_only=True)
     except Exception as error:

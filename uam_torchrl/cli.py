@@ -185,10 +185,9 @@ def _check_buildable(run) -> None:
     from uam_torchrl.algorithms import build_algorithm
     from uam_torchrl.env import UAMEnv
     from uam_torchrl.env.config import keys_as_typed
-
-    run.validate_training()
     from uam_torchrl.memory import check_evaluation_fits, check_training_fits, env_step_bytes
 
+    run.validate_training()
     with keys_as_typed("env"):  # the env's checks against its map, in the command line's words
         env = UAMEnv(run.env, num_envs=1, device=run.device, seed=run.seed)
     build_algorithm(run, env)

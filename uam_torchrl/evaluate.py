@@ -32,7 +32,7 @@ from uam_torchrl.env import EnvConfig
 from uam_torchrl.eval_agents import split_per_agent, write_agents_csv
 from uam_torchrl.memory import check_evaluation_fits, env_step_bytes
 from uam_torchrl.metrics import episode_values
-from uam_torchrl.policy import LoadedPolicy, built_policy, check_saved_config, run_config
+from uam_torchrl.policy import LoadedPolicy, built_policy, checked_run_config
 from uam_torchrl.rollouts import evaluation_rollouts
 from uam_torchrl.rundir import (
     AGENTS_CSV,
@@ -247,8 +247,7 @@ def prepare_evaluation(
     """(the saved policy with the run config to evaluate it with, where the evaluation goes), or the
     refusal: an unreadable checkpoint, a bad override, a finished evaluation at ``out``."""
     state = load_checkpoint(checkpoint_path)
-    check_saved_config(state, checkpoint_path)
-    run = run_config(state, overrides)
+    run = checked_run_config(state, overrides, checkpoint_path)
     target = Path(out) if out is not None else evaluation_dir(Path(checkpoint_path), state, run)
     if is_finished(target):  # refused before anything is built or played
         raise FileExistsError(

@@ -88,23 +88,27 @@ def load_policy(
     config on an evaluation env (``eval.seed``, one env), holding the checkpoint's weights."""
     path = checkpoint_path(run_dir_or_checkpoint, iteration)
     state = load_checkpoint(path)
-    check_saved_config(state, path)
-    return built_policy(run_config(state, overrides), state, path)
+    return built_policy(checked_run_config(state, overrides, path), state, path)
 
 
-def check_saved_config(state: dict, path: str | Path) -> None:
-    """Refuse a checkpoint whose own config no longer validates (a value or key this version does
-    not allow), naming the checkpoint: before any override of the user's is applied, so that a
-    refusal of those is the user's and this one the file's."""
+def checked_run_config(state: dict, overrides: dict | list[str] | None, path: str | Path) -> RunConfig:
+    """:func:`run_config` of checkpoint ``state`` (loaded from ``path``); when it is refused and the
+    checkpoint's own config is what this version refuses, the refusal names the file, not the
+    user's overrides (checked only then: the config is validated once when it is fine)."""
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
     from uam_torchrl.errors import one_line
 
-    try:  # on this machine's CPU: whether the run's device is here is this machine's, not the file's
-        to_run_config(OmegaConf.merge(OmegaConf.create(state["config"]), {"device": "cpu"}))
-    except (ValueError, TypeError, KeyError, HydraException, OmegaConfBaseException) as error:
-        raise CheckpointError(f"{path}: its saved config no longer validates: {one_line(error)}") from None
+    refusals = (ValueError, TypeError, KeyError, HydraException, OmegaConfBaseException)
+    try:
+        return run_config(state, overrides)
+    except refusals:
+        try:  # on this machine's CPU: whether the run's device is here is this machine's, not the file's
+            to_run_config(OmegaConf.merge(OmegaConf.create(state["config"]), {"device": "cpu"}))
+        except refusals as error:
+            raise CheckpointError(f"{path}: its saved config no longer validates: {one_line(error)}") from None
+        raise
 
 
 def built_policy(run: RunConfig, state: dict, path: Path) -> LoadedPolicy:

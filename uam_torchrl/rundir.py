@@ -143,6 +143,13 @@ def iteration_file(directory: str | Path, iteration: int) -> Path:
     return Path(directory) / f"iter_{iteration:06d}.pt"
 
 
+def iteration_of(path: str | Path) -> int | None:
+    """The iteration an :func:`iteration_file` name holds; None for any other name."""
+    name = Path(path).name
+    digits = name[len("iter_") : -len(".pt")]
+    return int(digits) if name.startswith("iter_") and name.endswith(".pt") and digits.isdigit() else None
+
+
 def run_of(path: str | Path) -> Path:
     """The run directory of a run directory, its checkpoints folder or a checkpoint file in it."""
     path = Path(path)
