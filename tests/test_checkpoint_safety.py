@@ -30,6 +30,7 @@ from uam_torchrl.checkpoint import (
     plain_to_tensordict,
     tensordict_to_plain,
 )
+from uam_torchrl.checkpoint import main as checkpoint_main
 
 PYTHON = sys.executable
 
@@ -200,7 +201,7 @@ def test_the_replay_is_stored_as_plain_tensors_with_its_nested_batch_sizes():
         plain_to_tensordict({"rows": 1})
 
 
-def test_an_old_layout_checkpoint_loads_and_upgrade_makes_it_plain(tmp_path):
+def test_an_old_layout_checkpoint_loads_and_upgrade_makes_it_plain(tmp_path, capsys):
     """The layout before 2026-12-25 (its replay a pickled TensorDict) passes the safe loader through
     the globals tensordict allowlists; upgrade rewrites it as plain tensors, which torch alone reads
     with weights_only=True, and leaves a file already plain as it is."""
@@ -213,21 +214,20 @@ def test_an_old_layout_checkpoint_loads_and_upgrade_makes_it_plain(tmp_path):
     alone = "import sys, torch; torch.load(sys.argv[1], weights_only=True); print('tensordict' in sys.modules)"
     plain = subprocess.run([PYTHON, "-c", alone, str(old)], capture_output=True, text=True)
     assert plain.returncode == 0 and plain.stdout.strip() == "False", plain.stderr[-2000:]
-    again = subprocess.run([*upgrade, str(old)], capture_output=True, text=True)
-    assert again.returncode == 0 and "in today's layout already; left as it is" in again.stdout
-    missing = subprocess.run([*upgrade, str(tmp_path / "nowhere")], capture_output=True, text=True)
-    assert missing.returncode == 2 and "nowhere: no such file or directory" in missing.stderr
+    # The command's other answers in this process (`python -m` was run above): one start-up less each.
+    assert checkpoint_main(["upgrade", str(old)]) == 0
+    assert "in today's layout already; left as it is" in capsys.readouterr().out
+    assert checkpoint_main(["upgrade", str(tmp_path / "nowhere")]) == 2
+    assert "nowhere: no such file or directory" in capsys.readouterr().err
 
 
-def test_upgrade_says_it_unpickles_a_file_the_safe_loader_refuses(tmp_path):
+def test_upgrade_says_it_unpickles_a_file_the_safe_loader_refuses(tmp_path, capsys):
     marker = tmp_path / "code_ran"
     hostile = _write(tmp_path / "hostile.pt", {"iteration": 1, "config": {}, "algo": {}, "x": Payload(marker)})
-    done = subprocess.run(
-        [PYTHON, "-m", "uam_torchrl.checkpoint", "upgrade", str(hostile)], capture_output=True, text=True
-    )
+    assert checkpoint_main(["upgrade", str(hostile)]) == 0
     # The user asked for it knowingly: the file is unpickled (its code runs), after a warning naming it.
-    assert f"warning: {hostile}: the safe loader refuses it; unpickling it" in done.stderr
-    assert done.returncode == 0 and marker.exists()
+    assert f"warning: {hostile}: the safe loader refuses it; unpickling it" in capsys.readouterr().err
+    assert marker.exists()
     assert load_checkpoint(hostile)["x"] == 0  # os.system's exit status, all that is left of it
 
 
