@@ -39,6 +39,7 @@ def test_a_finished_run_holds_only_what_the_contract_names(finished_run):
         rundir.CHECKPOINTS,
         rundir.EPISODES_CSV,
         rundir.STEPS_CSV,
+        rundir.PASSENGERS_CSV,
         rundir.AGENTS_CSV,
         rundir.VIDEO_GIF,
         rundir.METRICS,

@@ -12,6 +12,9 @@ It writes, next to each other:
 - ``eval_episodes.csv``: one row per (episode, agent) with every per-episode raw value;
 - ``eval_steps.csv.gz``: one row per (episode, step, agent): position, altitude, battery energy and
   action, so trajectories and energy over time can be redrawn without rerunning;
+- ``eval_passengers.csv.gz``: one row per (episode, passenger), every passenger the episode drew in
+  id order (``uam_torchrl.env.ledger``): origin, destination, arrival and deadline steps, when and
+  into which aircraft it boarded, when it was delivered or lost, and its outcome;
 - ``eval_episode0.gif`` (``eval.video=true``, the default): episode 0 drawn step by step
   (``uam_torchrl.render``), the video the dashboard shows.
 """
@@ -29,6 +32,7 @@ from omegaconf.errors import OmegaConfBaseException
 from uam_torchrl.checkpoint import CheckpointError, load_checkpoint
 from uam_torchrl.config import EvalConfig, RunConfig
 from uam_torchrl.env import EnvConfig
+from uam_torchrl.env.ledger import COLUMNS as PASSENGER_COLUMNS
 from uam_torchrl.eval_agents import split_per_agent, write_agents_csv
 from uam_torchrl.memory import check_evaluation_fits, env_step_bytes
 from uam_torchrl.metrics import episode_values
@@ -39,6 +43,7 @@ from uam_torchrl.rundir import (
     EPISODES_CSV,
     EVALUATIONS,
     METRICS,
+    PASSENGERS_CSV,
     STEPS_CSV,
     VIDEO_GIF,
     is_finished,
@@ -59,15 +64,23 @@ COUNTED_AFTER_START = ("landings", "vertiport_types")
 
 @torch.no_grad()
 def run_episodes(
-    policy, env_config: EnvConfig, eval_config: EvalConfig, device: str = "cpu", record=None
+    policy,
+    env_config: EnvConfig,
+    eval_config: EvalConfig,
+    device: str = "cpu",
+    record=None,
+    *,
+    record_passengers: bool = False,
 ) -> dict[str, torch.Tensor]:
     """Raw values: (episodes, J) per agent, (episodes,) per episode, (episodes, T + 1, J) per step.
 
     Step 0 of the per-step values is the state after reset; its action is -1 (none taken yet).
-    ``record(round_index, env, rollout)``, if given, sees each round's rollout.
+    ``record(round_index, env, rollout)``, if given, sees each round's rollout; with
+    ``record_passengers`` the env keeps its passenger ledger (``env.ledger``), for ``record`` to read.
     """
     chunks: dict[str, list[torch.Tensor]] = {}
-    for round_index, (env, rollout) in enumerate(evaluation_rollouts(policy, env_config, eval_config, device)):
+    rounds = evaluation_rollouts(policy, env_config, eval_config, device, record_passengers=record_passengers)
+    for round_index, (env, rollout) in enumerate(rounds):
         if record is not None:
             record(round_index, env, rollout)
         values = episode_values(rollout, env_config.battery.capacity_kwh, env_config.dt_s)
@@ -201,26 +214,42 @@ def write_steps_csv(path: str | Path, raw: dict[str, torch.Tensor]) -> None:
     write_rows_atomic(Path(path), ["episode", "step", "agent", *PER_STEP], rows, compress=True)
 
 
+def write_passengers_csv(path: str | Path, episodes: list[dict]) -> None:
+    """One row per (episode, passenger) of ``episodes`` (``PassengerLedger.episodes()``'s, in episode order)."""
+
+    def rows():
+        for e, episode in enumerate(episodes):
+            columns = [episode[name].tolist() for name in PASSENGER_COLUMNS]
+            for values in zip(*columns):
+                yield [e, *values]
+
+    write_rows_atomic(Path(path), ["episode", *PASSENGER_COLUMNS], rows(), compress=True)
+
+
 def evaluate_to(directory: str | Path, policy, run: RunConfig, *, extra: dict | None = None) -> dict:
     """Evaluate ``policy`` as ``run.eval`` says into ``directory``; ``extra``: more fields for
     metrics.json. Returns the whole summary: metrics.json's fields and eval_agents.csv's arrays (what
     ``eval_agents.read_evaluation(directory)`` reads back)."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    episode_0 = {}
+    episode_0, passengers = {}, []
 
-    def keep_episode_0(round_index, env, rollout):
+    def keep_episode_0_and_passengers(round_index, env, rollout):
+        passengers.extend(env.ledger.episodes())  # this round's, before the next round's reset
         if round_index == 0 and run.eval.video:
             from uam_torchrl.render import episode_snapshots
 
             episode_0.update(env=env, snapshots=episode_snapshots(env, rollout, 0))
 
-    raw = run_episodes(policy, run.env, run.eval, run.device, record=keep_episode_0)
+    raw = run_episodes(
+        policy, run.env, run.eval, run.device, record=keep_episode_0_and_passengers, record_passengers=True
+    )
     metrics = summarize(raw, algo=run.algo.name, obs=run.env.obs_mode, seed=run.seed, label=run.label)
     metrics["eval_exploration"] = run.eval.exploration
     metrics.update(extra or {})
     write_episodes_csv(directory / EPISODES_CSV, raw)
     write_steps_csv(directory / STEPS_CSV, raw)
+    write_passengers_csv(directory / PASSENGERS_CSV, passengers[: run.eval.episodes])
     if episode_0:
         from uam_torchrl.render import render_episode
 

@@ -7,6 +7,7 @@
       checkpoints/             latest.pt (with what a resume needs) and iter_XXXXXX.pt
       eval_episodes.csv        one row per (evaluation episode, agent)
       eval_steps.csv.gz        one row per (episode, step, agent)
+      eval_passengers.csv.gz   one row per (episode, passenger): its trip and its fate
       eval_episode0.gif        evaluation episode 0, drawn
       eval_agents.csv          one row per agent: its per-agent means, spreads and battery energy over time
       metrics.json             the evaluation's summary, written last: a run that has it is finished
@@ -44,6 +45,7 @@ CHECKPOINTS = "checkpoints"
 LATEST_CHECKPOINT = "latest.pt"
 EPISODES_CSV = "eval_episodes.csv"
 STEPS_CSV = "eval_steps.csv.gz"
+PASSENGERS_CSV = "eval_passengers.csv.gz"
 AGENTS_CSV = "eval_agents.csv"
 VIDEO_GIF = "eval_episode0.gif"
 METRICS = "metrics.json"

@@ -8,7 +8,8 @@ Patience needs no per-passenger clock: the queue always holds the most recent ar
 and leaving both take from the front), so the passengers who have waited ``patience_steps`` are
 exactly those beyond the arrivals of the last ``patience_steps`` steps, kept as a rolling sum. Each
 slot still records its passenger's arrival step, for the waiting times of those who board
-(``wait_histogram``): a measurement, which no rule reads.
+(``wait_histogram``): a measurement, which no rule reads. With a passenger ledger (env/ledger.py)
+each slot also holds its passenger's id (``ids``), and arrivals, expiry and boarding report to it.
 """
 
 from __future__ import annotations
@@ -75,6 +76,10 @@ class PassengerQueues:
         self.count = torch.zeros(num_envs, self.num_vertiports, dtype=torch.long, device=device)
         self._slots = torch.arange(capacity, device=device)
         self._cells = torch.arange(num_envs * self.num_vertiports, device=device)
+        # With a passenger ledger (env/ledger.py, UAMEnv(record_passengers=True)), which sets both:
+        # each slot's passenger id, a ring beside ``destination``, and the ledger the queues report to.
+        self.ids: torch.Tensor | None = None
+        self.ledger = None
 
     def clear(self, env_mask: torch.Tensor) -> None:
         self.head.masked_fill_(env_mask[:, None], 0)
@@ -133,9 +138,12 @@ class PassengerQueues:
             first = flat_new.cumsum(0) - flat_new
             rank = torch.arange(cell.numel(), device=self.device) - first[cell]
             keep = rank < room.flatten()[cell]
+            ids = None if self.ledger is None else self.ledger.draw(step, new, cell, destination, keep)[keep]
             cell, rank, destination = cell[keep], rank[keep], destination[keep]
             slot = (self.head.flatten()[cell] + self.count.flatten()[cell] + rank) % self.capacity
             self.destination.view(-1, self.capacity)[cell, slot] = destination.to(self.destination.dtype)
+            if ids is not None:
+                self.ids.view(-1, self.capacity)[cell, slot] = ids
             arrived_at = step.to(torch.int32).repeat_interleave(self.num_vertiports)[cell]
             self.arrival_step.view(-1, self.capacity)[cell, slot] = arrived_at
         self.count += accepted
@@ -147,9 +155,13 @@ class PassengerQueues:
         self.recent_arrivals.scatter_(0, ring, accepted[None])
         return (new - torch.minimum(new, room)).sum(-1)
 
-    def expire(self) -> torch.Tensor:
-        """Remove the passengers who have waited ``patience_steps`` or more; returns how many, (B,)."""
+    def expire(self, now: torch.Tensor | None = None) -> torch.Tensor:
+        """Remove the passengers who have waited ``patience_steps`` or more; returns how many, (B,).
+        ``now`` (B,): the step, for a passenger ledger (which needs it)."""
         leaving = (self.count - self.recent_total).clamp_min(0)
+        if self.ledger is not None:  # the first ``leaving`` slots from each queue's head
+            front = (self._slots - self.head[..., None]) % self.capacity < leaving[..., None]
+            self.ledger.give_up(self.ids, front, now)
         self.head = (self.head + leaving) % self.capacity
         self.count -= leaving
         return leaving.sum(-1)
@@ -175,6 +187,8 @@ class PassengerQueues:
         slot = (self.head.gather(1, pad)[..., None] + queue_position) % q
         where = (pad[..., None] * q + slot).flatten(1)
         dest = self.destination.view(self.num_envs, n * q).gather(1, where)
+        if self.ledger is not None:
+            self.ledger.board(self.ids.view(self.num_envs, n * q).gather(1, where).view_as(seats), boards, now)
         seats = torch.where(boards, dest.view_as(seats).long(), seats)
         waited = now[:, None] - self.arrival_step.view(self.num_envs, n * q).gather(1, where)
         bins = waited.clamp(0, self.wait_histogram.shape[1] - 1).long()

@@ -20,6 +20,7 @@ from uam_torchrl.env.actions import MOVE_DIRECTIONS, NUM_ACTIONS, Action, move_t
 from uam_torchrl.env.config import EnvConfig, hourly_profile
 from uam_torchrl.env.energy import charge_step_kwh, cruise_power_w, energy_kwh, hover_power_w
 from uam_torchrl.env.layout import observation_layout, state_layout
+from uam_torchrl.env.ledger import PassengerLedger
 from uam_torchrl.env.map import load_map
 from uam_torchrl.env.observation import GROUP
 from uam_torchrl.env.passengers import EMPTY_SEAT, PassengerQueues, gravity_probabilities
@@ -90,7 +91,8 @@ class UAMEnv(EnvBase):
 
     Keys (B = num_envs, J agents): ("agents", "observation"|"action_mask"|"action"|"reward"),
     ("agents", "info", counter), "state", ("info", counter), "done"/"terminated"/"truncated".
-    See docs/environment.md for every field.
+    See docs/environment.md for every field. ``record_passengers=True``: ``env.ledger`` (a
+    PassengerLedger, env/ledger.py) records every passenger's fate; the step then runs eager.
     """
 
     batch_locked = True
@@ -102,6 +104,7 @@ class UAMEnv(EnvBase):
         num_envs: int = 1,
         device: str | torch.device = "cpu",
         seed: int | Sequence[int] | None = None,
+        record_passengers: bool = False,
     ):
         if config is None:
             config = EnvConfig()
@@ -130,12 +133,20 @@ class UAMEnv(EnvBase):
         self._setup_constants()
         self._make_specs()
         self._allocate_state()
+        # Every passenger by id, with its fate (env/ledger.py); None: nothing recorded, nothing spent.
+        self.ledger = None
+        if record_passengers:
+            self.ledger = PassengerLedger(
+                self.queues, self.num_agents, self.num_seats, self.num_steps, clock=lambda: self.t
+            )
         # ``seed`` a list: one random stream per seed, each over its block of num_envs / len(seed)
         # sub-environments (the seeds of ``run.py seeds=[...]``; env/streams.py).
         seeds = [seed] if seed is None or isinstance(seed, int) else [int(s) for s in seed]
         self._streams = Streams(num_envs, [0 if s is None else s for s in seeds], self.device)
         # The tensor phases of a step compiled (env.compile; auto: on a CPU from 1 024 environments).
         self.compiled = step_compile.resolve(config.compile, self.device, num_envs)
+        if self.ledger is not None:  # the ledger's hooks run in the eager step only
+            self.compiled = False
         self.set_seed(seeds[0] if seeds[0] is not None else int(torch.empty((), dtype=torch.int64).random_()))
         if len(seeds) > 1:
             self._streams.manual_seed(seeds)
@@ -433,6 +444,8 @@ class UAMEnv(EnvBase):
         # Out of place throughout: earlier tensordicts handed to the user share these tensors.
         b, j, n = self.num_envs, self.num_agents, self.num_vertiports
         m2 = mask[:, None]
+        if self.ledger is not None:  # a finished episode stays readable until the next one finishes
+            self.ledger.archive(mask & (self.t >= self.num_steps))
         self.t = torch.where(mask, 0, self.t)
         if self.config.initial_pads == "round_robin":
             pads = (torch.arange(j, device=self.device) % n).expand(b, j)
@@ -462,6 +475,8 @@ class UAMEnv(EnvBase):
         self.start_visited = torch.where(m2[..., None], start_onehot, self.start_visited)
         self.counters = {k: v.masked_fill(m2, 0.0) for k, v in self.counters.items()}
         self.episode = {k: v.masked_fill(mask, 0.0) for k, v in self.episode.items()}
+        if self.ledger is not None:
+            self.ledger.begin(mask, self.pad, self.start_hour)
         self.queues.clear(mask)
         # The initial queue is what `initial_queue_s` of ordinary arrivals before t = 0 leave behind.
         for k in range(self.initial_queue_steps):
@@ -502,7 +517,7 @@ class UAMEnv(EnvBase):
         outcome = self._phase("_fly", action, allowed, self.nearest_pad)
         # Passengers: arrive (a data-dependent number of draws: never compiled), give up, board.
         arrived, turned_away = self.queues.arrive(self.t, self._streams, rate_scale=self._demand_scale(self.t))
-        outcome.update(arrived=arrived, turned_away=turned_away, gave_up=self.queues.expire())
+        outcome.update(arrived=arrived, turned_away=turned_away, gave_up=self.queues.expire(self.t))
         return observation.pack(self, self._observed(self._phase("_finish", outcome)))
 
     def _observed(self, out: dict) -> dict:
@@ -586,6 +601,8 @@ class UAMEnv(EnvBase):
         self.lost = self.lost | runs_out
         # Passengers aboard an aircraft that goes down will never be served: they count as lost.
         stranded = ((self.seats >= 0) & runs_out[..., None]).sum((-1, -2))
+        if self.ledger is not None and self._lost_when_empty:  # only then can an aircraft go down
+            self.ledger.strand(runs_out, self.t + 1)
         self.seats = self.seats - (self.seats - EMPTY_SEAT) * runs_out[..., None]
         charging = acts & (action == _HOLD) & ~airborne
         if self.capacity_on:  # a charger each, first come first served (landing step, then agent index)
@@ -634,6 +651,8 @@ class UAMEnv(EnvBase):
         pad = self.pad.clamp_min(0)
         alight = landed[..., None] & (self.seats == pad[..., None])
         delivered = alight.sum(-1).float()
+        if self.ledger is not None:
+            self.ledger.alight(alight, self.t + 1)
         self.seats = self.seats - (self.seats - EMPTY_SEAT) * alight
         landed_here = (pad[..., None] == self._vertiport_ids) & landed[..., None]
         first_visit = (landed_here & ~self.visited).any(-1)
