@@ -50,7 +50,10 @@ MAPS = {
 # (argv, what the one line must say). {name} is a path in the workspace below.
 CASES = [
     # The command line and Hydra's composition.
-    (["algo=ppo_magic"], r"Could not find 'algo/ppo_magic' Available options in 'algo': commnet_ctde, .*monte_carlo$"),
+    (
+        ["algo=ppo_magic"],
+        r"Could not find 'algo/ppo_magic' Available options in 'algo': commnet_ctde, .*monte_carlo, oracle_plan$",
+    ),
     (["obs=partial"], r"Could not find 'obs/partial' .*fomdp, pomdp"),
     (["train=forever"], r"Could not find 'train/forever' .*paper, smoke"),
     (["env=mars"], r"Could not find 'env/mars' .*dallas"),

@@ -270,22 +270,26 @@ def test_every_combination_either_builds_or_is_refused_by_name(trainer):
     from uam_torchrl.env import EnvConfig, UAMEnv
 
     env = UAMEnv(EnvConfig(episode_length_s=300.0), num_envs=2, seed=0)
+    # The plan is made for the evaluation it plays: this env's episodes.
+    plays_here = {"oracle_plan": {"eval_seed": 0, "eval_episodes": 2, "eval_num_envs": 2, "time_limit_s": 1.0}}
     built = 0
     for actor in REGISTRY["actor"].values():
         for critic in REGISTRY["critic"].values():
-            parts = Components(REGISTRY["trainer"][trainer].schema(), actor.schema(), critic.schema())
+            actor_config = actor.schema(**plays_here.get(actor.schema.name, {}))
+            parts = Components(REGISTRY["trainer"][trainer].schema(), actor_config, critic.schema())
             try:
                 parts.validate()
             except ValueError as refusal:
                 assert "is not allowed" in str(refusal) and ("actor = " in str(refusal) or "critic = " in str(refusal))
                 continue
             algo = build_algorithm(parts, env)
+            env.set_seed(0)  # every rollout plays the same episodes: those oracle_plan planned
             with torch.no_grad():  # as the collector does
                 batch = env.rollout(env.num_steps, policy=algo.policy, break_when_any_done=False)
             assert algo.update(batch) == {} or algo.updates > 0
             built += 1
-    # td_ac/ppo: 3 network actors × 2 critics; dqn: 3 actors; none: random, greedy and greedy_local.
-    assert built == {"td_ac": 6, "ppo": 6, "dqn": 3, "none": 3}[trainer]
+    # td_ac/ppo: 3 network actors × 2 critics; dqn: 3 actors; none: random, greedy, greedy_local, oracle_plan.
+    assert built == {"td_ac": 6, "ppo": 6, "dqn": 3, "none": 4}[trainer]
 
 
 def test_swapping_a_group_on_the_command_line_is_a_preset_without_its_file():

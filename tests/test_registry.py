@@ -93,7 +93,7 @@ def test_the_makefile_names_only_presets():
 
 
 def test_the_baselines_are_the_presets_that_train_nothing():
-    assert set(untrained_presets()) == {"monte_carlo", "greedy", "greedy_local"}
+    assert set(untrained_presets()) == {"monte_carlo", "greedy", "greedy_local", "oracle_plan"}
 
 
 def test_a_misspelt_name_is_found():

@@ -64,7 +64,9 @@ def preset_name_and_label(preset: str) -> tuple[str, str]:
     return raw.algo.name, raw.get("label") or raw.algo.name
 
 
-EVERY_SETTING = [(a, "pomdp") for a in algorithm_presets()] + [("commnet_ctde", "fomdp")]
+# oracle_plan solves a MIP per evaluation episode: tests/test_oracle.py runs it on a short episode.
+TRAINED_HERE = [a for a in algorithm_presets() if a != "oracle_plan"]
+EVERY_SETTING = [(a, "pomdp") for a in TRAINED_HERE] + [("commnet_ctde", "fomdp")]
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +76,7 @@ def every_setting(tmp_path_factory) -> Path:
     sweep = tmp_path_factory.mktemp("every_setting")
     common = ["train=smoke", "logger=csv", "eval.episodes=2", "eval.num_envs=2", "eval.video=false"]
     subdir = "hydra.sweep.subdir=${hydra:runtime.choices.algo}_${env.obs_mode}"
-    for obs, algos in (("pomdp", algorithm_presets()), ("fomdp", ["commnet_ctde"])):
+    for obs, algos in (("pomdp", TRAINED_HERE), ("fomdp", ["commnet_ctde"])):
         done = run_py(sweep, "-m", f"algo={','.join(algos)}", f"obs={obs}", *common, f"hydra.sweep.dir={sweep}", subdir)
         assert done.returncode == 0, done.stderr[-3000:]
     return sweep

@@ -371,6 +371,30 @@ class LocalGreedyActorConfig(GreedyActorConfig):
     name: str = "greedy_local"
 
 
+@register("actor", build="uam_torchrl.oracle.episodes:oracle_plan_actor")
+@dataclass
+class OraclePlanActorConfig(_Choice):
+    """The perfect-information plan (uam_torchrl.oracle): an integer solution of the bound's model
+    for each evaluation episode, flown step by step. It is given every arrival of the episodes in
+    advance, so it is never a like-for-like rule, a teacher or a reference (not a dispatch rule). It
+    plans for the evaluation its ``eval_*`` name (the preset takes the run's ``eval``), on first use."""
+
+    learnable: ClassVar[bool] = False
+    uses_future_information: ClassVar[bool] = True
+    name: str = "oracle_plan"
+    eval_seed: int = 2023
+    eval_episodes: int = 100
+    eval_num_envs: int = 100
+    time_limit_s: float = 20.0  # HiGHS's branch and bound, per episode
+
+    def validate(self) -> None:
+        check_int("actor.eval_episodes", self.eval_episodes, low=1)
+        check_int("actor.eval_num_envs", self.eval_num_envs, low=1)
+        check_number("actor.time_limit_s", self.time_limit_s, low=0.0)
+        if isinstance(self.eval_seed, bool) or not isinstance(self.eval_seed, int):
+            raise ValueError(f"actor.eval_seed = {self.eval_seed!r} is not allowed; expected an integer")
+
+
 def dispatch_rules(*, reads_global_state: bool | None = None) -> tuple[str, ...]:
     """The registered actors that are dispatch rules (fixed, acting on purpose: teachers for
     train.imitate, references for the report); with ``reads_global_state``, only those that do (True)
