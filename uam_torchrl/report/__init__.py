@@ -1,15 +1,18 @@
 """The report of a sweep: results.md (Tables ①–④ beside the paper's, claims checked), figures
 (PNG + PDF), an offline dashboard (index.html) and the evaluations in marl-eval's layout
-(marl_eval.json), from the run directories' files alone.
+(marl_eval.json), from the run directories' files alone; with ``--bound oracle.json``, each
+setting's share of the perfect-information bound (report/bound.py) in the tables and claims, and
+rliable's figures of it (report/precipice.py).
 
-    python -m uam_torchrl.report <multirun dir> [<more dirs> ...] [--out <dir>] [--compact]
+    python -m uam_torchrl.report <multirun dir> [<more dirs> ...] [--out <dir>] [--compact] [--bound <oracle.json>]
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from uam_torchrl.report.claims import Claim, check_claims, split_claims, unchecked_lines
 from uam_torchrl.report.dashboard import RUN_PAGES, write_dashboard
@@ -17,6 +20,9 @@ from uam_torchrl.report.figures import Figure, all_figures
 from uam_torchrl.report.marl_eval import write_marl_eval
 from uam_torchrl.report.runs import FailedRun, ReportError, Run, discover, group_settings
 from uam_torchrl.report.tables import Table, all_tables, claims_table, final_rewards
+
+if TYPE_CHECKING:
+    from uam_torchrl.report.bound import BoundReport
 
 __all__ = ["Report", "ReportError", "build_report"]
 RESULTS_MD = "results.md"
@@ -33,13 +39,28 @@ class Report:
     figures: list[Figure]
     results_md: Path
     index_html: Path
+    bound: "BoundReport | None" = None  # report/bound.py's, with --bound
+    bound_figures: list[Figure] = field(default_factory=list)
 
 
 def results_markdown(
-    sources: list[Path], runs, failed, notes, claims, tables, figures, out_dir: Path, out_given: bool, compact: bool
+    sources: list[Path],
+    runs,
+    failed,
+    notes,
+    claims,
+    tables,
+    figures,
+    out_dir: Path,
+    out_given: bool,
+    compact: bool,
+    bound=None,
+    bound_figures=(),
+    bound_path: Path | None = None,
 ) -> str:
     command = " ".join(str(s) for s in sources) + (f" --out {out_dir}" if out_given else "")
-    command += " --compact" if compact else ""
+    command += f" --bound {bound_path}" if bound is not None else ""
+    command += " --compact" if compact else ""  # last, where report/compact.py puts it
     lines = [
         "# Results: reproduction of Park et al. (IEEE T-IV 2023), Section V",
         "",
@@ -60,6 +81,8 @@ def results_markdown(
         lines += [heading, "", *(f"- {item}" for item in items), ""]
     lines += ["## Tables", ""]
     lines += [t.markdown() for t in tables]
+    if bound is not None:
+        lines += ["## The perfect-information bound", "", bound.markdown(list(bound_figures), out_dir)]
     lines += ["## Figures", ""]
     for figure in figures:
         png = figure.png.relative_to(out_dir).as_posix()
@@ -69,11 +92,18 @@ def results_markdown(
 
 
 def build_report(
-    sources: list[str | Path] | str | Path, out_dir: str | Path | None = None, *, compact: bool = False
+    sources: list[str | Path] | str | Path,
+    out_dir: str | Path | None = None,
+    *,
+    compact: bool = False,
+    bound: str | Path | None = None,
 ) -> Report:
     """Read every run under ``sources`` and write the report into ``out_dir`` (default:
     ``<first source>/report``). ``compact``: results.md, index.html and PNG figures only (no page
-    per run, no PDFs), what a committed report holds (docs/paper)."""
+    per run, no PDFs), what a committed report holds (docs/paper). ``bound``: an oracle.json
+    (python -m uam_torchrl.oracle) for the runs' evaluation episodes; the report then gives each
+    setting's share of its perfect-information bound (refused, before anything is written, when
+    it is not for the runs' evaluation)."""
     sources = [Path(s) for s in ([sources] if isinstance(sources, (str, Path)) else sources)]
     if not sources:
         raise ReportError(
@@ -88,21 +118,47 @@ def build_report(
                 seen.add(item.path.resolve())
                 (runs if isinstance(item, Run) else failed).append(item)
     settings, notes = group_settings(runs)
+    bound_report = None
+    if bound is not None:
+        from uam_torchrl.report.bound import from_settings  # rliable and its plots only when asked
+
+        bound_report = from_settings(settings, bound)
+    share_of_bound = bound_report.interval if bound_report is not None else None
     out_given = out_dir is not None
     out_dir = Path(out_dir) if out_given else sources[0] / "report"
     out_dir.mkdir(parents=True, exist_ok=True)
-    for stale in (*(out_dir / "figures").glob("fig*.p[nd][gf]"), *(out_dir / RUN_PAGES).glob("*.html")):
+    stale_files = (
+        *(out_dir / "figures").glob("fig*.p[nd][gf]"),
+        *(out_dir / "figures").glob("bound_*.p[nd][gf]"),
+        *(out_dir / RUN_PAGES).glob("*.html"),
+    )
+    for stale in stale_files:
         stale.unlink()  # the report's own files from an earlier report of other runs
     if (out_dir / RUN_PAGES).is_dir() and not any((out_dir / RUN_PAGES).iterdir()):
         (out_dir / RUN_PAGES).rmdir()
-    tables = all_tables(settings)
+    tables = all_tables(settings, share_of_bound)
     write_marl_eval(settings, out_dir)
-    claims = check_claims(settings, final_rewards)
+    claims = check_claims(settings, final_rewards, share_of_bound)
     figures, figure_notes = all_figures(settings, out_dir / "figures", pdf=not compact)
+    bound_figures = bound_report.draw(out_dir / "figures", pdf=not compact) if bound_report is not None else []
     notes = notes + figure_notes
     results_md = out_dir / RESULTS_MD
     results_md.write_text(
-        results_markdown(sources, runs, failed, notes, claims, tables, figures, out_dir, out_given, compact)
+        results_markdown(
+            sources,
+            runs,
+            failed,
+            notes,
+            claims,
+            tables,
+            figures,
+            out_dir,
+            out_given,
+            compact,
+            bound_report,
+            bound_figures,
+            Path(bound) if bound is not None else None,
+        )
     )
     index = write_dashboard(
         out_dir,
@@ -114,5 +170,8 @@ def build_report(
         tables=tables,
         figures=figures,
         run_pages=not compact,
+        bound_table=bound_report.table() if bound_report is not None else None,
+        bound_notes=bound_report.notes if bound_report is not None else (),
+        bound_figures=bound_figures,
     )
-    return Report(out_dir, runs, failed, notes, claims, tables, figures, results_md, index)
+    return Report(out_dir, runs, failed, notes, claims, tables, figures, results_md, index, bound_report, bound_figures)

@@ -1,4 +1,4 @@
-"""python -m uam_torchrl.report <multirun dir> [<more dirs> ...] [--out <dir>] [--compact]"""
+"""python -m uam_torchrl.report <multirun dir> [<more dirs> ...] [--out <dir>] [--compact] [--bound <oracle.json>]"""
 
 from __future__ import annotations
 
@@ -25,9 +25,15 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="results.md, index.html and PNG figures only: no page per run and no PDFs (what docs/paper holds)",
     )
+    parser.add_argument(
+        "--bound",
+        default=None,
+        help="an oracle.json (python -m uam_torchrl.oracle) for the runs' evaluation episodes: adds each "
+        "setting's share of the perfect-information bound to the tables and claims, with rliable's figures",
+    )
     args = parser.parse_args(argv)
     try:
-        report = build_report(args.sources, args.out, compact=args.compact)
+        report = build_report(args.sources, args.out, compact=args.compact, bound=args.bound)
     except ReportError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

@@ -34,6 +34,7 @@ class Claim:
     claim: str
     verdict: str  # holds | does not hold | inconclusive | not checked
     evidence: str
+    compared: tuple[tuple[str, str], ...] = ()  # the (label, obs) settings it reads
 
 
 def verdict_of(p: Interval) -> str:
@@ -111,7 +112,12 @@ def pairwise_claim(
     text: str, evidence: Evidence, pairs: list[tuple[str, str]], obs: str, metric: str, *, lower_is_better: bool = False
 ) -> Claim:
     parts = [compare(evidence, a, b, obs, metric, lower_is_better=lower_is_better) for a, b in pairs]
-    return Claim(text, combine([v for v, _ in parts]), join_parts(parts))
+    return Claim(text, combine([v for v, _ in parts]), join_parts(parts), _settings(pairs, obs))
+
+
+def _settings(pairs, obs: str) -> tuple[tuple[str, str], ...]:
+    """The (label, obs) settings of ``pairs`` of labels, each once, in order."""
+    return tuple(dict.fromkeys((label, obs) for pair in pairs for label in pair))
 
 
 def join_parts(parts: list[tuple[str, str]]) -> str:
@@ -138,6 +144,7 @@ def fold_claim(evidence: Evidence, label: str = "commnet_ctde") -> Claim:
         verdict_at_least(ratio, FIVE_FOLD),
         f"{label} {iqm_interval(a).format()} vs Monte Carlo {iqm_interval(b).format()} "
         f"services per episode: ratio of IQMs {ratio.format(1)}×",
+        _settings([(label, "monte_carlo")], "pomdp"),
     )
 
 
@@ -164,18 +171,20 @@ def per_seed_fold_claim(evidence: Evidence, label: str = "commnet_ctde") -> Clai
         rows.append(f"seed {run.seed}: {served:.2f} vs {base:.2f} ({fold:.1f}×), lost {lost:.2f} vs {base_lost:.2f}")
     if not rows:
         return Claim(text, NOT_CHECKED, "no seed run by both")
-    return Claim(text, HOLDS if ok else FAILS, "; ".join(rows))
+    return Claim(text, HOLDS if ok else FAILS, "; ".join(rows), _settings([(label, "monte_carlo")], "pomdp"))
 
 
 def observability_claims(evidence: Evidence) -> list[Claim]:
     text = "The proposed method earns more reward in POMDP than in FOMDP (final training reward)"
     verdict, line = compare_across_obs(evidence, "commnet_ctde")
-    claims = [Claim(text, verdict, line)]
+    claims = [Claim(text, verdict, line, (("commnet_ctde", "pomdp"), ("commnet_ctde", "fomdp")))]
     # The paper: "among DRL algorithms that successfully trained policies, only CTDE results in higher
     # reward values in POMDP than in FOMDP"; its DQN (0.131 vs 0.111) is the failed exception.
     text = "…and only it: Hybrid, DNN and IAC earn less in POMDP than in FOMDP"
-    parts = [compare_across_obs(evidence, label, pomdp_better=False) for label in ("hybrid", "dnn", "iac")]
-    claims.append(Claim(text, combine([v for v, _ in parts]), join_parts(parts)))
+    labels = ("hybrid", "dnn", "iac")
+    parts = [compare_across_obs(evidence, label, pomdp_better=False) for label in labels]
+    compared = tuple((label, obs) for label in labels for obs in ("pomdp", "fomdp"))
+    claims.append(Claim(text, combine([v for v, _ in parts]), join_parts(parts), compared))
     return claims
 
 
@@ -204,11 +213,15 @@ def fairness_claim(evidence: Evidence) -> Claim:
     verdict = combine([v for v, _ in parts])
     served = evidence.values("commnet_ctde", "pomdp", SERVICES)
     evidence_text = join_parts(parts)
+    compared = _settings([("commnet_ctde", "hybrid", "iac")], "pomdp")
     if verdict == HOLDS and served is not None and not (served > 0).any():
         return Claim(
-            text, FAILS, "lowest only because the proposed method serves no one (variance 0); " + evidence_text
+            text,
+            FAILS,
+            "lowest only because the proposed method serves no one (variance 0); " + evidence_text,
+            compared,
         )
-    return Claim(text, verdict, evidence_text)
+    return Claim(text, verdict, evidence_text, compared)
 
 
 # The hand-written rules that read no more than an actor's observation (issue #28), by their
@@ -266,6 +279,7 @@ def rule_share(evidence: Evidence, learned_labels: list[str]) -> Claim:
         verdict_at_least(share, RULE_SHARE_GOAL),
         f"best: {best} {iqm_interval(learned).format()} vs {rule} "
         f"{iqm_interval(reference).format()}: share of IQMs {share.format(2)}",
+        _settings([pair], "pomdp"),
     )
 
 
@@ -327,7 +341,10 @@ def learned_against_rule(
     return rule, iqm_interval(reference), rows
 
 
-def check_claims(settings: dict[tuple[str, str], Setting], final_rewards) -> list[Claim]:
+def check_claims(settings: dict[tuple[str, str], Setting], final_rewards, share_of_bound=None) -> list[Claim]:
+    """Every claim; with ``share_of_bound`` ((label, obs) -> Interval or None: report/bound.py's IQM
+    share of the perfect-information bound), each decided claim's evidence ends with the share of
+    the settings it compares."""
     evidence = Evidence(settings, final_rewards)
     claims = [
         pairwise_claim(
@@ -372,7 +389,22 @@ def check_claims(settings: dict[tuple[str, str], Setting], final_rewards) -> lis
     learned = learned_labels(settings)
     claims.append(rule_share(evidence, learned))
     claims.append(beats_rule(evidence, learned))
+    if share_of_bound is not None:
+        for claim in claims:
+            with_bound(claim, share_of_bound)
     return claims
+
+
+def with_bound(claim: Claim, share_of_bound) -> Claim:
+    """``claim`` with the share of the bound of the settings it compares appended to its evidence
+    (a claim not checked is left as it is: its evidence says what is missing)."""
+    if claim.verdict == NOT_CHECKED:
+        return claim
+    shares = [(label, obs, share_of_bound(label, obs)) for label, obs in claim.compared]
+    shares = [f"{label} {obs.upper()} {share.format(3)}" for label, obs, share in shares if share is not None]
+    if shares:
+        claim.evidence += "; share of the perfect-information bound, IQM [95 % CI]: " + ", ".join(shares)
+    return claim
 
 
 # learner -> (CommNet + centralized critic, Hybrid, DNN, CommNet + independent critics)

@@ -110,6 +110,23 @@ def claims_html(claims: list[Claim]) -> str:
     return table + note
 
 
+def bound_html(out_dir: Path, table: Table | None, notes, figures) -> str:
+    """The share of the perfect-information bound beside the claims: its notes, table and rliable's
+    figures, side by side where the page is wide enough; "" without a bound."""
+    if table is None:
+        return ""
+    notes_html = "".join(f"<p class='note'>{_esc(n)}</p>" for n in notes)
+    figures_html = "".join(  # the interval estimates (four panels side by side) get a row of their own
+        f"<div class='beside{' wide' if f.key.endswith('interval_estimates') else ''}'>{figure_html(f, out_dir)}</div>"
+        for f in figures
+    )
+    style = (
+        "<style>.row{display:flex;flex-wrap:wrap;gap:1rem}.beside{flex:1 1 340px;min-width:300px}"
+        ".wide{flex-basis:100%}</style>"
+    )
+    return f"{style}<div id='bound'>{notes_html}{table_html(table)}<div class='row'>{figures_html}</div></div>"
+
+
 def _data_uri(png: Path) -> str:
     return "data:image/png;base64," + base64.b64encode(png.read_bytes()).decode()
 
@@ -234,8 +251,13 @@ def write_dashboard(
     tables: list[Table],
     figures: list[Figure],
     run_pages: bool = True,
+    bound_table: Table | None = None,
+    bound_notes=(),
+    bound_figures=(),
 ) -> Path:
-    """index.html in ``out_dir``, and with ``run_pages`` a page per run in ``out_dir``/runs/."""
+    """index.html in ``out_dir``, and with ``run_pages`` a page per run in ``out_dir``/runs/; with
+    ``bound_table`` (report/bound.py), the share of the perfect-information bound and its figures
+    beside the claims."""
     runs_dir = out_dir / RUN_PAGES
     if run_pages:
         runs_dir.mkdir(parents=True, exist_ok=True)
@@ -268,7 +290,8 @@ def write_dashboard(
         "<nav><a href='#claims'>claims</a><a href='#tables'>tables</a><a href='#figures'>figures</a>"
         "<a href='#runs'>runs</a></nav>"
         f"<h2 id='claims'>Headline claims</h2>{claims_html(claims)}"
-        "<h2 id='tables'>Tables</h2>"
+        + bound_html(out_dir, bound_table, bound_notes, bound_figures)
+        + "<h2 id='tables'>Tables</h2>"
         + "".join(table_html(t) for t in tables)
         + "<h2 id='figures'>Figures</h2>"
         + "".join(figure_html(f, out_dir) for f in figures)

@@ -110,7 +110,23 @@ def reward_table(settings, key: str, number: str, group: tuple[str, ...], purpos
     )
 
 
-def service_table(settings) -> Table:
+BOUND_HEADER = "share of bound, IQM [95 % CI]"
+BOUND_NOTE = (
+    " Share of bound: each seed's passengers delivered per evaluation episode over that episode's "
+    "perfect-information upper bound (oracle.json), averaged over the episodes; IQM [bootstrap 95 % CI] "
+    "over seeds (see the section on the bound)."
+)
+
+
+def _bound_cells(share_of_bound, label: str, obs: str) -> list[str]:
+    """The share-of-bound cell of a row, or none without ``share_of_bound``."""
+    if share_of_bound is None:
+        return []
+    share = share_of_bound(label, obs)
+    return [share.format(3) if share is not None else "–"]
+
+
+def service_table(settings, share_of_bound=None) -> Table:
     rows = []
     for label in ordered_labels(settings):
         if (label, "pomdp") not in settings:
@@ -125,6 +141,7 @@ def service_table(settings) -> Table:
                 _paper(ref.get("landings")),
                 _estimate(settings, label, "pomdp", "vertiport_types_per_agent_incl_start").format(3),
                 _paper(ref.get("vertiport_types")),
+                *_bound_cells(share_of_bound, label, "pomdp"),
                 _seeds(settings, label, "pomdp"),
             ]
         )
@@ -139,13 +156,15 @@ def service_table(settings) -> Table:
             "(paper)",
             "vertiport types / agent, incl. start pad (ours)",
             "(paper)",
+            *([BOUND_HEADER] if share_of_bound is not None else []),
             "seeds",
         ],
         rows,
         "Each seed's value is the mean over its evaluation episodes (fixed evaluation seeds); mean ± 95 % "
         "CI over seeds. Services: passengers delivered by all agents in one episode. "
         + START_PAD_NOTE
-        + " metrics.json keeps the counts after the start too (landings_per_agent, vertiport_types_per_agent).",
+        + " metrics.json keeps the counts after the start too (landings_per_agent, vertiport_types_per_agent)."
+        + (BOUND_NOTE if share_of_bound is not None else ""),
     )
 
 
@@ -234,7 +253,7 @@ def safety_table(settings) -> Table:
     )
 
 
-def iqm_table(settings) -> Table:
+def iqm_table(settings, share_of_bound=None) -> Table:
     rows = []
     for label in ordered_labels(settings):
         for obs in ("pomdp", "fomdp"):
@@ -249,6 +268,7 @@ def iqm_table(settings) -> Table:
                     obs.upper(),
                     iqm_interval(services).format(),
                     iqm_interval(final_rewards(setting)).format(),
+                    *_bound_cells(share_of_bound, label, obs),
                     per_seed,
                     str(len(setting.runs)),
                 ]
@@ -261,13 +281,14 @@ def iqm_table(settings) -> Table:
             "obs",
             "services / episode, IQM [95 % CI]",
             "final training reward, IQM [95 % CI]",
+            *([BOUND_HEADER] if share_of_bound is not None else []),
             "services by seed",
             "seeds",
         ],
         rows,
         "The interquartile mean drops the lowest and highest quarter of the seeds (one of five; none of "
         "three) and averages the rest; the CI is a percentile bootstrap over seeds (TorchRL's "
-        "bootstrap_estimate, 2 000 resamples, fixed generator).",
+        "bootstrap_estimate, 2 000 resamples, fixed generator)." + (BOUND_NOTE if share_of_bound is not None else ""),
     )
 
 
@@ -383,7 +404,7 @@ def operations_table(settings) -> Table | None:
     )
 
 
-def rule_table(settings) -> Table | None:
+def rule_table(settings, share_of_bound=None) -> Table | None:
     """Table ⑩: each learned policy against the best rule with no more information than an actor
     (claims.reference_rule), POMDP; None when no rule or no learned policy ran."""
     rule, reference, comparisons = learned_against_rule(settings, final_rewards)
@@ -397,6 +418,7 @@ def rule_table(settings) -> Table | None:
             c.p.format(),
             f"**{c.beats}**",
             f"**{c.reaches_target}**",
+            *_bound_cells(share_of_bound, c.label, "pomdp"),
             str(c.seeds),
         ]
         for c in comparisons
@@ -411,6 +433,7 @@ def rule_table(settings) -> Table | None:
             f"P(seed > {rule})",
             f"serves more than {rule}",
             f"reaches {RULE_SHARE_TARGET:.0%} of it",
+            *([BOUND_HEADER] if share_of_bound is not None else []),
             "seeds",
         ],
         rows,
@@ -418,19 +441,22 @@ def rule_table(settings) -> Table | None:
         "from the global state). Each learned setting is compared on its own, none chosen by its "
         "result. P is the probability of improvement over the rule's seeds (a deterministic rule gives "
         "every seed the same value), with its verdict as in the claims; the share's verdict holds when "
-        f"its whole CI reaches {RULE_SHARE_TARGET:.0%}.",
+        f"its whole CI reaches {RULE_SHARE_TARGET:.0%}." + (BOUND_NOTE if share_of_bound is not None else ""),
     )
 
 
-def all_tables(settings) -> list[Table]:
-    imitation, operations, against_rule = imitation_table(settings), operations_table(settings), rule_table(settings)
+def all_tables(settings, share_of_bound=None) -> list[Table]:
+    """Every table; with ``share_of_bound`` ((label, obs) -> Interval or None, report/bound.py),
+    Tables ③, ⑥ and ⑩ gain a column of each setting's share of the perfect-information bound."""
+    imitation, operations = imitation_table(settings), operations_table(settings)
+    against_rule = rule_table(settings, share_of_bound)
     return [
         reward_table(settings, "table1", "①", paper.COMMNET_GROUP, "the effect of CommNet"),
         reward_table(settings, "table2", "②", paper.CTDE_GROUP, "the effect of CTDE"),
-        service_table(settings),
+        service_table(settings, share_of_bound),
         variance_table(settings),
         safety_table(settings),
-        iqm_table(settings),
+        iqm_table(settings, share_of_bound),
         passenger_table(settings),
         *([imitation] if imitation is not None else []),
         *([operations] if operations is not None else []),
