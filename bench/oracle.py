@@ -8,6 +8,7 @@ directory; a setting whose oracle.json exists already is not run again: its own 
 the report says so. The size of episode 0's model is measured here.
 
     python bench/oracle.py [--settings paper scale] [--out bench/results/oracle]
+    python bench/oracle.py --one-lp scale [--time-limit-s 1800]    # episode 0's LP alone
 """
 
 from __future__ import annotations
@@ -25,19 +26,28 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
 SETTINGS = {
     # name: (overrides, out directory, target minutes, what the target covers)
-    "paper": ([], "docs/paper", 30.0, "100 episodes, bound and plan"),
-    "operations": (["env=operations"], "docs/operations", None, "100 episodes, bound and plan"),
+    "paper": ([], "docs/paper", 30.0, "100 episodes, the LP bound and the plan"),
+    "operations": (["env=operations", "plan=false"], "docs/operations", None, "100 episodes, the LP bound"),
+    # +experiment=scale's evaluation: 20 episodes at once (conf/experiment/scale.yaml). Its LP (1.7 M
+    # columns) takes longer than the target for one episode (--one-lp scale): the reachability bound.
     "scale": (
-        ["env.map_file=dfw_metro", "env.num_agents=100", "plan=false", "first=20"],
+        [
+            "env.map_file=dfw_metro",
+            "env.num_agents=100",
+            "eval.episodes=20",
+            "eval.num_envs=20",
+            "plan=false",
+            "bound=reachability",
+        ],
         "bench/results/oracle_scale",
         60.0,
-        "20 episodes, bound only",
+        "20 episodes, the reachability bound",
     ),
 }
 
 
-def model_size(overrides: list[str]) -> dict:
-    """Columns, rows and nonzeros of episode 0's bound model, and the seconds to build it."""
+def episode_zero(overrides: list[str]):
+    """Episode 0's bound model of a setting, and the seconds to build it."""
     from uam_torchrl.cli import compose_config, composed_run
     from uam_torchrl.env import UAMEnv
     from uam_torchrl.episodes import evaluation_passengers
@@ -51,9 +61,32 @@ def model_size(overrides: list[str]) -> dict:
         instance_of(env, episode.start_pads, episode.origin, episode.destination, episode.arrival_step,
                     episode.deadline_step)
     )  # fmt: skip
-    built_s = time.perf_counter() - started
+    return network, time.perf_counter() - started
+
+
+def model_size(overrides: list[str]) -> dict:
+    """Columns, rows and nonzeros of episode 0's bound model, and the seconds to build it."""
+    network, built_s = episode_zero(overrides)
     nonzeros = sum(len(rows) for rows in network.builder.entries_row)
     return {"columns": network.builder.size, "rows": network.builder.num_rows, "nonzeros": nonzeros, "build_s": built_s}
+
+
+def one_lp(name: str, time_limit_s: float) -> dict:
+    """Episode 0's bound LP of a setting alone, with a time limit: what one episode costs."""
+    from uam_torchrl.oracle import solve_bound
+
+    network, built_s = episode_zero(SETTINGS[name][0])
+    solution = solve_bound(network, time_limit_s=time_limit_s)
+    return {
+        "setting": name,
+        "columns": network.builder.size,
+        "rows": network.builder.num_rows,
+        "build_s": built_s,
+        "time_limit_s": time_limit_s,
+        "status": solution.status,
+        "upper_bound": solution.objective,
+        "lp_s": solution.seconds,
+    }
 
 
 def run_setting(name: str, timeout_s: float) -> dict:
@@ -82,6 +115,9 @@ def run_setting(name: str, timeout_s: float) -> dict:
             source=str(record_path.relative_to(ROOT)),
         )
         row["holds"] = None if target_min is None else row["wall_min"] <= target_min
+    one_lp_file = RESULTS / f"oracle_{name}_lp.json"
+    if one_lp_file.exists():  # what the LP of episode 0 alone took (--one-lp)
+        row["one_lp"] = {k: json.loads(one_lp_file.read_text())[k] for k in ("status", "lp_s", "time_limit_s")}
     else:
         row.update(episodes=0, wall_min=wall_s / 60, holds=False)
     return row
@@ -108,6 +144,14 @@ def table(rows: list[dict], header: dict) -> str:
             f"| {r['setting']} | {r['covers']} | {model} | {r['episodes']} | {r['wall_min']:.1f} | {bound} | {plan} | "
             f"{target} | {holds} | {r['status']} |"
         )
+    for r in rows:
+        if "one_lp" in r:
+            lp = r["one_lp"]
+            lines.append(
+                f"\n{r['setting']}: episode 0's LP alone (`python bench/oracle.py --one-lp {r['setting']}`, "
+                f"`bench/results/oracle_{r['setting']}_lp.md`): {lp['status']} after {lp['lp_s']:.0f} s "
+                f"(limit {lp['time_limit_s']:.0f} s)."
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -116,8 +160,20 @@ def main() -> None:
     parser.add_argument("--settings", nargs="+", default=["paper", "scale"], choices=sorted(SETTINGS))
     parser.add_argument("--timeout-min", type=float, default=90.0, help="stop a setting's command after this")
     parser.add_argument("--out", default=str(RESULTS / "oracle"))
+    parser.add_argument("--one-lp", choices=sorted(SETTINGS), help="only episode 0's bound LP of this setting")
+    parser.add_argument("--time-limit-s", type=float, default=1800.0, help="HiGHS's limit for --one-lp")
     args = parser.parse_args()
     header = report_header("oracle", threads=1)
+    if args.one_lp:
+        row = one_lp(args.one_lp, args.time_limit_s)
+        text = (
+            f"# Episode 0's bound LP, {args.one_lp}\n\n`python bench/oracle.py --one-lp {args.one_lp} --time-limit-s "
+            f"{args.time_limit_s:.0f}` on {header['cpu']}, {header['date']}: {row['columns']:,} columns, "
+            f"{row['rows']:,} rows, built in {row['build_s']:.1f} s; HiGHS (interior point, 1 thread): "
+            f"{row['status']} after {row['lp_s']:.0f} s, objective {row['upper_bound']:.2f}.\n"
+        )
+        write_report(RESULTS / f"oracle_{args.one_lp}_lp", {**header, **row}, text)
+        return
     rows = [run_setting(name, args.timeout_min * 60) for name in args.settings]
     write_report(args.out, {**header, "settings": rows}, table(rows, header))
 

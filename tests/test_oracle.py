@@ -313,3 +313,26 @@ def test_a_plan_refuses_an_evaluation_it_was_not_made_for(tmp_path):
     policy = plan_policy(UAMEnv(config), [r.plan for r in results], 1)
     with pytest.raises(RuntimeError, match="planned for another evaluation"):
         run_episodes(policy, config, EvalConfig(episodes=1, num_envs=1, seed=2, video=False))
+
+
+def test_the_reachability_bound_counts_the_passengers_an_unlimited_fleet_could_fetch_in_time(tmp_path):
+    from uam_torchrl.oracle.model import reachability_bound
+
+    leg = int(legs(tmp_path)[0, 1])
+    config = hand_config(tmp_path, 2, 1, 2 * leg, demand={"patience_s": leg * DT_S})
+    env = UAMEnv(config)
+    # Five A→B at 0 (an unlimited fleet takes them all), B→A at 0 (gone at state leg, when an aircraft
+    # from A lands), A→B at leg + 1 (cannot land by 2·leg).
+    passengers = [(0, 1, 0)] * 5 + [(1, 0, 0), (0, 1, leg + 1)]
+    origin, destination, arrival = (np.array([p[k] for p in passengers]) for k in range(3))
+    deadline = np.maximum(arrival + env.queues.patience_steps - 1, 0)
+    instance = instance_of(env, [0], origin, destination, arrival, deadline)
+    assert reachability_bound(instance) == 5
+    assert solve_bound(build_network(instance)).objective == pytest.approx(4)  # one aircraft, 4 seats
+    refused = subprocess.run(
+        [sys.executable, "-m", "uam_torchrl.oracle", "bound=reachability", f"out={tmp_path / 'x'}"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert refused.returncode == 2 and "bound = 'reachability' is not allowed with plan=true" in refused.stderr

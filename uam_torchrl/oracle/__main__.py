@@ -1,6 +1,7 @@
 """python -m uam_torchrl.oracle [env and eval overrides] out=<dir> [plan=true|false] [time_limit_s=20]
 [plan_stops=false|true] [threads=1] [first=K]: writes <dir>/oracle.json (see uam_torchrl.oracle);
-first=K solves the evaluation's first K episodes only."""
+first=K solves the evaluation's first K episodes only; bound=reachability (with plan=false) counts the passengers an
+unlimited fleet could deliver in time, where the LP is too large."""
 
 from __future__ import annotations
 
@@ -9,10 +10,19 @@ import sys
 import time
 from pathlib import Path
 
-OWN = {"out": None, "plan": "true", "time_limit_s": "20", "plan_stops": "false", "threads": "1", "first": None}
+OWN = {
+    "out": None,
+    "plan": "true",
+    "time_limit_s": "20",
+    "plan_stops": "false",
+    "threads": "1",
+    "first": None,
+    "bound": "lp",
+}
 USAGE = (
     "usage: python -m uam_torchrl.oracle [env=... env.*=... eval.seed=... eval.episodes=... eval.num_envs=...] "
-    "out=<dir> [plan=true|false] [time_limit_s=20] [plan_stops=false|true] [threads=1] [first=K]"
+    "out=<dir> [plan=true|false] [time_limit_s=20] [plan_stops=false|true] [threads=1] [first=K] "
+    "[bound=lp|reachability]"
 )
 
 
@@ -49,7 +59,14 @@ def parse(argv: list[str]) -> tuple[dict, list[str]]:
         "time_limit_s": _number("time_limit_s", own["time_limit_s"]),
         "threads": _number("threads", own["threads"], int),
         "first": None if own["first"] is None else _number("first", own["first"], int),
+        "bound": own["bound"],
     }
+    from uam_torchrl.oracle.episodes import BOUND_MODELS
+
+    if options["bound"] not in BOUND_MODELS:
+        raise ValueError(f"bound = {options['bound']!r} is not allowed; expected one of {BOUND_MODELS}")
+    if options["plan"] and options["bound"] != "lp":
+        raise ValueError(f"bound = {options['bound']!r} is not allowed with plan=true; add plan=false")
     return options, overrides
 
 
@@ -92,11 +109,12 @@ def main(argv: list[str]) -> None:
         plan_stops=options["plan_stops"],
         threads=options["threads"],
         first=options["first"],
+        bound_model=options["bound"],
         progress=progress,
     )
     plan_services = replay_plans(run.env, run.eval, results) if options["plan"] else None
     command = "python -m uam_torchrl.oracle " + " ".join(argv)
-    record = oracle_record(run.env, run.eval, results, plan_services, command=command)
+    record = oracle_record(run.env, run.eval, results, plan_services, command=command, bound_model=options["bound"])
     record["summary"]["wall_seconds"] = time.perf_counter() - started
     path = write_oracle(options["out"], record)
     print(json.dumps(record["summary"], indent=2))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import time
 from pathlib import Path
 from typing import Callable
 
@@ -12,13 +13,20 @@ from tensordict.nn import TensorDictModule
 from uam_torchrl.config import EvalConfig
 from uam_torchrl.env import EnvConfig, UAMEnv
 from uam_torchrl.oracle.instance import instance_of, relaxations
-from uam_torchrl.oracle.model import build_network, solve_bound, solve_plan
+from uam_torchrl.oracle.model import build_network, reachability_bound, solve_bound, solve_plan
 from uam_torchrl.oracle.plan import EpisodePlan, aircraft_schedules, plan_policy
 
 ORACLE_JSON = "oracle.json"
+# How the bound is computed: the LP of the network (the default), or the timing of each passenger
+# alone (reachability_bound: looser, for models too large to solve).
+BOUND_MODELS = ("lp", "reachability")
 # A plan below this share of the bound is searched for again, with twice the time: HiGHS's heuristics
 # sometimes stall on a poor incumbent (29 of 97 in one episode of the paper's setting, in 20 s).
 RETRY_BELOW = 0.9
+REACHABILITY_RELAXES = [
+    "bound = reachability: seats, the fleet's size and batteries are unlimited; a passenger counts if an aircraft "
+    "could stand on its origin within its window early enough to reach its destination by the end."
+]
 
 
 @dataclasses.dataclass
@@ -48,6 +56,7 @@ def solve_episodes(
     time_limit_s: float = 20.0,
     plan_stops: bool = False,
     retry: bool = True,
+    bound_model: str = "lp",
     threads: int = 1,
     first: int | None = None,
     progress: Callable[[EpisodeOracle], None] | None = None,
@@ -57,12 +66,26 @@ def solve_episodes(
     for twice ``time_limit_s``, for a plan below RETRY_BELOW of the bound."""
     from uam_torchrl.episodes import evaluation_passengers
 
+    if bound_model not in BOUND_MODELS:
+        raise ValueError(f"bound = {bound_model!r} is not allowed; expected one of {BOUND_MODELS}")
+    if plan and bound_model != "lp":
+        raise ValueError(
+            f"bound = {bound_model!r} is not allowed with plan=true: the plan starts from the LP's solution"
+        )
     env = UAMEnv(env_config, num_envs=1)
     results = []
     for episode in evaluation_passengers(env_config, eval_config)[:first]:
         instance = instance_of(
             env, episode.start_pads, episode.origin, episode.destination, episode.arrival_step, episode.deadline_step
         )
+        if bound_model == "reachability":
+            started = time.perf_counter()
+            value = reachability_bound(instance)
+            result = EpisodeOracle(episode.episode, len(episode.origin), value, "exact", time.perf_counter() - started)
+            results.append(result)
+            if progress is not None:
+                progress(result)
+            continue
         network = build_network(instance)
         bound = solve_bound(network, threads=threads)
         if not np.isfinite(bound.objective):
@@ -113,7 +136,9 @@ def replay_plans(env_config: EnvConfig, eval_config: EvalConfig, results: list[E
     return raw["services"].sum(-1).numpy()[: len(results)]
 
 
-def oracle_record(env_config: EnvConfig, eval_config: EvalConfig, results, plan_services, *, command: str) -> dict:
+def oracle_record(
+    env_config: EnvConfig, eval_config: EvalConfig, results, plan_services, *, command: str, bound_model: str = "lp"
+) -> dict:
     """oracle.json's contents."""
     env = UAMEnv(env_config, num_envs=1)
     episodes = [r.record() for r in results]
@@ -139,7 +164,8 @@ def oracle_record(env_config: EnvConfig, eval_config: EvalConfig, results, plan_
         "command": command,
         "env": dataclasses.asdict(env_config),
         "eval": {"seed": eval_config.seed, "episodes": eval_config.episodes, "num_envs": eval_config.num_envs},
-        "relaxations": relaxations(env),
+        "bound_model": bound_model,
+        "relaxations": relaxations(env) + (REACHABILITY_RELAXES if bound_model == "reachability" else []),
         "summary": summary,
         "episodes": episodes,
     }

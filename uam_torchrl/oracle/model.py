@@ -262,6 +262,20 @@ def _add_passengers(b: _Builder, inst: Instance, flights, flight_cols, wait_cols
     return delivered, boarding, (seat_rows_flight, seat_rows_wait)
 
 
+def reachability_bound(instance: Instance) -> float:
+    """The passengers some aircraft could still fetch and deliver in time, were seats, fleet and
+    batteries unlimited: a group counts if an aircraft can stand on its origin (from the nearest start
+    pad, legs and stops as fast as the network allows) within its window, early enough to reach its
+    destination by the end. A relaxation of the LP (its every constraint but timing dropped), looser,
+    and free to compute: the bound where the LP is too large (100 aircraft on dfw_metro: 1.7 M columns)."""
+    groups, steps = instance.passengers, instance.passenger_steps
+    starts = np.nonzero(instance.start_count)[0]
+    first_stand = steps[starts].min(0)  # (N,) the earliest state an aircraft can stand on each pad
+    earliest = np.maximum(groups.first_step, first_stand[groups.origin])
+    latest = np.minimum(groups.last_step, instance.num_steps - steps[groups.origin, groups.destination])
+    return float(groups.count[earliest <= latest].sum())
+
+
 @dataclass(frozen=True)
 class Solution:
     """A solve of the model: its status, the deliveries of its solution, the most any solution can
