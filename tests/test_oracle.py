@@ -261,12 +261,18 @@ def test_no_policy_and_no_plan_exceeds_the_bound_in_200_random_episodes(tmp_path
 
 
 # --------------------------------------------------------------------------- the command and the preset
+SHORT = ["env.episode_length_s=600", "eval.episodes=2", "eval.num_envs=2"]
 
 
-def test_the_command_writes_each_episodes_bound_and_plan(tmp_path):
-    out = tmp_path / "oracle"
-    args = ["env.episode_length_s=600", "eval.episodes=2", "eval.num_envs=2", "time_limit_s=5", f"out={out}"]
-    done = subprocess.run([sys.executable, "-m", "uam_torchrl.oracle", *args], capture_output=True, text=True, cwd=ROOT)
+@pytest.fixture(scope="module")
+def oracle_run(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
+    out = tmp_path_factory.mktemp("oracle") / "out"
+    args = [*SHORT, "time_limit_s=5", f"out={out}"]
+    return out, subprocess.run([sys.executable, "-m", "uam_torchrl.oracle", *args], capture_output=True, text=True)
+
+
+def test_the_command_writes_each_episodes_bound_and_plan(oracle_run):
+    out, done = oracle_run
     assert done.returncode == 0, done.stderr[-3000:]
     record = json.loads((out / "oracle.json").read_text())
     assert record["eval"] == {"seed": 2023, "episodes": 2, "num_envs": 2}
@@ -274,35 +280,39 @@ def test_the_command_writes_each_episodes_bound_and_plan(tmp_path):
     for episode in record["episodes"]:
         assert 0 <= episode["plan_services"] <= episode["upper_bound"] + 1e-6 <= episode["arrivals"] + 1e-6
     assert record["relaxations"] and record["command"].startswith("python -m uam_torchrl.oracle")
-    again = subprocess.run(
-        [sys.executable, "-m", "uam_torchrl.oracle", *args], capture_output=True, text=True, cwd=ROOT
-    )
-    assert again.returncode == 2 and "exists already" in again.stderr and again.stderr.count("\n") == 1
-    bad = subprocess.run(
-        [sys.executable, "-m", "uam_torchrl.oracle", "time_limit_s=-1", f"out={tmp_path / 'x'}"],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-    )
-    assert bad.returncode == 2 and "time_limit_s = '-1' is not allowed" in bad.stderr
 
 
-def test_algo_oracle_plan_evaluates_like_any_policy_through_run_py(tmp_path):
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["out={out}"], "oracle.json exists already; choose another out=<dir>"),
+        (["time_limit_s=-1", "out={new}"], "time_limit_s = '-1' is not allowed; expected a number > 0"),
+        (["bound=reachability", "out={new}"], "bound = 'reachability' is not allowed with plan=true"),
+        (["plan=maybe", "out={new}"], "plan = 'maybe' is not allowed; expected true or false"),
+        (["env.num_agents=0", "out={new}"], "env.num_agents = 0 is not allowed"),
+        ([], "out=<dir> is missing"),
+    ],
+)
+def test_a_bad_input_is_one_line(oracle_run, tmp_path, capsys, args, message):
+    from uam_torchrl.oracle.__main__ import main
+
+    out, _ = oracle_run
+    with pytest.raises(SystemExit) as exited:
+        main([arg.format(out=out, new=tmp_path / "new") for arg in args])
+    error = capsys.readouterr().err
+    assert exited.value.code == 2 and message in error and error.count("\n") == 1, error
+    assert not (tmp_path / "new").exists()
+
+
+def test_algo_oracle_plan_evaluates_like_any_policy_through_run_py(oracle_run, tmp_path):
     from conftest import run_py
 
-    common = ["env.episode_length_s=600", "eval.episodes=2", "eval.num_envs=2", "eval.video=false", "logger=csv"]
+    common = [*SHORT, "eval.video=false", "logger=csv"]
     done = run_py(tmp_path, "algo=oracle_plan", "actor.time_limit_s=5", *common, f"hydra.run.dir={tmp_path / 'run'}")
     assert done.returncode == 0, done.stderr[-3000:]
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert metrics["algo"] == "oracle_plan" and metrics["episodes"] == 2
-    oracle = subprocess.run(
-        [sys.executable, "-m", "uam_torchrl.oracle", *common[:3], "time_limit_s=5", f"out={tmp_path / 'oracle'}"],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-    )
-    assert oracle.returncode == 0, oracle.stderr[-3000:]
-    record = json.loads((tmp_path / "oracle" / "oracle.json").read_text())
+    record = json.loads((oracle_run[0] / "oracle.json").read_text())  # the same evaluation's bounds
     assert metrics["services_per_episode"] <= record["summary"]["upper_bound_mean"] + 1e-6
 
 
@@ -329,10 +339,3 @@ def test_the_reachability_bound_counts_the_passengers_an_unlimited_fleet_could_f
     instance = instance_of(env, [0], origin, destination, arrival, deadline)
     assert reachability_bound(instance) == 5
     assert solve_bound(build_network(instance)).objective == pytest.approx(4)  # one aircraft, 4 seats
-    refused = subprocess.run(
-        [sys.executable, "-m", "uam_torchrl.oracle", "bound=reachability", f"out={tmp_path / 'x'}"],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-    )
-    assert refused.returncode == 2 and "bound = 'reachability' is not allowed with plan=true" in refused.stderr
