@@ -25,8 +25,6 @@ import pytest
 import scipy.stats
 import torch
 import yaml
-from rliable import library as rly
-from rliable import metrics
 
 from uam_torchrl.report import build_report, precipice
 from uam_torchrl.report.bound import (
@@ -44,6 +42,8 @@ from uam_torchrl.report.stats import (
     probability_of_improvement,
 )
 
+# rliable as the report imports it (its absl logging bound to the process's own stderr).
+rly, metrics, _ = precipice._rliable()
 RNG = np.random.default_rng(7)
 X = RNG.normal(0.4, 0.1, 10)  # ten seeds' scores, no ties
 Y = RNG.normal(0.35, 0.1, 8)

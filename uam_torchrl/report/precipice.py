@@ -84,8 +84,15 @@ ROW_HEIGHT_IN = 0.45  # the interval-estimate plot's height per algorithm
 
 def _rliable():
     """rliable's modules, imported when first needed (arch, scipy and seaborn are slow to import)."""
+    import sys
+
+    from absl import logging as absl_logging
     from rliable import library, metrics, plot_utils
 
+    # absl (rliable's dependency) binds its log handler to sys.stderr as it is at its first import:
+    # under a capture (pytest's, a notebook's) a stream closed later, which logging.config.dictConfig
+    # (Hydra's, at every run) then flushes, failing "I/O operation on closed file". The process's own.
+    absl_logging.get_absl_handler().python_handler.stream = sys.__stderr__
     return library, metrics, plot_utils
 
 
