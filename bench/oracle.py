@@ -115,11 +115,11 @@ def run_setting(name: str, timeout_s: float) -> dict:
             source=str(record_path.relative_to(ROOT)),
         )
         row["holds"] = None if target_min is None else row["wall_min"] <= target_min
+    else:
+        row.update(episodes=0, wall_min=wall_s / 60, holds=False)
     one_lp_file = RESULTS / f"oracle_{name}_lp.json"
     if one_lp_file.exists():  # what the LP of episode 0 alone took (--one-lp)
         row["one_lp"] = {k: json.loads(one_lp_file.read_text())[k] for k in ("status", "lp_s", "time_limit_s")}
-    else:
-        row.update(episodes=0, wall_min=wall_s / 60, holds=False)
     return row
 
 

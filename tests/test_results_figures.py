@@ -119,7 +119,6 @@ def test_the_claims_are_the_reports(page, paper):
     "marker, source",
     [
         ("Table ①: reward", "### Table ①"),
-        ("Table ②: reward", "### Table ②"),
         ("Table ③: transportation", "### Table ③"),
     ],
 )
@@ -299,15 +298,56 @@ def test_the_rule_prior_row_is_the_scale_prior_report(page):
 def test_the_training_times_are_sweep_times(page):
     times = json.loads((ROOT / "bench" / "results" / "sweep_times.json").read_text())
     seconds = {(s["label"], s["obs"].upper()): s["seconds"] for s in times["settings"]}
-    header, rows = table_after(page, "Training time per")
-    for row in rows:
-        obs = row[0].split()[0]
-        for algo, cell in zip(header[1:], row[1:]):
-            runs = seconds.get((algo, obs))
-            assert cell == (f"{sum(runs) / len(runs) / 60:.1f}" if runs else ""), (algo, obs)
+    minutes = {algo: sum(runs) / len(runs) / 60 for (algo, obs), runs in seconds.items() if obs == "POMDP"}
+
+    def span(*algos: str) -> str:
+        low, high = min(minutes[a] for a in algos), max(minutes[a] for a in algos)
+        return f"{low:.1f}–{high:.1f}"
+
+    quoted = (
+        f"iac {minutes['iac']:.1f} min per POMDP run, the TD actor-critics {span('commnet_ctde', 'hybrid', 'dnn')}, "
+        f"the PPO learners {span('commnet_mappo', 'commnet_ippo', 'hybrid_mappo', 'dnn_mappo')}"
+    )
+    assert quoted in flat(page)
     header, rows = table_headed(page, "sweep")
     assert header[-1] == "training, job-minutes"
     for sweep, algos, obs, _, job_minutes in rows:
         total = sum(sum(seconds.get((algo, obs), [])) for algo in algos.split(", "))
         assert job_minutes == f"{total / 60:.0f}", sweep
     assert f"{times['total_seconds'] / 60:.0f} job-minutes in all" in flat(page)
+
+
+def bound_rows(report: Path) -> dict:
+    """A bound.md's table by algorithm label: (services per episode, share of bound as IQM [CI]), a
+    single seed's value without its "(1 seed)"."""
+    one = " (1 seed)"
+    return {
+        row[0]: (row[2].removesuffix(one), row[3].removesuffix(one))
+        for row in table_headed(read(report), "Algorithm")[1]
+    }
+
+
+def test_the_bound_table_is_its_files(page):
+    """Each setting's row: arrivals, bound and the flown plan from its oracle.json; services and shares
+    from the bound.md beside its report (rules: one value, quoted plain)."""
+    _, rows = table_headed(page, "setting (evaluation)")
+    settings = {
+        "the paper's": ("paper/oracle.json", "paper/bound.md", "learned_vs_rule/bound.md",
+                        "CommNet + CTDE, PPO (imitation)"),
+        "`env=operations`": ("operations/oracle.json", "operations/bound.md", "operations/bound.md",
+                             "CommNet + CTDE, PPO"),
+        "scale:": ("../bench/results/oracle_scale/oracle.json", "scale_prior/bound.md", "scale_prior/bound.md",
+                   "CommNet + CTDE, PPO (rule prior)"),
+    }  # fmt: skip
+    assert [next(k for k in settings if row[0].startswith(k)) for row in rows] == list(settings)
+    for row, (oracle, rules, learned, label) in zip(rows, settings.values()):
+        summary = json.loads((DOCS / oracle).read_text())["summary"]
+        assert row[1:3] == [f"{summary['arrivals_mean']:.2f}", f"{summary['upper_bound_mean']:.2f}"], row[0]
+        services, share = bound_rows(DOCS / rules)["Greedy dispatcher, an actor's information"]
+        assert unbold(row[3]) == f"{plain(services)}, {plain(share)}", row[0]
+        services, share = bound_rows(DOCS / learned)[label]
+        assert unbold(row[4]).endswith(f" {first_number(services):.2f}, {share}"), row[0]
+        if "plan_services_mean" in summary:
+            assert row[5] == f"{summary['plan_services_mean']:.2f}, {summary['plan_share_of_bound']:.3f}"
+        else:
+            assert row[5] == "not run"

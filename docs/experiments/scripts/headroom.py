@@ -7,8 +7,8 @@ a full queue, still waiting at the end; boarded: still aboard at the end, or str
     python docs/experiments/scripts/headroom.py --setting paper [--policies greedy_local greedy]
 
 Settings: paper (docs/paper/oracle.json), operations (env=operations, docs/operations/oracle.json),
-scale (dfw_metro, 100 aircraft, +experiment=scale's 20 evaluation episodes: bench/results/oracle_scale/oracle.json). Writes
-docs/experiments/results/headroom_<setting>.{json,md}.
+scale (dfw_metro, 100 aircraft, +experiment=scale's 20 evaluation episodes:
+bench/results/oracle_scale/oracle.json). Writes docs/experiments/results/headroom_<setting>.{json,md}.
 """
 
 from __future__ import annotations
@@ -83,7 +83,8 @@ def main() -> None:
         f"# Where the headroom lies: {args.setting}",
         "",
         f"`{report['command']}`, against `{oracle_file}` ({len(bounds)} episodes: {arrivals.mean():.2f} arrivals "
-        f"and a bound of {bounds.mean():.2f} per episode; {arrivals.mean() - bounds.mean():.2f} no policy can deliver).",
+        f"and a bound of {bounds.mean():.2f} per episode; "
+        f"{arrivals.mean() - bounds.mean():.2f} no policy can deliver).",
         "",
         "| policy | delivered | share of bound | headroom | never boarded (gave up / turned away / waiting at end) | "
         "boarded, undelivered (aboard at end / stranded) |",
