@@ -175,9 +175,10 @@ class PassengerLedger:
         self.seat_ids = torch.where(boards, ids, self.seat_ids)
         self._put(ids, boards, self._board_columns, now, ABOARD, seat=True)
 
-    def give_up(self, ids: torch.Tensor, leaving: torch.Tensor, now: torch.Tensor) -> None:
-        """The passengers ``ids`` (B, N, Q) of the queues' rings where ``leaving`` gave up at ``now`` (B,)."""
-        self._put(ids, leaving, self._lost_columns, now, GAVE_UP)
+    def give_up(self, ids: torch.Tensor, leaving: torch.Tensor) -> None:
+        """The passengers ``ids`` (B, N, Q) of the queues' rings where ``leaving`` gave up, now (the env's
+        clock: expiry runs after the step has advanced it)."""
+        self._put(ids, leaving, self._lost_columns, self.clock(), GAVE_UP)
 
     def alight(self, alight: torch.Tensor, now: torch.Tensor) -> None:
         """The seated passengers where ``alight`` (B, J, Λ) reached their destination, at ``now`` (B,)."""

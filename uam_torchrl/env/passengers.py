@@ -155,13 +155,12 @@ class PassengerQueues:
         self.recent_arrivals.scatter_(0, ring, accepted[None])
         return (new - torch.minimum(new, room)).sum(-1)
 
-    def expire(self, now: torch.Tensor | None = None) -> torch.Tensor:
-        """Remove the passengers who have waited ``patience_steps`` or more; returns how many, (B,).
-        ``now`` (B,): the step, for a passenger ledger (which needs it)."""
+    def expire(self) -> torch.Tensor:
+        """Remove the passengers who have waited ``patience_steps`` or more; returns how many, (B,)."""
         leaving = (self.count - self.recent_total).clamp_min(0)
         if self.ledger is not None:  # the first ``leaving`` slots from each queue's head
             front = (self._slots - self.head[..., None]) % self.capacity < leaving[..., None]
-            self.ledger.give_up(self.ids, front, now)
+            self.ledger.give_up(self.ids, front)
         self.head = (self.head + leaving) % self.capacity
         self.count -= leaving
         return leaving.sum(-1)

@@ -517,7 +517,7 @@ class UAMEnv(EnvBase):
         outcome = self._phase("_fly", action, allowed, self.nearest_pad)
         # Passengers: arrive (a data-dependent number of draws: never compiled), give up, board.
         arrived, turned_away = self.queues.arrive(self.t, self._streams, rate_scale=self._demand_scale(self.t))
-        outcome.update(arrived=arrived, turned_away=turned_away, gave_up=self.queues.expire(self.t))
+        outcome.update(arrived=arrived, turned_away=turned_away, gave_up=self.queues.expire())
         return observation.pack(self, self._observed(self._phase("_finish", outcome)))
 
     def _observed(self, out: dict) -> dict:

@@ -1,7 +1,7 @@
 """How far from the best possible: a perfect-information bound and plan for every evaluation episode.
 
     python -m uam_torchrl.oracle [env and eval overrides, as run.py takes them] out=<dir>
-        [plan=true|false] [time_limit_s=60]
+        [plan=true|false] [time_limit_s=20] [first=K] [bound=lp|reachability]
 
 For each episode of the evaluation (the same ``eval.seed``, ``eval.episodes`` and ``eval.num_envs``
 give the same passengers to every policy: uam_torchrl.episodes), ``<dir>/oracle.json`` holds

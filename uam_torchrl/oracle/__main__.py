@@ -61,12 +61,9 @@ def parse(argv: list[str]) -> tuple[dict, list[str]]:
         "first": None if own["first"] is None else _number("first", own["first"], int),
         "bound": own["bound"],
     }
-    from uam_torchrl.oracle.episodes import BOUND_MODELS
+    from uam_torchrl.oracle.episodes import check_bound_model
 
-    if options["bound"] not in BOUND_MODELS:
-        raise ValueError(f"bound = {options['bound']!r} is not allowed; expected one of {BOUND_MODELS}")
-    if options["plan"] and options["bound"] != "lp":
-        raise ValueError(f"bound = {options['bound']!r} is not allowed with plan=true; add plan=false")
+    check_bound_model(options["bound"], options["plan"])
     return options, overrides
 
 

@@ -66,12 +66,7 @@ def solve_episodes(
     for twice ``time_limit_s``, for a plan below RETRY_BELOW of the bound."""
     from uam_torchrl.episodes import evaluation_passengers
 
-    if bound_model not in BOUND_MODELS:
-        raise ValueError(f"bound = {bound_model!r} is not allowed; expected one of {BOUND_MODELS}")
-    if plan and bound_model != "lp":
-        raise ValueError(
-            f"bound = {bound_model!r} is not allowed with plan=true: the plan starts from the LP's solution"
-        )
+    check_bound_model(bound_model, plan)
     env = UAMEnv(env_config, num_envs=1)
     results = []
     for episode in evaluation_passengers(env_config, eval_config)[:first]:
@@ -82,46 +77,52 @@ def solve_episodes(
             started = time.perf_counter()
             value = reachability_bound(instance)
             result = EpisodeOracle(episode.episode, len(episode.origin), value, "exact", time.perf_counter() - started)
-            results.append(result)
-            if progress is not None:
-                progress(result)
-            continue
-        network = build_network(instance)
-        bound = solve_bound(network, threads=threads)
-        if not np.isfinite(bound.objective):
-            raise RuntimeError(f"episode {episode.episode}: the bound's LP ended '{bound.status}' with no solution")
-        result = EpisodeOracle(
-            episode=episode.episode,
-            arrivals=len(episode.origin),
-            upper_bound=bound.objective,
-            bound_status=bound.status,
-            bound_seconds=bound.seconds,
-        )
-        if plan:
-            plan_network = build_network(instance, stops=plan_stops, energy="fleet")
-            solution = solve_plan(plan_network, start=bound, time_limit_s=time_limit_s, threads=threads)
-            if retry and not solution.objective >= RETRY_BELOW * bound.objective:  # heuristics stalled: once more
-                retry = solve_plan(plan_network, start=bound, time_limit_s=2 * time_limit_s, threads=threads)
-                if retry.objective > solution.objective or not np.isfinite(solution.objective):
-                    retry = dataclasses.replace(retry, seconds=solution.seconds + retry.seconds)
-                    solution = retry
-            result.plan_status, result.plan_seconds = solution.status, solution.seconds
-            schedules = [[] for _ in range(env.num_agents)]  # no integer solution in time: it stands still
-            if solution.flight_counts is not None:
-                result.plan_model, result.plan_dual_bound = solution.objective, solution.dual_bound
-                schedules = aircraft_schedules(
-                    instance,
-                    plan_network.flights,
-                    solution.flight_counts,
-                    solution.wait_counts,
-                    episode.start_pads,
-                    env,
-                )
-            result.plan = EpisodePlan(tuple(int(p) for p in episode.start_pads), schedules)
+        else:
+            result = _solved(instance, env, episode, plan, plan_stops, retry, time_limit_s, threads)
         results.append(result)
         if progress is not None:
             progress(result)
     return results
+
+
+def check_bound_model(bound_model: str, plan: bool) -> None:
+    """Refuse an unknown bound model, or a plan without the LP it starts from."""
+    if bound_model not in BOUND_MODELS:
+        raise ValueError(f"bound = {bound_model!r} is not allowed; expected one of {BOUND_MODELS}")
+    if plan and bound_model != "lp":
+        raise ValueError(f"bound = {bound_model!r} is not allowed with plan=true: the plan starts from the LP")
+
+
+def _solved(instance, env, episode, plan, plan_stops, retry, time_limit_s, threads) -> EpisodeOracle:
+    """One episode's LP bound and, with ``plan``, its integer plan and schedules."""
+    network = build_network(instance)
+    bound = solve_bound(network, threads=threads)
+    if not np.isfinite(bound.objective):
+        raise RuntimeError(f"episode {episode.episode}: the bound's LP ended '{bound.status}' with no solution")
+    result = EpisodeOracle(
+        episode=episode.episode,
+        arrivals=len(episode.origin),
+        upper_bound=bound.objective,
+        bound_status=bound.status,
+        bound_seconds=bound.seconds,
+    )
+    if not plan:
+        return result
+    plan_network = build_network(instance, stops=plan_stops, energy="fleet")
+    solution = solve_plan(plan_network, start=bound, time_limit_s=time_limit_s, threads=threads)
+    if retry and not solution.objective >= RETRY_BELOW * bound.objective:  # heuristics stalled: once more
+        second = solve_plan(plan_network, start=bound, time_limit_s=2 * time_limit_s, threads=threads)
+        if second.objective > solution.objective or not np.isfinite(solution.objective):
+            solution = dataclasses.replace(second, seconds=solution.seconds + second.seconds)
+    result.plan_status, result.plan_seconds = solution.status, solution.seconds
+    schedules = [[] for _ in range(env.num_agents)]  # no integer solution in time: it stands still
+    if solution.flight_counts is not None:
+        result.plan_model, result.plan_dual_bound = solution.objective, solution.dual_bound
+        schedules = aircraft_schedules(
+            instance, plan_network.flights, solution.flight_counts, solution.wait_counts, episode.start_pads, env
+        )
+    result.plan = EpisodePlan(tuple(int(p) for p in episode.start_pads), schedules)
+    return result
 
 
 def replay_plans(env_config: EnvConfig, eval_config: EvalConfig, results: list[EpisodeOracle]) -> np.ndarray:

@@ -93,7 +93,6 @@ class Network:
     flight_cols: np.ndarray  # (F,)
     wait_cols: np.ndarray  # (N, T) waiting on pad p from state t to t + 1
     delivered_cols: np.ndarray  # the passenger columns whose flow counts as delivered
-    boarding: np.ndarray  # (Y, 3) group, state, column
     seat_rows: tuple[np.ndarray, np.ndarray]  # per flight arc (F,), per waiting arc (N, T): seats' rows
 
 
@@ -107,10 +106,10 @@ def build_network(instance: Instance, *, stops: bool = True, energy: str = "arcs
     b = _Builder()
     flights, flight_cols, wait_cols = _add_fleet(b, instance)
     (_add_energy if energy == "arcs" else _add_fleet_energy)(b, instance, flights, flight_cols, wait_cols)
-    delivered, boarding, seat_rows = _add_passengers(b, instance, flights, flight_cols, wait_cols, stops)
+    delivered, seat_rows = _add_passengers(b, instance, flights, flight_cols, wait_cols, stops)
     b.objective = np.zeros(b.size)
     b.objective[delivered] = 1.0
-    return Network(instance, b, flights, flight_cols, wait_cols, delivered, boarding, seat_rows)
+    return Network(instance, b, flights, flight_cols, wait_cols, delivered, seat_rows)
 
 
 def _add_fleet(b: _Builder, inst: Instance) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -136,6 +135,18 @@ def _add_fleet(b: _Builder, inst: Instance) -> tuple[np.ndarray, np.ndarray, np.
     return flights, flight_cols, wait_cols
 
 
+def _add_charging(b: _Builder, inst: Instance, wait_cols) -> np.ndarray:
+    """Charge columns (N, T), one per waiting arc: at most full power per waiting aircraft, and at
+    most full power per charger at the pad (where the pad's chargers are limited)."""
+    n, horizon = inst.num_pads, inst.num_steps
+    per_pad = INF if inst.chargers is None else np.repeat(inst.chargers * inst.charge_kwh_per_step, horizon)
+    charge = b.add_columns(n * horizon, upper=per_pad).reshape(n, horizon)
+    rows = b.add_rows(-INF, 0.0, n * horizon)
+    b.add_entries(rows, charge.ravel(), 1.0)
+    b.add_entries(rows, wait_cols.ravel(), -inst.charge_kwh_per_step)
+    return charge
+
+
 def _add_energy(b: _Builder, inst: Instance, flights, flight_cols, wait_cols) -> None:
     """Energy flows with the fleet: E on every arc is the energy its aircraft hold as they leave
     (at most a full battery each; a take-off at least the minimum each); a flight delivers E less its
@@ -145,8 +156,7 @@ def _add_energy(b: _Builder, inst: Instance, flights, flight_cols, wait_cols) ->
     i, k, t = flights.T
     energy_flight = b.add_columns(len(flights))
     energy_wait = b.add_columns(n * horizon).reshape(n, horizon)
-    per_pad = INF if inst.chargers is None else np.repeat(inst.chargers * inst.charge_kwh_per_step, horizon)
-    charge = b.add_columns(n * horizon, upper=per_pad).reshape(n, horizon)
+    charge = _add_charging(b, inst, wait_cols)
     # Per flight: minimum·f ≤ E ≤ capacity·f.
     rows = b.add_rows(-INF, 0.0, len(flights))
     b.add_entries(rows, energy_flight, 1.0)
@@ -154,10 +164,7 @@ def _add_energy(b: _Builder, inst: Instance, flights, flight_cols, wait_cols) ->
     rows = b.add_rows(0.0, INF, len(flights))
     b.add_entries(rows, energy_flight, 1.0)
     b.add_entries(rows, flight_cols, -inst.takeoff_kwh[i, k])
-    # Per waiting arc: charge ≤ full power·w, E + charge ≤ capacity·w.
-    rows = b.add_rows(-INF, 0.0, n * horizon)
-    b.add_entries(rows, charge.ravel(), 1.0)
-    b.add_entries(rows, wait_cols.ravel(), -inst.charge_kwh_per_step)
+    # Per waiting arc: E + charge ≤ capacity·w.
     rows = b.add_rows(-INF, 0.0, n * horizon)
     b.add_entries(rows, energy_wait.ravel(), 1.0)
     b.add_entries(rows, charge.ravel(), 1.0)
@@ -187,11 +194,7 @@ def _add_fleet_energy(b: _Builder, inst: Instance, flights, flight_cols, wait_co
     lower, upper = np.zeros(horizon + 1), np.full(horizon + 1, full)
     lower[0] = upper[0] = j * (inst.capacity_kwh - inst.initial_kwh)
     deficit = b.add_columns(horizon + 1, lower=lower, upper=upper)
-    per_pad = INF if inst.chargers is None else np.repeat(inst.chargers * inst.charge_kwh_per_step, horizon)
-    charge = b.add_columns(n * horizon, upper=per_pad).reshape(n, horizon)
-    rows = b.add_rows(-INF, 0.0, n * horizon)
-    b.add_entries(rows, charge.ravel(), 1.0)
-    b.add_entries(rows, wait_cols.ravel(), -inst.charge_kwh_per_step)
+    charge = _add_charging(b, inst, wait_cols)
     i, k, t = flights.T
     balance = b.add_rows(0.0, INF, horizon)
     b.add_entries(balance, deficit[1:], 1.0)
@@ -215,7 +218,7 @@ def _add_passengers(b: _Builder, inst: Instance, flights, flight_cols, wait_cols
     b.add_entries(seat_rows_flight, flight_cols, -float(seats))
     seat_rows_wait = b.add_rows(-INF, 0.0, n * horizon).reshape(n, horizon)
     b.add_entries(seat_rows_wait.ravel(), wait_cols.ravel(), -float(seats))
-    delivered_cols, boarding = [], []
+    delivered_cols = []
     for d in range(n):
         mine = groups.destination == d
         if not mine.any():
@@ -256,10 +259,8 @@ def _add_passengers(b: _Builder, inst: Instance, flights, flight_cols, wait_cols
             b.add_entries(node[o, states], ycols, 1.0)
             limit = b.add_rows(-INF, float(groups.count[g]), 1)
             b.add_entries(np.repeat(limit, states.size), ycols, 1.0)
-            boarding.append(np.stack([np.full(states.size, g), states, ycols], 1))
     delivered = np.concatenate(delivered_cols) if delivered_cols else np.zeros(0, dtype=np.int64)
-    boarding = np.concatenate(boarding) if boarding else np.zeros((0, 3), dtype=np.int64)
-    return delivered, boarding, (seat_rows_flight, seat_rows_wait)
+    return delivered, (seat_rows_flight, seat_rows_wait)
 
 
 def reachability_bound(instance: Instance) -> float:

@@ -148,8 +148,6 @@ class PlanPolicy(torch.nn.Module):
     action mask, and counts rounds by the clock's returns to 0. ``plans`` may be a function that makes
     them, called on first use (building the policy, as run.py's checks do, solves nothing)."""
 
-    uses_future_information = True
-
     def __init__(self, env: UAMEnv, plans: list[EpisodePlan] | Callable[[], list[EpisodePlan]], num_envs: int):
         super().__init__()
         self.routes = _Routes(env)
