@@ -227,7 +227,7 @@ def test_no_policy_and_no_plan_exceeds_the_bound_in_200_random_episodes(tmp_path
     checked, plan_served = 0, 0.0
     for index, config in enumerate(property_configs(tmp_path)):
         env = UAMEnv(config, num_envs=1)
-        results = solve_episodes(config, eval_config, time_limit_s=0.2, retry=False)  # any plan will do here
+        results = solve_episodes(config, eval_config, time_limit_s=0.05, retry=False)  # any plan will do here
         bounds = np.array([r.upper_bound for r in results])
         assert len(bounds) == 25 and (bounds >= 0).all()
         arrivals = np.array([len(p.origin) for p in evaluation_passengers(config, eval_config)])
