@@ -10,8 +10,8 @@ the test suite runs 10^5 (tests/test_soak.py).
 Per config: a random map (2..5 of the Dallas sites, random arrival rates, a wider or tighter area)
 or the packaged one, and random values for every rule that changes the dynamics (agents, seats,
 step length, episode length, observability and range, landing radius, depletion, hover, demand,
-queues, patience, initial pads, battery charge, shaping, k-nearest observation, seen queues, demand
-by time of day, energy reserve, vertiport capacity). Per step, one of:
+queues, patience, initial pads, battery charge, shaping, k-nearest observation, seen queues, the
+egocentric frame, demand by time of day, energy reserve, vertiport capacity). Per step, one of:
 a valid random action; any action (masked ones are executed as HOLD); a per-agent mix; each given as indices of a random
 integer dtype or as a one-hot of a random dtype. One step in 20 first submits an input the env must
 refuse (float or bool indices, NaN or two-hot one-hots, an index out of range, a wrong shape, no
@@ -89,7 +89,7 @@ def random_config(rng: random.Random, directory: Path, index: int) -> EnvConfig:
         stands=rng.choice([None, 16] if num_agents > 8 else [None, 4, 16]),
         chargers=rng.choice([None, None, 0, 1, 2]),
     )
-    return EnvConfig(
+    config = EnvConfig(
         map_file="dallas" if rng.random() < 0.4 else random_map(rng, directory, index),
         num_agents=num_agents,
         capacity=capacity,
@@ -124,6 +124,15 @@ def random_config(rng: random.Random, directory: Path, index: int) -> EnvConfig:
         airborne_hold=rng.random() < 0.3,
         land_at_departure=rng.random() < 0.3,
     )
+    if rng.random() < 0.3:  # the egocentric frame needs both k; drawn last, so the draws above stay
+        seen = config.observation
+        config.observation = ObservationConfig(
+            frame="egocentric",
+            nearest_aircraft=seen.nearest_aircraft or 2,
+            nearest_vertiports=seen.nearest_vertiports or 6,
+            vertiport_queues=seen.vertiport_queues,
+        )
+    return config
 
 
 def adversarial_action(mask: torch.Tensor, rng: random.Random, generator: torch.Generator) -> torch.Tensor:

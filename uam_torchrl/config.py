@@ -193,16 +193,18 @@ class RunConfig:
 
     def _check_rules_see_every_pad(self) -> None:
         """A rule on an actor's information, as a prior or a teacher, reads which pad each queue and
-        distance belongs to from an observation of every pad: refused here, before a run directory is
-        written, not when the rule is built."""
+        distance belongs to from an observation of every pad (or the egocentric frame, which places
+        each pad it lists): refused here, before a run directory is written, not when the rule is built."""
         nearest = self.env.observation.nearest_vertiports
+        if self.env.observation.frame == "egocentric":
+            return
         uses = {"actor.prior": getattr(self.actor, "prior", None), "train.imitate": self.train.imitate}
         for field_name, rule in uses.items():
             if nearest is not None and rule in dispatch_rules(reads_global_state=False):
                 raise ValueError(
                     f"{field_name} = {rule!r} is not allowed with env.observation.nearest_vertiports = {nearest!r}: "
                     "the rule reads which pad each queue and distance belongs to from an observation of every "
-                    "pad; expected env.observation.nearest_vertiports=null"
+                    "pad; expected env.observation.nearest_vertiports=null, or env.observation.frame=egocentric"
                 )
 
     def validate(self) -> None:

@@ -30,6 +30,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from uam_torchrl.env import GROUP, UAMEnv
+from uam_torchrl.env import observation as observation_fields
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
 GIF_COLORS = 64
@@ -86,7 +87,7 @@ def snapshot(env: UAMEnv, out, previous=None, index: int = 0) -> Snapshot:
     separation = info["separation_losses"].cpu().numpy()
     if previous is not None:
         separation = separation - previous[GROUP, "info", "separation_losses"][index].cpu().numpy()
-    seats = observation[:, obs_layout["seat_destination"]].reshape(env.num_agents, env.num_seats, env.num_vertiports)
+    seats_taken = observation_fields.seats_taken(env, out[GROUP, "observation"][index]).cpu().numpy()
     time_left = float(state[state_layout["time_left"]][0])
     return Snapshot(
         step=round((1.0 - time_left) * env.num_steps),
@@ -94,7 +95,7 @@ def snapshot(env: UAMEnv, out, previous=None, index: int = 0) -> Snapshot:
         airborne=observation[:, obs_layout["airborne"]][:, 0] > 0.5,
         lost=info["lost"].cpu().numpy() > 0.5,
         state_of_charge=observation[:, obs_layout["energy"]][:, 0],
-        seats_taken=seats.sum((-1, -2)).round().astype(int),
+        seats_taken=seats_taken.round().astype(int),
         separation_lost=separation > 0,
         queue=np.rint(state[state_layout["queue_length"]] * env.config.demand.queue_capacity).astype(int),
         passengers_served=int(round(float(out["info", "passengers_served"][index]))),

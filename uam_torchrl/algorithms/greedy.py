@@ -81,14 +81,21 @@ class GreedyDispatcher(torch.nn.Module):
 
         after = xy[..., None, :] + self.moves_m  # (B, J, 8, 2)
         move_distance = (after - goal[..., None, :]).norm(dim=-1) + far * ~mask[..., MOVES]
-        action = move_distance.argmin(-1) + Action.EAST
         at_goal = (xy - goal).norm(dim=-1) <= self.landing_radius_m
+        full = aboard_by_destination.sum(-1) >= self.num_seats
+        return self._act(observation, mask, move_distance, at_goal, loaded, full, any_queue, target_m, low)
+
+    def _act(self, observation, mask, move_distance, at_goal, loaded, full, any_queue, target_m, low):
+        """The action from the choices made: in the air the move that brings it closest to the goal
+        (``move_distance`` (..., J, 8), masked moves far), or LAND there; on a pad wait while
+        passengers board here or the battery is low, else take off for the target."""
+        airborne = observation[..., self.obs_layout["airborne"]][..., 0] > 0
+        energy_kwh = observation[..., self.obs_layout["energy"]][..., 0] * self.capacity_kwh
+        action = move_distance.argmin(-1) + Action.EAST
         action = torch.where(at_goal & mask[..., Action.LAND], Action.LAND, action)
         action = torch.where(mask[..., MOVES].any(-1) | (at_goal & mask[..., Action.LAND]), action, Action.HOLD)
 
-        # On a pad: wait while passengers board here or the battery is low; else leave for the target.
         here_queue = observation[..., self.obs_layout["pad_queue"]][..., 0] > 0
-        full = aboard_by_destination.sum(-1) >= self.num_seats
         charge = energy_kwh < self.soc_threshold * self.capacity_kwh
         wants_to_leave = (loaded & (full | ~here_queue)) | (~loaded & ~here_queue & any_queue & (target_m > 0))
         leave = ~airborne & wants_to_leave & ~charge & ~low & mask[..., Action.TAKE_OFF]
@@ -139,11 +146,67 @@ class LocalGreedyDispatcher(GreedyDispatcher):
         return self.dispatch(observation, mask, xy, queue)
 
 
+class EgocentricGreedyDispatcher(GreedyDispatcher):
+    """greedy_local's rules on the egocentric observation (``env.observation.frame=egocentric``),
+    which names no pad by index: the candidate pads are the k nearest it is told of, a loaded
+    aircraft heads for the destination most of its seats share (the nearest of a tie: no pad order
+    to break it by), an empty one for the nearest pad with a known queue, else the nearest pad. It
+    needs no map, so it dispatches on any city the observation comes from."""
+
+    def __init__(self, env: UAMEnv, soc_threshold: float = 0.5):
+        super().__init__(env, soc_threshold)
+        self.unit_m = env.config.observation_range_m
+        self.num_pads_seen = env.config.observation.nearest_vertiports
+        self.seen_queues = self.obs_layout.slices.get("vertiport_queue")
+
+    def forward(self, observation, mask):
+        layout, far = self.obs_layout, 1e12
+        pad_offset_m = observation[..., layout["vertiport_offset"]].unflatten(-1, (self.num_pads_seen, 2)) * self.unit_m
+        pad_m = pad_offset_m.norm(dim=-1)  # horizontal, (..., J, k)
+        present = observation[..., layout["vertiport_distance"]] >= 0
+        airborne = observation[..., layout["airborne"]][..., 0] > 0
+        queue = torch.zeros_like(pad_m)
+        if self.seen_queues is not None:
+            queue = observation[..., self.seen_queues].clamp_min(0)  # -1: not seen
+        here = observation[..., layout["pad_queue"]][..., 0] * ~airborne  # on a pad, the nearest entry is its own
+        queue = torch.cat([torch.maximum(queue[..., :1], here[..., None]), queue[..., 1:]], -1) * present
+
+        seat_offset_m = observation[..., layout["destination_offset"]].unflatten(-1, (self.num_seats, 2)) * self.unit_m
+        occupied = observation[..., layout["destination_distance"]] >= 0
+        # Seats bound for one pad share its offset (to float rounding): count each seat's fellow travellers.
+        same = (seat_offset_m[..., :, None, :] - seat_offset_m[..., None, :, :]).norm(dim=-1) < 1.0
+        fellows = (same & occupied[..., None, :] & occupied[..., :, None]).sum(-1)  # (..., J, Λ)
+        seat_m = seat_offset_m.norm(dim=-1)
+        chosen_seat = (fellows * 1e7 - seat_m).argmax(-1)  # most fellows, then the nearest (empty: 0 fellows)
+        loaded = occupied.any(-1)
+
+        nearest = torch.zeros_like(chosen_seat)  # entries are sorted: 0 is the nearest pad
+        nearest_queue = (pad_m + far * (queue <= 0)).argmin(-1)
+        any_queue = (queue > 0).any(-1)
+        empty_target = torch.where(any_queue, nearest_queue, nearest)
+
+        def pick(offsets_m, index):  # (..., J, 2): the offset of entry ``index`` of each agent's list
+            return offsets_m.gather(-2, index[..., None, None].expand(*index.shape, 1, 2))[..., 0, :]
+
+        goal_m = torch.where(loaded[..., None], pick(seat_offset_m, chosen_seat), pick(pad_offset_m, empty_target))
+        target_m = goal_m.norm(dim=-1)
+        energy_kwh = observation[..., layout["energy"]][..., 0] * self.capacity_kwh
+        low = energy_kwh < self._trip_kwh(target_m)
+        goal_m = torch.where((airborne & low)[..., None], pick(pad_offset_m, nearest), goal_m)
+
+        move_distance = (self.moves_m - goal_m[..., None, :]).norm(dim=-1) + far * ~mask[..., MOVES]
+        at_goal = goal_m.norm(dim=-1) <= self.landing_radius_m
+        full = occupied.sum(-1) >= self.num_seats
+        return self._act(observation, mask, move_distance, at_goal, loaded, full, any_queue, target_m, low)
+
+
 def greedy_local_policy(actor, env: UAMEnv) -> TensorDictModule:
     """The like-for-like dispatcher as a policy (the actor ``greedy_local``'s builder): it reads
-    exactly an actor's inputs."""
+    exactly an actor's inputs; on the egocentric observation, EgocentricGreedyDispatcher."""
+    egocentric = env.config.observation.frame == "egocentric"
+    dispatcher = EgocentricGreedyDispatcher if egocentric else LocalGreedyDispatcher
     return TensorDictModule(
-        LocalGreedyDispatcher(env, soc_threshold=actor.soc_threshold),
+        dispatcher(env, soc_threshold=actor.soc_threshold),
         in_keys=[(GROUP, "observation"), (GROUP, "action_mask")],
         out_keys=[env.action_key],
     )

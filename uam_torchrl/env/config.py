@@ -18,6 +18,7 @@ OBS_MODES = ("pomdp", "fomdp")
 INITIAL_PAD_MODES = ("random", "round_robin")
 SHAPING_MODES = ("paper", "potential")
 DEPLETION_MODES = ("lost", "none")
+OBSERVATION_FRAMES = ("map", "egocentric")
 # The root every refusal of an env setting names its key under: the schema's name, as a Python user
 # who built ``EnvConfig(...)`` typed it; :func:`keys_as_typed` renames it where the user typed another.
 SCHEMA_ROOT = "EnvConfig"
@@ -220,17 +221,27 @@ class ObservationConfig:
     pad (map order), O(J + N) per agent and O(J²) per environment. Set to k, the k nearest (within
     D_th in POMDP), sorted by distance and padded with −1: a fixed size whatever J and N are.
     ``vertiport_queues`` (beyond the paper, default off): also the queue of each pad it sees, in
-    the order of its pad distances.
+    the order of its pad distances. ``frame="egocentric"`` (beyond the paper, for transfer between
+    maps): pads, seats' destinations and other aircraft as positions relative to the aircraft, no
+    index of the map in any entry; it needs both k set, so that its size depends on neither J nor N.
     """
 
     nearest_aircraft: Optional[int] = None
     nearest_vertiports: Optional[int] = None
     vertiport_queues: bool = False
+    frame: str = "map"
 
     def validate(self, where: str = "EnvConfig.observation") -> None:
         for name in ("nearest_aircraft", "nearest_vertiports"):
             if getattr(self, name) is not None:
                 check_int(f"{where}.{name}", getattr(self, name), low=1)
+        check_choice(f"{where}.frame", self.frame, OBSERVATION_FRAMES)
+        if self.frame == "egocentric" and (self.nearest_aircraft is None or self.nearest_vertiports is None):
+            raise ValueError(
+                f"{where}.frame = 'egocentric' is not allowed with nearest_aircraft = {self.nearest_aircraft!r} "
+                f"and nearest_vertiports = {self.nearest_vertiports!r}: its size must not depend on the fleet or "
+                "the map, so set both to an integer >= 1 (e.g. nearest_aircraft=4 nearest_vertiports=5)"
+            )
         if not isinstance(self.vertiport_queues, bool):
             raise ValueError(
                 f"{where}.vertiport_queues = {self.vertiport_queues!r} is not allowed; expected true or false"

@@ -16,6 +16,7 @@ import math
 import torch
 from tensordict import TensorDictBase
 
+from uam_torchrl.env.observation import seats_taken
 from uam_torchrl.env.uam_env import AGENT_COUNTERS, AGENT_TOTALS, EPISODE_COUNTERS, EXACT_CDIST, GROUP, UAMEnv
 
 # Counters that only grow within an episode (Section 9).
@@ -63,7 +64,7 @@ class InvariantChecker:
         position = info["position_m"]
         need(position[..., :2].abs() <= env.half_width_m * (1 + 1e-6), "x, y inside the area")
         need((position[..., 2] == 0) | (position[..., 2] == self.cruise_m), "z is 0 (on a pad) or cruise altitude")
-        seats_used = obs[..., env.obs_layout["seat_destination"]].sum(-1)
+        seats_used = seats_taken(env, obs)
         need(seats_used <= self.seats + 1e-4, "seats used <= seats")
         episode = td["info"]
         need(
@@ -110,9 +111,75 @@ class InvariantChecker:
         need(td["done"][:, 0] == (time_left[:, 0] == 0), "done exactly when no time is left")
         need(~td["truncated"], "truncated is always False")
         need(td["terminated"] == td["done"], "terminated = done")
+        if env.config.observation.frame == "egocentric":
+            failed += self._egocentric(obs, state, position)
+            return failed
         failed += self._distances(obs, position)
         if env.config.observation.vertiport_queues:
             failed += self._queues(obs, state)
+        return failed
+
+    def _egocentric(self, obs: torch.Tensor, state: torch.Tensor, position: torch.Tensor) -> list[str]:
+        """The egocentric entries against the truth: the k nearest pads' distances (charted: whatever
+        D_th) and the k nearest aircraft's (within D_th in POMDP), in order, padded with −1, each
+        beside an offset of that length; each seen queue a true queue, −1 exactly where unseen."""
+        env, failed = self.env, []
+        layout, unit_m, d_th = env.obs_layout, env.config.observation_range_m, env.config.observation_range_m
+        b, j = position.shape[:2]
+        seen_vertiport = obs[..., layout["vertiport_distance"]]
+        true_vertiport = torch.linalg.vector_norm(position[..., None, :] - self._pads, dim=-1)
+        k = seen_vertiport.shape[-1]
+        ordered = torch.nn.functional.pad(true_vertiport.sort(-1).values, (0, k), value=math.inf)[..., :k]
+        expected = torch.where(torch.isfinite(ordered), ordered / unit_m, torch.full_like(ordered, -1.0))
+        if not torch.allclose(seen_vertiport, expected, atol=1e-4):
+            failed.append("vertiport_distance: the k nearest pads' distances / D_th in order, then -1")
+        offset = obs[..., layout["vertiport_offset"]].unflatten(-1, (k, 2))
+        altitude = position[..., None, 2:] / unit_m
+        length = torch.linalg.vector_norm(torch.cat([offset, altitude.expand(b, j, k, 1)], -1), dim=-1)
+        flat = torch.linalg.vector_norm(offset, dim=-1)
+        padded_ok = bool((flat[seen_vertiport < 0] == 0).all())
+        if not padded_ok or not torch.allclose(
+            torch.where(seen_vertiport >= 0, length, -1.0), seen_vertiport, atol=1e-4
+        ):
+            failed.append("vertiport_offset: each pad's offset as long as its distance, 0 where there is none")
+
+        seats = env.num_seats
+        seen_destination = obs[..., layout["destination_distance"]]
+        true_destination = state[:, env.state_layout["seat_distance"]].view(b, j, seats)
+        expected = torch.where(true_destination >= 0, true_destination * env.half_width_m / unit_m, -1.0)
+        offset = obs[..., layout["destination_offset"]].unflatten(-1, (seats, 2))
+        length = torch.linalg.vector_norm(torch.cat([offset, altitude.expand(b, j, seats, 1)], -1), dim=-1)
+        padded_ok = bool((torch.linalg.vector_norm(offset, dim=-1)[seen_destination < 0] == 0).all())
+        if (
+            not padded_ok
+            or not torch.allclose(seen_destination, expected, atol=1e-4)
+            or not torch.allclose(torch.where(seen_destination >= 0, length, -1.0), seen_destination, atol=1e-4)
+        ):
+            failed.append("destination_offset: each seat's destination (the state's), 0 and -1 for an empty seat")
+
+        true_aircraft = torch.cdist(position, position, compute_mode=EXACT_CDIST)
+        true_aircraft = true_aircraft.gather(2, self._others.expand(b, -1, -1))
+        seen_aircraft = obs[..., layout["aircraft_distance"]]
+        m = seen_aircraft.shape[-1]
+        visible = true_aircraft.masked_fill(true_aircraft > d_th, math.inf) if self.pomdp else true_aircraft
+        ordered = torch.nn.functional.pad(visible.sort(-1).values, (0, m), value=math.inf)[..., :m]
+        expected = torch.where(torch.isfinite(ordered), ordered / unit_m, torch.full_like(ordered, -1.0))
+        clear = ~((true_aircraft - d_th).abs() < _SLACK_M).any(-1) if self.pomdp else torch.ones(b, j, dtype=torch.bool)
+        if not torch.allclose(seen_aircraft[clear], expected[clear], atol=1e-4):
+            failed.append("aircraft_distance: the k nearest aircraft (within D_th in POMDP) / D_th in order, then -1")
+        length = torch.linalg.vector_norm(obs[..., layout["aircraft_offset"]].unflatten(-1, (m, 3)), dim=-1)
+        padded_ok = bool((length[seen_aircraft < 0] == 0).all())
+        if not padded_ok or not torch.allclose(torch.where(seen_aircraft >= 0, length, -1.0), seen_aircraft, atol=1e-4):
+            failed.append("aircraft_offset: each aircraft's offset as long as its distance, 0 where there is none")
+
+        if env.config.observation.vertiport_queues:
+            seen = obs[..., layout["vertiport_queue"]]
+            true = state[:, None, env.state_layout["queue_length"]].expand(b, j, -1)
+            hidden = (seen_vertiport < 0) | (self.pomdp & (seen_vertiport * unit_m > d_th))
+            near_edge = self.pomdp & ((seen_vertiport * unit_m - d_th).abs() < _SLACK_M)
+            matches = (seen[..., :, None] == true[..., None, :]).any(-1)
+            if not (((seen == -1.0) == hidden) | near_edge).all() or not (matches | hidden).all():
+                failed.append("vertiport_queue: a true queue of each seen pad, -1 exactly where unseen")
         return failed
 
     def _queues(self, obs: torch.Tensor, state: torch.Tensor) -> list[str]:

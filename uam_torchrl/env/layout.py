@@ -98,6 +98,56 @@ def observation_layout(
     return VectorLayout(fields)
 
 
+def egocentric_layout(
+    num_seats: int, *, nearest_aircraft: int, nearest_vertiports: int, vertiport_queues: bool = False
+) -> VectorLayout:
+    """One agent's observation in its own frame (``EnvConfig.observation.frame = "egocentric"``):
+    no entry names a pad or an aircraft by index, and the size depends on neither J nor N. Lengths
+    are in units of D_th (``observation_range_m``), the same on every map."""
+    k, m = nearest_vertiports, nearest_aircraft
+    fields = [
+        Field("energy", 1, "battery energy / capacity"),
+        Field("airborne", 1, "1 in the air, 0 on a pad"),
+        Field("time_left", 1, "remaining fraction of the episode"),
+        Field("pad_queue", 1, "passengers waiting at the pad it stands on / queue capacity (0 airborne)"),
+        Field(
+            "vertiport_offset",
+            2 * k,
+            f"x, y of the {k} nearest pads relative to the aircraft / D_th, nearest first, pad by pad; "
+            "0 where there are fewer",
+        ),
+        Field("vertiport_distance", k, "3-D distance / D_th to each of those pads; −1 where there are fewer"),
+        Field("vertiport_rate", k, "each of those pads' mean passenger arrivals per minute; 0 where there are fewer"),
+    ]
+    if vertiport_queues:
+        fields.append(
+            Field(
+                "vertiport_queue",
+                k,
+                "passengers waiting at each of those pads / queue capacity; −1 beyond D_th in POMDP and where "
+                "there are fewer",
+            )
+        )
+    fields += [
+        Field(
+            "destination_offset",
+            2 * num_seats,
+            "per seat, x, y of its passenger's destination relative to the aircraft / D_th; 0 for an empty seat",
+        ),
+        Field(
+            "destination_distance", num_seats, "per seat, 3-D distance / D_th to its destination; −1 for an empty seat"
+        ),
+        Field(
+            "aircraft_offset",
+            3 * m,
+            f"x, y, z of the {m} nearest other aircraft relative to it / D_th (within D_th in POMDP), nearest "
+            "first; 0 where there are fewer",
+        ),
+        Field("aircraft_distance", m, "3-D distance / D_th to each of those aircraft; −1 where there are fewer"),
+    ]
+    return VectorLayout(fields)
+
+
 def state_layout(num_agents: int, num_vertiports: int, num_seats: int) -> VectorLayout:
     return VectorLayout(
         [

@@ -30,7 +30,7 @@ def field_bounds(env: EnvBase) -> dict[str, tuple[float, float]]:
     padded = (-1.0, seen[1])  # k nearest: −1 where there are fewer than k
     unit, share = (0.0, 1.0), (0.0, 1.0)
     nearest = cfg.observation
-    return {
+    bounds = {
         "aircraft_distance": seen if nearest.nearest_aircraft is None else padded,
         "vertiport_distance": seen if nearest.nearest_vertiports is None else padded,
         "seat_destination": unit,
@@ -45,6 +45,20 @@ def field_bounds(env: EnvBase) -> dict[str, tuple[float, float]]:
         "lost": unit,
         "queue_length": share,
     }
+    if nearest.frame == "egocentric":  # lengths / D_th; pads charted whatever D_th, aircraft seen within it
+        to_range = env.half_width_m / cfg.observation_range_m
+        across = 2.0 * to_range  # two points of [-Γ, Γ]² differ by at most 2Γ on an axis
+        aircraft = min(farthest * to_range, 1.0) if cfg.obs_mode == "pomdp" else farthest * to_range
+        bounds.update(
+            vertiport_offset=(-across, across),
+            vertiport_distance=(-1.0, farthest * to_range),
+            vertiport_rate=(0.0, float(env.arrivals_per_min.max())),
+            destination_offset=(-across, across),
+            destination_distance=(-1.0, farthest * to_range),
+            aircraft_offset=(-across, across),
+            aircraft_distance=(-1.0, aircraft),
+        )
+    return bounds
 
 
 def layout_bounds(env: EnvBase, layout) -> tuple[torch.Tensor, torch.Tensor]:
@@ -119,6 +133,8 @@ def shared_features(env: EnvBase) -> dict[str, torch.Tensor]:
 def agent_observation(env: EnvBase, geometry: dict[str, torch.Tensor], shared: dict[str, torch.Tensor]) -> torch.Tensor:
     """(B, J, F): each agent's own view (Section 4 of docs/environment.md)."""
     cfg = env.config
+    if cfg.observation.frame == "egocentric":
+        return egocentric_observation(env, geometry, shared)
     b, j, n = env.num_envs, env.num_agents, env.num_vertiports
     flying = shared["flying"]
     aircraft_distance = geometry["aircraft_m"].gather(2, env._others.expand(b, j, j - 1))
@@ -141,6 +157,80 @@ def agent_observation(env: EnvBase, geometry: dict[str, torch.Tensor], shared: d
     if cfg.observation.vertiport_queues:
         parts.append(seen_queues(env, geometry["vertiport_m"], shared["queue_share"]))
     return torch.cat(parts, -1)
+
+
+def _padded(values: torch.Tensor, k: int, fill: float) -> torch.Tensor:
+    """``values`` (..., count, ...) along dim 2 padded with ``fill`` to k entries."""
+    count = values.shape[2]
+    if count >= k:
+        return values
+    shape = list(values.shape)
+    shape[2] = k - count
+    return torch.cat([values, values.new_full(shape, fill)], 2)
+
+
+def egocentric_observation(
+    env: EnvBase, geometry: dict[str, torch.Tensor], shared: dict[str, torch.Tensor]
+) -> torch.Tensor:
+    """(B, J, F): each agent's view in its own frame (``observation.frame = "egocentric"``,
+    layout.egocentric_layout): pads, seats' destinations and other aircraft as positions relative to
+    it, nearest first, lengths / D_th. Pads are charted: the k nearest whatever D_th (a map-order
+    learner knows where every pad lies from its weights; this one must be told); their queues and
+    the other aircraft only within D_th in POMDP."""
+    cfg = env.config
+    b, j = env.num_envs, env.num_agents
+    k, m = cfg.observation.nearest_vertiports, cfg.observation.nearest_aircraft
+    unit_m = cfg.observation_range_m
+    xy = env.position_m[..., :2]
+    flying = shared["flying"]
+
+    pad_m = geometry["vertiport_m"]  # (B, J, N)
+    pad_closest, pad_index = pad_m.topk(min(k, pad_m.shape[-1]), dim=-1, largest=False, sorted=True)
+    pad_offset = (env.vertiport_xy[pad_index] - xy[..., None, :]) / unit_m  # (B, J, k', 2)
+    parts_pads = [
+        _padded(pad_offset, k, 0.0).flatten(2),
+        _padded(pad_closest / unit_m, k, -1.0),
+        _padded(env.arrivals_per_min[pad_index], k, 0.0),
+    ]
+    if cfg.observation.vertiport_queues:
+        queue = shared["queue_share"][:, None, :].expand_as(pad_m).gather(-1, pad_index)
+        parts_pads.append(_padded(torch.where(_within_range(env, pad_closest), queue, -1.0), k, -1.0))
+
+    occupied = env.seats >= 0
+    destination_xy = env.vertiport_xy[env.seats.clamp_min(0)]  # (B, J, Λ, 2)
+    destination_offset = (destination_xy - xy[..., None, :]) / unit_m * occupied[..., None]
+    destination_distance = torch.where(occupied, geometry["seat_m"] / unit_m, -1.0)
+
+    others = env._others.expand(b, j, j - 1)
+    closest, index = _nearest(env, geometry["aircraft_m"].gather(2, others), m)  # +inf where fewer or unseen
+    seen = torch.isfinite(closest)
+    other = others.gather(-1, index) if j > 1 else index  # the agent each entry is (padded: any)
+    other_position = env.position_m[:, None].expand(b, j, j, 3).gather(2, other[..., None].expand(b, j, m, 3))
+    aircraft_offset = (other_position - env.position_m[:, :, None]) / unit_m * seen[..., None]
+    aircraft_distance = torch.where(seen, closest / unit_m, -1.0)
+
+    pad_queue = shared["queue_share"].gather(1, env.pad.clamp_min(0)) * ~flying
+    return torch.cat(
+        [
+            shared["energy_share"][..., None],
+            flying[..., None].float(),
+            shared["time_left"][:, None].expand(b, j, 1),
+            pad_queue[..., None],
+            *parts_pads,
+            destination_offset.flatten(2),
+            destination_distance,
+            aircraft_offset.flatten(2),
+            aircraft_distance,
+        ],
+        -1,
+    )
+
+
+def seats_taken(env: EnvBase, observation: torch.Tensor) -> torch.Tensor:
+    """(..., J) the seats each agent's observation says are taken, in either frame."""
+    if env.config.observation.frame == "egocentric":
+        return (observation[..., env.obs_layout["destination_distance"]] >= 0).sum(-1).float()
+    return observation[..., env.obs_layout["seat_destination"]].sum(-1)
 
 
 def global_state(env: EnvBase, geometry: dict[str, torch.Tensor], shared: dict[str, torch.Tensor]) -> torch.Tensor:

@@ -19,7 +19,7 @@ from uam_torchrl.env import compile as step_compile
 from uam_torchrl.env.actions import MOVE_DIRECTIONS, NUM_ACTIONS, Action, move_table_m
 from uam_torchrl.env.config import EnvConfig, hourly_profile
 from uam_torchrl.env.energy import charge_step_kwh, cruise_power_w, energy_kwh, hover_power_w
-from uam_torchrl.env.layout import observation_layout, state_layout
+from uam_torchrl.env.layout import egocentric_layout, observation_layout, state_layout
 from uam_torchrl.env.ledger import PassengerLedger
 from uam_torchrl.env.map import load_map
 from uam_torchrl.env.observation import GROUP
@@ -121,14 +121,23 @@ class UAMEnv(EnvBase):
         self.num_vertiports = self.vertiport_map.num_vertiports
         self.num_seats = config.aircraft.seats
         self.num_steps = config.num_steps
-        self.obs_layout = observation_layout(
-            self.num_agents,
-            self.num_vertiports,
-            self.num_seats,
-            nearest_aircraft=config.observation.nearest_aircraft,
-            nearest_vertiports=config.observation.nearest_vertiports,
-            vertiport_queues=config.observation.vertiport_queues,
-        )
+        seen = config.observation
+        if seen.frame == "egocentric":
+            self.obs_layout = egocentric_layout(
+                self.num_seats,
+                nearest_aircraft=seen.nearest_aircraft,
+                nearest_vertiports=seen.nearest_vertiports,
+                vertiport_queues=seen.vertiport_queues,
+            )
+        else:
+            self.obs_layout = observation_layout(
+                self.num_agents,
+                self.num_vertiports,
+                self.num_seats,
+                nearest_aircraft=seen.nearest_aircraft,
+                nearest_vertiports=seen.nearest_vertiports,
+                vertiport_queues=seen.vertiport_queues,
+            )
         self.state_layout = state_layout(self.num_agents, self.num_vertiports, self.num_seats)
         self._setup_constants()
         self._make_specs()
@@ -193,6 +202,8 @@ class UAMEnv(EnvBase):
             )
         rates = [float(r) * cfg.demand.demand_scale for r in rates]
         self.arrivals_per_h = rates
+        # What a pad's demand looks like, for the egocentric observation (its vertiport_rate).
+        self.arrivals_per_min = torch.tensor(rates, dtype=torch.float32, device=dev) / 60.0
         self.destination_probs = gravity_probabilities(vmap.xy_m(), rates, cfg.demand.gravity_exponent)
         self.initial_queue_steps = round(cfg.demand.initial_queue_s / cfg.dt_s)
         profile = hourly_profile(cfg.demand.profile)
