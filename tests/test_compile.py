@@ -60,8 +60,14 @@ def assert_same_bits(eager: list, compiled: list) -> None:
             "battery": {"taper_soc": 0.8},
             "demand": {"profile": "nhts_weekday", "start_hour": 6.0, "start_hour_max": 20.0},
         },
+        # each environment its own generated city (env=cities), the egocentric observation, a reserve
+        {
+            "observation": {"frame": "egocentric", "nearest_aircraft": 3, "nearest_vertiports": 6},
+            "cities": {"enabled": True, "train_seeds": [0, 40], "vertiports": [3, 8]},
+            "reserve": {"soc": 0.2},
+        },
     ],
-    ids=["default", "spec_v1_fomdp_nearest_operations"],
+    ids=["default", "spec_v1_fomdp_nearest_operations", "cities_egocentric_reserve"],
 )
 @pytest.mark.slow
 def test_compiled_step_gives_the_eager_bits(rules):

@@ -69,7 +69,7 @@ def evaluation_passengers(
     """The passengers of each of the ``eval_config.episodes`` evaluation episodes of ``env_config``,
     as every evaluation of any policy with these settings draws them, without running a policy."""
     found: list[EpisodePassengers] = []
-    rounds = evaluation_rollouts(_hold, env_config, eval_config, device, record_passengers=True)
+    rounds = evaluation_rollouts(_hold, env_config.evaluated(), eval_config, device, record_passengers=True)
     for env, _ in rounds:
         for recorded in env.ledger.episodes():
             if len(found) == eval_config.episodes:

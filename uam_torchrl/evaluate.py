@@ -94,6 +94,8 @@ def run_episodes(
             altitude_m=position_m[..., 2],
             action=torch.cat([torch.full_like(action[:, :1], -1.0), action], 1),
         )
+        if env.cities is not None:  # which city each episode flew: its generator seed
+            values["city_seed"] = torch.tensor([float(env.cities.seeds[c]) for c in env.city.tolist()])
         for name, value in values.items():
             chunks.setdefault(name, []).append(value.cpu())
     return {name: torch.cat(parts)[: eval_config.episodes] for name, parts in chunks.items()}
@@ -242,7 +244,7 @@ def evaluate_to(directory: str | Path, policy, run: RunConfig, *, extra: dict | 
             episode_0.update(env=env, snapshots=episode_snapshots(env, rollout, 0))
 
     raw = run_episodes(
-        policy, run.env, run.eval, run.device, record=keep_episode_0_and_passengers, record_passengers=True
+        policy, run.env.evaluated(), run.eval, run.device, record=keep_episode_0_and_passengers, record_passengers=True
     )
     metrics = summarize(raw, algo=run.algo.name, obs=run.env.obs_mode, seed=run.seed, label=run.label)
     metrics["eval_exploration"] = run.eval.exploration

@@ -75,6 +75,7 @@ class Snapshot:
     separation_lost: np.ndarray  # (J,) bool: separation lost in the step that led here
     queue: np.ndarray  # (N,) passengers waiting at each pad
     passengers_served: int
+    vertiport_map: object = None  # the map it flies (per-environment maps: its city), drawn behind it
 
 
 def snapshot(env: UAMEnv, out, previous=None, index: int = 0) -> Snapshot:
@@ -99,6 +100,7 @@ def snapshot(env: UAMEnv, out, previous=None, index: int = 0) -> Snapshot:
         separation_lost=separation > 0,
         queue=np.rint(state[state_layout["queue_length"]] * env.config.demand.queue_capacity).astype(int),
         passengers_served=int(round(float(out["info", "passengers_served"][index]))),
+        vertiport_map=env.map_of(index),
     )
 
 
@@ -113,15 +115,15 @@ class FrameRenderer:
     seats taken and the passengers waiting in all.
     """
 
-    def __init__(self, env: UAMEnv, *, size_px: int = 480, dpi: int = 100):
+    def __init__(self, env: UAMEnv, *, size_px: int = 480, dpi: int = 100, vertiport_map=None):
         self.env = env
+        vmap = env.map_of(0) if vertiport_map is None else vertiport_map  # per-environment maps: the one drawn
         self.labelled_aircraft = env.num_agents <= LABELLED_AIRCRAFT
-        self.labelled_vertiports = env.num_vertiports <= LABELLED_VERTIPORTS
+        self.labelled_vertiports = vmap.num_vertiports <= LABELLED_VERTIPORTS
         scale = min(1.0, (LABELLED_AIRCRAFT / env.num_agents) ** 0.5)  # marker area ∝ 1/J beyond the labels
         self.figure = Figure(figsize=(size_px / dpi, size_px / dpi), dpi=dpi)
         self.canvas = FigureCanvasAgg(self.figure)
         ax = self.axes = self.figure.add_axes((0.08, 0.07, 0.78, 0.84))
-        vmap = env.vertiport_map
         draw_map(ax, vmap)
         ax.tick_params(labelsize=7)
         ax.set_xlabel("km", fontsize=7)
@@ -248,7 +250,7 @@ def _write_gif(path: Path, frames: list[np.ndarray], fps: int, colors: int = GIF
 def render_episode(
     env: UAMEnv, snapshots: list[Snapshot], path: str | Path, fps: int = 4, progress: bool = False
 ) -> Path:
-    renderer = FrameRenderer(env)
+    renderer = FrameRenderer(env, vertiport_map=snapshots[0].vertiport_map if snapshots else None)
     if progress:
         from tqdm import tqdm
 
@@ -277,7 +279,7 @@ def evaluation_episode(checkpoint_path: str | Path, episode: int = 0, device: st
         )
     num_envs = min(run.eval.num_envs, run.eval.episodes)
     wanted_round, index = divmod(episode, num_envs)
-    with closing(evaluation_rollouts(loaded.policy, run.env, run.eval, run.device)) as rounds:
+    with closing(evaluation_rollouts(loaded.policy, run.env.evaluated(), run.eval, run.device)) as rounds:
         for k, (env, rollout) in enumerate(rounds):
             if k == wanted_round:
                 return env, episode_snapshots(env, rollout, index)

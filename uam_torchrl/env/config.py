@@ -5,6 +5,7 @@ Sources of the defaults are listed in docs/environment.md.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from contextlib import contextmanager
@@ -248,6 +249,63 @@ class ObservationConfig:
             )
 
 
+CITY_SPLITS = ("train", "eval")
+
+
+@dataclass
+class CitiesConfig:
+    """Each environment of a batch its own generated city (beyond the paper; ``env=cities``, issue
+    #47): maps from the generator (``uam_torchrl.env.maps.generate_city``) of seeds in a range, with
+    a number of pads and a mean arrival rate each seed draws from the ranges below, all in one area
+    of half-width Γ = ``half_width_m``. Off (``enabled`` false, the default): every environment
+    flies ``map_file``. ``split="train"``: each reset draws a training city at random from the
+    env's own stream; ``"eval"``: the held-out cities in turn (environment b's r-th episode flies
+    city (b + r·B) mod M), what an evaluation sets. The two seed ranges may not overlap."""
+
+    enabled: bool = False
+    train_seeds: List[int] = field(default_factory=lambda: [0, 500])  # [first, stop)
+    eval_seeds: List[int] = field(default_factory=lambda: [1_000_000, 1_000_020])  # [first, stop), held out
+    vertiports: List[int] = field(default_factory=lambda: [4, 10])  # [fewest, most] pads
+    mean_arrivals_per_h: List[float] = field(default_factory=lambda: [10.0, 30.0])  # [low, high] per pad
+    half_width_m: float = 32_000.0  # Γ of every city: the Dallas area
+    split: str = "train"
+
+    def validate(self, where: str = "EnvConfig.cities") -> None:
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"{where}.enabled = {self.enabled!r} is not allowed; expected true or false")
+        for name in ("train_seeds", "eval_seeds", "vertiports", "mean_arrivals_per_h"):
+            value = list(getattr(self, name)) if isinstance(getattr(self, name), (list, tuple)) else None
+            if value is None or len(value) != 2 or any(isinstance(v, bool) for v in value):
+                raise ValueError(f"{where}.{name} = {getattr(self, name)!r} is not allowed; expected [low, high]")
+        for name in ("train_seeds", "eval_seeds"):
+            first, stop = getattr(self, name)
+            if not (isinstance(first, int) and isinstance(stop, int) and 0 <= first < stop):
+                raise ValueError(
+                    f"{where}.{name} = {[first, stop]!r} is not allowed; expected [first, stop) integers, "
+                    "0 <= first < stop"
+                )
+        (train_first, train_stop), (eval_first, eval_stop) = self.train_seeds, self.eval_seeds
+        if train_first < eval_stop and eval_first < train_stop:
+            raise ValueError(
+                f"{where}.eval_seeds = {list(self.eval_seeds)!r} is not allowed: it overlaps train_seeds = "
+                f"{list(self.train_seeds)!r}, and held-out cities must never be drawn in training"
+            )
+        fewest, most = self.vertiports
+        if not (isinstance(fewest, int) and isinstance(most, int) and 2 <= fewest <= most):
+            raise ValueError(
+                f"{where}.vertiports = {[fewest, most]!r} is not allowed; expected integers 2 <= fewest <= most"
+            )
+        low, high = self.mean_arrivals_per_h
+        check_number(f"{where}.mean_arrivals_per_h[0]", low, low=0.0, strict=False)
+        check_number(f"{where}.mean_arrivals_per_h[1]", high, low=low, strict=False)
+        check_number(f"{where}.half_width_m", self.half_width_m, low=3_000.0)
+        check_choice(f"{where}.split", self.split, CITY_SPLITS)
+
+    def seeds(self) -> range:
+        first, stop = self.train_seeds if self.split == "train" else self.eval_seeds
+        return range(first, stop)
+
+
 # The simulator's first rules (SPEC's readings before the Monte Carlo calibration), kept one switch
 # away: `env=spec_v1` in Hydra (conf/env/spec_v1.yaml holds the same values), EnvConfig(**SPEC_V1_RULES).
 SPEC_V1_RULES = {
@@ -288,6 +346,7 @@ class EnvConfig:
     land_at_departure: bool = False
     reserve: ReserveConfig = field(default_factory=ReserveConfig)
     capacity: CapacityConfig = field(default_factory=CapacityConfig)
+    cities: CitiesConfig = field(default_factory=CitiesConfig)
     # torch.compile of the step's tensor phases: true, false, or null (auto: on a CPU from 1 024
     # environments, where the compile pays back at once). The same bits either way; not a rule.
     compile: Optional[bool] = None
@@ -302,6 +361,7 @@ class EnvConfig:
             ("observation", ObservationConfig),
             ("reserve", ReserveConfig),
             ("capacity", CapacityConfig),
+            ("cities", CitiesConfig),
         ):
             value = getattr(self, name)
             if isinstance(value, dict):
@@ -323,6 +383,9 @@ class EnvConfig:
         self.observation.validate("EnvConfig.observation")
         self.reserve.validate("EnvConfig.reserve")
         self.capacity.validate("EnvConfig.capacity")
+        self.cities.validate("EnvConfig.cities")
+        if self.cities.enabled:
+            self._check_cities()
         check_number("EnvConfig.dt_s", self.dt_s, low=0.0)
         check_number("EnvConfig.episode_length_s", self.episode_length_s, low=0.0)
         steps = self.episode_length_s / self.dt_s
@@ -345,6 +408,34 @@ class EnvConfig:
         check_number("EnvConfig.collision_distance_m", self.collision_distance_m, low=0.0, strict=False)
         check_number("EnvConfig.separation_distance_m", self.separation_distance_m, low=0.0, strict=False)
         check_number("EnvConfig.landing_radius_m", self.landing_radius_m, low=0.0)
+
+    def evaluated(self) -> "EnvConfig":
+        """The config an evaluation flies: with per-environment maps, the held-out cities
+        (``cities.split = "eval"``); otherwise this one. Training and its validation keep theirs."""
+        if not self.cities.enabled or self.cities.split == "eval":
+            return self
+        return dataclasses.replace(self, cities=dataclasses.replace(self.cities, split="eval"))
+
+    def _check_cities(self) -> None:
+        """What per-environment maps do not carry (yet), refused by name."""
+        if self.observation.frame != "egocentric":
+            raise ValueError(
+                f"EnvConfig.cities.enabled = true is not allowed with observation.frame = {self.observation.frame!r}: "
+                "the map layout names pads by index, which means another pad on every city; expected "
+                "observation.frame=egocentric (env=cities sets it)"
+            )
+        if self.demand.arrivals_per_h is not None:
+            raise ValueError(
+                f"EnvConfig.cities.enabled = true is not allowed with demand.arrivals_per_h = "
+                f"{list(self.demand.arrivals_per_h)!r}: each city has its own pads and rates; expected null "
+                "(cities.mean_arrivals_per_h sets their range, demand.demand_scale scales them)"
+            )
+        limits = {name: getattr(self.capacity, name) for name in ("fatos", "stands", "chargers")}
+        if any(value is not None for value in limits.values()):
+            raise ValueError(
+                f"EnvConfig.cities.enabled = true is not allowed with capacity = {limits!r}: per-environment maps do "
+                "not carry vertiport capacity; expected capacity.fatos, .stands and .chargers null"
+            )
 
 
 def env_config_from_mapping(mapping) -> EnvConfig:

@@ -127,7 +127,11 @@ class InvariantChecker:
         layout, unit_m, d_th = env.obs_layout, env.config.observation_range_m, env.config.observation_range_m
         b, j = position.shape[:2]
         seen_vertiport = obs[..., layout["vertiport_distance"]]
-        true_vertiport = torch.linalg.vector_norm(position[..., None, :] - self._pads, dim=-1)
+        pads = torch.nn.functional.pad(env.vertiport_xy, (0, 1))  # (N, 3), or (B, N, 3): each its city's
+        pads = pads if env.pad_present is None else pads[:, None]
+        true_vertiport = torch.linalg.vector_norm(position[..., None, :] - pads, dim=-1)
+        if env.pad_present is not None:  # a pad the city lacks is never listed
+            true_vertiport = true_vertiport.masked_fill(~env.pad_present[:, None], math.inf)
         k = seen_vertiport.shape[-1]
         ordered = torch.nn.functional.pad(true_vertiport.sort(-1).values, (0, k), value=math.inf)[..., :k]
         expected = torch.where(torch.isfinite(ordered), ordered / unit_m, torch.full_like(ordered, -1.0))

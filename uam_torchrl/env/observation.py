@@ -52,7 +52,7 @@ def field_bounds(env: EnvBase) -> dict[str, tuple[float, float]]:
         bounds.update(
             vertiport_offset=(-across, across),
             vertiport_distance=(-1.0, farthest * to_range),
-            vertiport_rate=(0.0, float(env.arrivals_per_min.max())),
+            vertiport_rate=(0.0, float(env.max_arrivals_per_min)),
             destination_offset=(-across, across),
             destination_distance=(-1.0, farthest * to_range),
             aircraft_offset=(-across, across),
@@ -186,18 +186,22 @@ def egocentric_observation(
 
     pad_m = geometry["vertiport_m"]  # (B, J, N)
     pad_closest, pad_index = pad_m.topk(min(k, pad_m.shape[-1]), dim=-1, largest=False, sorted=True)
-    pad_offset = (env.vertiport_xy[pad_index] - xy[..., None, :]) / unit_m  # (B, J, k', 2)
+    listed = torch.ones_like(pad_closest, dtype=torch.bool)  # a pad of this city, not padding
+    if env.pad_present is not None:  # the pads a smaller city lacks come last: listed as padding
+        listed = env.per_pad(env.pad_present, pad_index)
+    pad_offset = (env._pad_xy(pad_index) - xy[..., None, :]) / unit_m * listed[..., None]  # (B, J, k', 2)
     parts_pads = [
         _padded(pad_offset, k, 0.0).flatten(2),
-        _padded(pad_closest / unit_m, k, -1.0),
-        _padded(env.arrivals_per_min[pad_index], k, 0.0),
+        _padded(torch.where(listed, pad_closest / unit_m, -1.0), k, -1.0),
+        _padded(env.per_pad(env.arrivals_per_min, pad_index) * listed, k, 0.0),
     ]
     if cfg.observation.vertiport_queues:
         queue = shared["queue_share"][:, None, :].expand_as(pad_m).gather(-1, pad_index)
-        parts_pads.append(_padded(torch.where(_within_range(env, pad_closest), queue, -1.0), k, -1.0))
+        seen_queue = _within_range(env, pad_closest) & listed
+        parts_pads.append(_padded(torch.where(seen_queue, queue, -1.0), k, -1.0))
 
     occupied = env.seats >= 0
-    destination_xy = env.vertiport_xy[env.seats.clamp_min(0)]  # (B, J, Λ, 2)
+    destination_xy = env._pad_xy(env.seats.clamp_min(0))  # (B, J, Λ, 2)
     destination_offset = (destination_xy - xy[..., None, :]) / unit_m * occupied[..., None]
     destination_distance = torch.where(occupied, geometry["seat_m"] / unit_m, -1.0)
 

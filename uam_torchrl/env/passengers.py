@@ -109,8 +109,9 @@ class PassengerQueues:
             new = new * env_mask[:, None]
         cell = torch.repeat_interleave(self._cells, new.flatten())  # one entry per arriving passenger
         u = streams.rand_per_env(new.sum(-1), total=cell.numel())
-        origin = cell % self.num_vertiports
-        destination = (u[:, None] > self.destination_cdf[origin]).sum(-1).clamp_max(self.num_vertiports - 1)
+        cdf = self.destination_cdf  # (N, N), or (B, N, N) with a map per environment
+        rows = cdf[cell % self.num_vertiports] if cdf.dim() == 2 else cdf.flatten(0, 1)[cell]
+        destination = (u[:, None] > rows).sum(-1).clamp_max(self.num_vertiports - 1)
         turned_away = self.enqueue(step, new, destination, env_mask, cell=cell)
         return new.sum(-1), turned_away
 

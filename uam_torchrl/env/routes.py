@@ -112,7 +112,7 @@ def _lands_on_goal(x: float, y: float, goal_xy, landing_radius_m: float, rivals_
     return to_goal_m <= landing_radius_m and all(to_goal_m <= math.hypot(rx - x, ry - y) for rx, ry in rivals_xy)
 
 
-@functools.lru_cache(maxsize=32)
+@functools.lru_cache(maxsize=4096)  # a bank of generated cities (EnvConfig.cities) asks for hundreds
 def route_steps(vertiport_map: VertiportMap, step_m: float, landing_radius_m: float) -> tuple:
     """Fewest moves between every ordered pair of vertiports (None where no route was found)."""
     xy = vertiport_map.xy_m()

@@ -6,6 +6,7 @@ batched tensor operations: no Python loop runs over environments, agents, passen
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import Sequence
 
@@ -14,7 +15,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Binary, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from uam_torchrl.env import capacity, observation, reserve
+from uam_torchrl.env import capacity, observation, reserve, world
 from uam_torchrl.env import compile as step_compile
 from uam_torchrl.env.actions import MOVE_DIRECTIONS, NUM_ACTIONS, Action, move_table_m
 from uam_torchrl.env.config import EnvConfig, hourly_profile
@@ -23,8 +24,7 @@ from uam_torchrl.env.layout import egocentric_layout, observation_layout, state_
 from uam_torchrl.env.ledger import PassengerLedger
 from uam_torchrl.env.map import load_map
 from uam_torchrl.env.observation import GROUP
-from uam_torchrl.env.passengers import EMPTY_SEAT, PassengerQueues, gravity_probabilities
-from uam_torchrl.env.routes import route_steps
+from uam_torchrl.env.passengers import EMPTY_SEAT, PassengerQueues
 from uam_torchrl.env.streams import Streams
 
 EXACT_CDIST = "donot_use_mm_for_euclid_dist"
@@ -115,10 +115,12 @@ class UAMEnv(EnvBase):
             raise ValueError(f"num_envs = {num_envs!r} is not allowed; expected an integer >= 1")
         super().__init__(device=torch.device(device), batch_size=torch.Size([num_envs]))
         self.config = config
-        self.vertiport_map = load_map(config.map_file)
+        # One map for every environment, or (config.cities) each its own city, built in _setup_constants.
+        self.cities = True if config.cities.enabled else None
+        self.vertiport_map = None if self.cities else load_map(config.map_file)
         self.num_envs = num_envs
         self.num_agents = config.num_agents
-        self.num_vertiports = self.vertiport_map.num_vertiports
+        self.num_vertiports = None if self.cities else self.vertiport_map.num_vertiports
         self.num_seats = config.aircraft.seats
         self.num_steps = config.num_steps
         seen = config.observation
@@ -138,8 +140,8 @@ class UAMEnv(EnvBase):
                 nearest_vertiports=seen.nearest_vertiports,
                 vertiport_queues=seen.vertiport_queues,
             )
-        self.state_layout = state_layout(self.num_agents, self.num_vertiports, self.num_seats)
         self._setup_constants()
+        self.state_layout = state_layout(self.num_agents, self.num_vertiports, self.num_seats)
         self._make_specs()
         self._allocate_state()
         # Every passenger by id, with its fate (env/ledger.py); None: nothing recorded, nothing spent.
@@ -163,48 +165,40 @@ class UAMEnv(EnvBase):
 
     # ------------------------------------------------------------------ set-up
     def _setup_constants(self) -> None:
-        cfg, dev, vmap = self.config, self.device, self.vertiport_map
-        n = self.num_vertiports
+        cfg, dev = self.config, self.device
         self.step_m = cfg.aircraft.cruise_speed_m_s * cfg.dt_s
-        self.half_width_m = vmap.area_half_width_m
+        self.half_width_m = self.vertiport_map.area_half_width_m if self.cities is None else cfg.cities.half_width_m
         self.hover_step_kwh = energy_kwh(hover_power_w(cfg.aircraft), cfg.dt_s)
         self.cruise_step_kwh = energy_kwh(cruise_power_w(cfg.aircraft), cfg.dt_s)
 
         self._check_landing_radius_within_area()
-        # route_steps[i][j]: fewest moves from pad i to where LAND lands on pad j (within the landing
-        # radius of j, and j the nearest pad: on a map whose discs overlap, not every point of j's disc).
-        self.route_steps = routes = route_steps(vmap, self.step_m, cfg.landing_radius_m)
-        unreachable = [(vmap.ids[i], vmap.ids[j]) for i in range(n) for j in range(n) if routes[i][j] is None]
-        if unreachable:
-            raise ValueError(
-                f"EnvConfig.landing_radius_m = {cfg.landing_radius_m!r} is not allowed for map {vmap.source}: "
-                f"with moves of {self.step_m:.0f} m no route was found for {unreachable[:3]}"
-                f"{' and more' if len(unreachable) > 3 else ''}; every vertiport must reach every other, "
-                "so use a larger radius"
-            )
-        # Take off, fly to the nearest other vertiport (fewest moves), land: what leaving a pad needs.
-        self.nearest_other_pad = [min((j for j in range(n) if j != i), key=lambda j: routes[i][j]) for i in range(n)]
-        takeoff_min_kwh = [
-            2 * self.hover_step_kwh + routes[i][self.nearest_other_pad[i]] * self.cruise_step_kwh for i in range(n)
-        ]
-        self.takeoff_min_kwh = torch.tensor(takeoff_min_kwh, dtype=torch.float32, device=dev)
         self._setup_energy_reserve()
+        if self.cities is None:
+            # route_steps[i][j]: fewest moves from pad i to where LAND lands on pad j (within the landing
+            # radius of j, and j the nearest pad: on a map whose discs overlap, not every point of j's disc).
+            tables = world.map_tables(self, self.vertiport_map)
+            self.route_steps, self.nearest_other_pad = tables.route_steps, tables.nearest_other_pad
+            self.takeoff_min_kwh = tables.takeoff_min_kwh
+            rates, self.destination_probs = tables.arrivals_per_h, tables.destination_probs
+            self.arrivals_per_h = rates
+            self.vertiport_xy = torch.tensor(self.vertiport_map.xy_m(), dtype=torch.float32, device=dev)
+            self.pad_present = None
+        else:  # each environment's city, chosen at reset (_draw_cities); city 0 of the bank until then
+            self.cities = world.CityBank(self, cfg.cities)
+            self.num_vertiports = n = self.cities.num_vertiports
+            b = self.num_envs
+            self.city = torch.zeros(b, dtype=torch.long, device=dev)  # each environment's city in the bank
+            self._city_episodes = torch.zeros(b, dtype=torch.long, device=dev)  # resets so far: split=eval's turn
+            # One uniform pad draw for cities of any size up to the bank's most (4..10 pads: 2 520).
+            self._pad_draw_high = n if bool((self.cities.num_pads == n).all()) else math.lcm(*range(1, n + 1))
+            rates, self.arrivals_per_h = [0.0] * n, None  # per environment: _fly_cities
+            self.destination_probs = torch.eye(n, dtype=torch.float64).roll(1, 1)  # as rates: _fly_cities
         self._setup_capacity()
         self._check_move_within_landing_disc()
-
-        rates = cfg.demand.arrivals_per_h
-        if rates is None:
-            rates = [v.arrivals_per_h for v in vmap.vertiports]
-        elif len(rates) != n:
-            raise ValueError(
-                f"EnvConfig.demand.arrivals_per_h = {list(rates)!r} is not allowed: map {vmap.source} has {n} "
-                f"vertiports {vmap.ids}, so give {n} rates or None"
-            )
-        rates = [float(r) * cfg.demand.demand_scale for r in rates]
-        self.arrivals_per_h = rates
         # What a pad's demand looks like, for the egocentric observation (its vertiport_rate).
         self.arrivals_per_min = torch.tensor(rates, dtype=torch.float32, device=dev) / 60.0
-        self.destination_probs = gravity_probabilities(vmap.xy_m(), rates, cfg.demand.gravity_exponent)
+        bank_rates = self.arrivals_per_min if self.cities is None else self.cities.arrivals_per_h / 60.0
+        self.max_arrivals_per_min = float(bank_rates.max())  # what the observation's bounds allow
         self.initial_queue_steps = round(cfg.demand.initial_queue_s / cfg.dt_s)
         profile = hourly_profile(cfg.demand.profile)
         self._hourly_demand = None if profile is None else torch.tensor(profile, dtype=torch.float32, device=dev)
@@ -217,7 +211,8 @@ class UAMEnv(EnvBase):
             dev,
         )
 
-        self.vertiport_xy = torch.tensor(vmap.xy_m(), dtype=torch.float32, device=dev)
+        if self.cities is not None:
+            self._fly_cities()
         self.move_table = move_table_m(self.step_m, device=dev)
         # Agent j's "other aircraft" in agent order, self skipped.
         j = self.num_agents
@@ -226,11 +221,56 @@ class UAMEnv(EnvBase):
         ).reshape(j, max(j - 1, 0))
         self._not_self = ~torch.eye(j, dtype=torch.bool, device=dev)
         self._far_m = 1e3 * self.half_width_m  # farther than any two aircraft can be
-        self._vertiport_ids = torch.arange(n, device=dev)
+        self._vertiport_ids = torch.arange(self.num_vertiports, device=dev)
         self._lost_when_empty = cfg.depletion == "lost"
         self._position_scale = torch.tensor(
             [self.half_width_m, self.half_width_m, cfg.aircraft.cruise_altitude_m], device=dev
         )
+
+    def _fly_cities(self) -> None:
+        """Every map table from ``self.city``: each environment's pads, take-off minima, rates and
+        destinations (per-environment maps, EnvConfig.cities)."""
+        bank, city = self.cities, self.city
+        self.vertiport_xy = bank.xy_m[city]  # (B, N, 2); a pad a city lacks lies at world.ABSENT_PAD_M
+        self.takeoff_min_kwh = bank.takeoff_min_kwh[city]  # (B, N)
+        self.pad_present = bank.present[city]  # (B, N)
+        self.num_pads = bank.num_pads[city]  # (B,)
+        self.arrivals_per_min = bank.arrivals_per_h[city] / 60.0
+        self.queues.rate = bank.arrivals_per_h[city] * self.config.dt_s / 3600.0
+        self.queues.destination_cdf = bank.destination_cdf[city]  # (B, N, N)
+
+    def _draw_cities(self, mask: torch.Tensor) -> None:
+        """The city each environment in ``mask`` flies next: split=train at random from the env's
+        stream, split=eval the held-out cities in turn (environment b's r-th episode: city
+        (b + r·B) mod M)."""
+        count = len(self.cities.seeds)
+        if self.config.cities.split == "train":
+            drawn = self._streams.randint(count, (self.num_envs,))
+        else:
+            drawn = (torch.arange(self.num_envs, device=self.device) + self._city_episodes * self.num_envs) % count
+            self._city_episodes = self._city_episodes + mask
+        self.city = torch.where(mask, drawn, self.city)
+        self._fly_cities()
+
+    def map_of(self, index: int = 0):
+        """The VertiportMap environment ``index`` flies now (with per-environment maps, its city)."""
+        return self.vertiport_map if self.cities is None else self.cities.maps[int(self.city[index])]
+
+    def _pad_xy(self, pad: torch.Tensor) -> torch.Tensor:
+        """(B, ...) pad indices -> (B, ..., 2) their positions in each environment's map."""
+        if self.cities is None:
+            return self.vertiport_xy[pad]
+        flat = pad.flatten(1)
+        return self.vertiport_xy.gather(1, flat[..., None].expand(*flat.shape, 2)).view(*pad.shape, 2)
+
+    def per_pad(self, table: torch.Tensor, pad: torch.Tensor) -> torch.Tensor:
+        """(B, ...) pad indices -> the entries of a per-pad ``table``: (N,) one map, (B, N) per environment."""
+        if table.dim() == 1:
+            return table[pad]
+        return table.gather(1, pad.flatten(1)).view_as(pad)
+
+    def _map_name(self) -> str:
+        return self.vertiport_map.source if self.cities is None else f"env.cities ({self.config.cities.split} seeds)"
 
     def _check_landing_radius_within_area(self) -> None:
         """A landing disc no wider than the area (docs/environment.md §4); checked before the routes,
@@ -238,7 +278,7 @@ class UAMEnv(EnvBase):
         r, half_width_m = self.config.landing_radius_m, self.half_width_m
         if r > half_width_m:
             raise ValueError(
-                f"EnvConfig.landing_radius_m = {r!r} is not allowed for map {self.vertiport_map.source}: it exceeds "
+                f"EnvConfig.landing_radius_m = {r!r} is not allowed for map {self._map_name()}: it exceeds "
                 f"the area's half-width of {half_width_m:.0f} m, so it no longer limits where an aircraft may land; "
                 f"expected at most {half_width_m:.0f} m"
             )
@@ -255,12 +295,11 @@ class UAMEnv(EnvBase):
             )
 
     def _setup_energy_reserve(self) -> None:
-        """The reserve and, when it is on, the diversion rule (env/reserve.py) and what a take-off
-        then needs: to fly to the nearest other pad without being diverted on the way."""
+        """The reserve and, when it is on, the diversion rule (env/reserve.py); what a take-off then
+        needs, to fly to the nearest other pad without being diverted on the way, is each map's
+        (world.map_tables)."""
         cfg = self.config
         self.reserve_kwh = cfg.reserve.kwh(cfg.battery.capacity_kwh, cruise_power_w(cfg.aircraft))
-        # A take-off also keeps the reserve: the energy to reach the nearest other pad, plus it.
-        self.takeoff_min_kwh = self.takeoff_min_kwh + self.reserve_kwh
         if not cfg.reserve.enabled:
             return
         r, s = cfg.landing_radius_m, self.step_m
@@ -272,20 +311,16 @@ class UAMEnv(EnvBase):
                 f"brought in; expected landing_radius_m > {reserve.min_landing_radius_m(s):.0f} m"
             )
         self.diversion = reserve.Diversion(self.reserve_kwh, self.hover_step_kwh, self.cruise_step_kwh, r, s, gain_m)
-        xy = self.vertiport_map.xy_m()
-        peaks = [
-            self.diversion.undiverted_trip_kwh(xy, i, target, self.half_width_m, 4 * self.num_steps + 100)
-            for i, target in enumerate(self.nearest_other_pad)
-        ]
-        self.takeoff_min_kwh = torch.maximum(self.takeoff_min_kwh, torch.tensor(peaks, device=self.device))
 
     def _setup_capacity(self) -> None:
         """Each pad's FATOs, stands and chargers (the config's, else the map's; J where neither limits
         one, which no step can exceed), and whether any pad has a limit: the rules apply only then."""
-        cfg, sites, j = self.config, self.vertiport_map.vertiports, self.num_agents
+        cfg, j = self.config, self.num_agents
+        sites = self.vertiport_map.vertiports if self.cities is None else [None] * self.num_vertiports
         limits, self.capacity_on = {}, False
         for name in ("fatos", "stands", "chargers"):
-            values, limited = capacity.per_pad(getattr(cfg.capacity, name), [getattr(v, name) for v in sites], j)
+            on_map = [getattr(v, name, None) for v in sites]  # generated cities set none (config.cities refuses any)
+            values, limited = capacity.per_pad(getattr(cfg.capacity, name), on_map, j)
             limits[name] = torch.tensor(values, dtype=torch.long, device=self.device)
             self.capacity_on = self.capacity_on or limited
         self.fatos, self.stands, self.chargers = limits["fatos"], limits["stands"], limits["chargers"]
@@ -458,7 +493,13 @@ class UAMEnv(EnvBase):
         if self.ledger is not None:  # a finished episode stays readable until the next one finishes
             self.ledger.archive(mask & (self.t >= self.num_steps))
         self.t = torch.where(mask, 0, self.t)
-        if self.config.initial_pads == "round_robin":
+        if self.cities is not None:  # each its city first: the pads are its
+            self._draw_cities(mask)
+            if self.config.initial_pads == "round_robin":
+                pads = torch.arange(j, device=self.device) % self.num_pads[:, None]
+            else:
+                pads = self._streams.randint(self._pad_draw_high, (b, j)) % self.num_pads[:, None]
+        elif self.config.initial_pads == "round_robin":
             pads = (torch.arange(j, device=self.device) % n).expand(b, j)
         else:
             pads = self._streams.randint(n, (b, j))
@@ -470,7 +511,7 @@ class UAMEnv(EnvBase):
             drawn = self._streams.rand_per_env(torch.ones_like(self.t), total=b)
             start_hour = demand.start_hour + (demand.start_hour_max - demand.start_hour) * drawn
             self.start_hour = torch.where(mask, start_hour, self.start_hour)
-        start = torch.nn.functional.pad(self.vertiport_xy[pads], (0, 1))
+        start = torch.nn.functional.pad(self._pad_xy(pads), (0, 1))
         self.position_m = torch.where(m2[..., None], start, self.position_m)
         full_kwh = self.config.battery.capacity_kwh * self.config.battery.initial_soc
         self.energy_kwh = torch.where(m2, full_kwh, self.energy_kwh)
@@ -635,7 +676,7 @@ class UAMEnv(EnvBase):
         landed = acts & (action == _LAND)
         took_off = acts & (action == _TAKE_OFF)
         xy = self.position_m[..., :2] + self.move_table[action] * (acts & is_move)[..., None]
-        xy = xy + (self.vertiport_xy[nearest_pad] - xy) * landed[..., None]
+        xy = xy + (self._pad_xy(nearest_pad) - xy) * landed[..., None]
         self.departure_pad = torch.where(took_off, self.pad, self.departure_pad)
         self.pad = self.pad + (nearest_pad - self.pad) * landed - (self.pad + 1) * took_off
         flying_after = self.pad < 0
@@ -787,7 +828,10 @@ class UAMEnv(EnvBase):
     def _geometry(self) -> dict[str, torch.Tensor]:
         """Every distance a step needs, computed once per step from the current positions."""
         x, y, z = self.position_m.unbind(-1)
-        horizontal_m = torch.hypot(x[..., None] - self.vertiport_xy[:, 0], y[..., None] - self.vertiport_xy[:, 1])
+        pads_x, pads_y = self.vertiport_xy[..., 0], self.vertiport_xy[..., 1]  # (N,), or (B, N) per environment
+        if self.cities is not None:
+            pads_x, pads_y = pads_x[:, None], pads_y[:, None]
+        horizontal_m = torch.hypot(x[..., None] - pads_x, y[..., None] - pads_y)
         vertiport_m = torch.hypot(horizontal_m, z[..., None])  # 3-D distance to each pad, (B, J, N)
         occupied = self.seats >= 0
         seat_m = (vertiport_m.gather(-1, self.seats.clamp_min(0)) + 1.0) * occupied - 1.0
@@ -826,7 +870,7 @@ class UAMEnv(EnvBase):
         if not self.config.land_at_departure:
             can_land = can_land & (nearest_pad != self.departure_pad)
         on_pad = self.standing()
-        can_take_off = on_pad & (self.energy_kwh >= self.takeoff_min_kwh[self.pad.clamp_min(0)] - 1e-4)
+        can_take_off = on_pad & (self.energy_kwh >= self.per_pad(self.takeoff_min_kwh, self.pad.clamp_min(0)) - 1e-4)
         if self.capacity_on:  # a landing needs a free stand and a FATO there; a take-off a FATO
             parked = capacity.count_at_pads(on_pad, self.pad, self.num_vertiports).gather(1, nearest_pad)
             room = (parked < self.stands[nearest_pad]) & (self.fatos[nearest_pad] > 0)
@@ -854,7 +898,7 @@ class UAMEnv(EnvBase):
         sub-environment's) diverts no one new, so it counts nothing twice."""
         diverted = self._diversion(nearest_m)
         after = self.position_m[..., None, :2] + self.move_table[_EAST : _SOUTH_EAST + 1]  # (B, J, 8, 2)
-        to_pad_m = (after - self.vertiport_xy[nearest_pad][..., None, :]).norm(dim=-1)
+        to_pad_m = (after - self._pad_xy(nearest_pad)[..., None, :]).norm(dim=-1)
         within = nearest_m <= self.config.landing_radius_m
         forced = reserve.forced_moves(mask, to_pad_m, within, _EAST, _LAND, self._far_m)
         self.counters["diversions"] = self.counters["diversions"] + (diverted & ~self.diverted)
