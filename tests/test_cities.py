@@ -4,6 +4,8 @@ never drawn in training; the pads a smaller city lacks are never used."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import torch
 from torchrl.envs.utils import step_mdp
@@ -129,3 +131,59 @@ def test_a_city_is_the_generator_s_map_of_its_seed():
     assert city_draw(12, cities) == (num_pads, rate) and city_draw(13, cities) != (num_pads, rate)
     vertiport_map = city_map(12, cities)
     assert vertiport_map.num_vertiports == num_pads and vertiport_map.area_half_width_m == 32_000.0
+
+
+def test_the_pettingzoo_adapter_and_its_checkers_take_cities():
+    from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    from uam_torchrl.pettingzoo import parallel_env
+
+    short = cities_config(train_seeds=[0, 20])
+    short = EnvConfig(**{**short.__dict__, "episode_length_s": 600.0})
+    parallel_api_test(parallel_env(short), num_cycles=60)
+    api_test(parallel_to_aec(parallel_env(short)), num_cycles=60)
+    parallel_seed_test(lambda: parallel_env(short))
+    render_test(lambda render_mode=None: parallel_to_aec(parallel_env(short, render_mode=render_mode)))
+
+
+def test_render_draws_a_generated_city_from_its_seed(tmp_path):
+    from PIL import Image
+
+    from uam_torchrl.render import draw_city, main
+
+    path = draw_city(7, tmp_path / "city7.png")
+    assert Image.open(path).size == (480, 480)
+    with pytest.raises(FileExistsError, match="exists already"):
+        draw_city(7, path)
+    with pytest.raises(SystemExit):
+        main(["city=-1", f"out={tmp_path / 'x.png'}"])
+
+
+def test_a_cities_trained_policy_evaluates_on_held_out_cities_and_on_one_map_file(tmp_path):
+    """Training over cities, its evaluation on the held-out ones (each episode's city in
+    eval_episodes.csv), then `evaluate checkpoint=<run> env.map_file=dallas`: the policy's weights on
+    a map whose global state has another size (the critic's, which evaluation does not use)."""
+    import csv
+
+    from hydra import compose, initialize_config_dir
+
+    from uam_torchrl.config import register_configs, to_run_config
+    from uam_torchrl.evaluate import evaluate_checkpoint
+    from uam_torchrl.train import train
+
+    register_configs()
+    conf = str(Path(__file__).resolve().parents[1] / "conf")
+    overrides = ["algo=commnet_mappo", "env=cities", "env.cities.train_seeds=[0,20]", "train=smoke", "logger=csv"]
+    with initialize_config_dir(config_dir=conf, version_base=None):
+        run = to_run_config(compose("config", overrides=[*overrides, "eval.episodes=4", "eval.num_envs=2"]))
+    train(run, tmp_path / "run")
+    rows = list(csv.DictReader((tmp_path / "run" / "eval_episodes.csv").open()))
+    assert sorted({(int(r["episode"]), float(r["city_seed"])) for r in rows}) == [
+        (k, 1_000_000.0 + k) for k in range(4)
+    ]
+    metrics, where = evaluate_checkpoint(
+        tmp_path / "run", ["env.map_file=dallas", "eval.episodes=2", "eval.num_envs=2"]
+    )
+    assert where.name.endswith("_dallas") and metrics["episodes"] == 2
+    assert "city_seed" not in (where / "eval_episodes.csv").read_text().splitlines()[0]

@@ -265,6 +265,11 @@ def evaluate_to(directory: str | Path, policy, run: RunConfig, *, extra: dict | 
 def evaluation_dir(checkpoint_path: Path, state: dict, run: RunConfig) -> Path:
     """Where an evaluation of a checkpoint goes by default: <run dir>/evaluations/<what was evaluated>."""
     suffix = "" if run.eval.exploration == "deterministic" else f"_{run.eval.exploration}"
+    saved_env = state["config"].get("env", {})
+    trained_on = "cities" if saved_env.get("cities", {}).get("enabled") else saved_env.get("map_file")
+    flown = "cities" if run.env.cities.enabled else run.env.map_file
+    if flown != trained_on:  # another map than the training's: named, so evaluations on several never collide
+        suffix += f"_{'cities' if flown == 'cities' else Path(flown).stem}"
     return (
         run_of(checkpoint_path)
         / EVALUATIONS

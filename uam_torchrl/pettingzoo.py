@@ -139,9 +139,13 @@ class UAMParallelEnv(ParallelEnv):
             raise RuntimeError("render() called before reset()")
         from uam_torchrl.render import FrameRenderer, snapshot
 
+        snap = snapshot(self._env, self._last, self._previous)
+        if self._renderer is not None and self._renderer.vertiport_map is not snap.vertiport_map:
+            self._renderer.close()  # per-environment maps: a reset drew another city
+            self._renderer = None
         if self._renderer is None:
-            self._renderer = FrameRenderer(self._env)
-        frame = self._renderer.frame(snapshot(self._env, self._last, self._previous))
+            self._renderer = FrameRenderer(self._env, vertiport_map=snap.vertiport_map)
+        frame = self._renderer.frame(snap)
         if self.render_mode == "rgb_array":
             return frame
         self._show(frame)

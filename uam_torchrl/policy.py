@@ -28,6 +28,9 @@ class LoadedPolicy:
     state: dict
     path: Path  # what was loaded from: a run directory, a checkpoints folder or a .pt file
     env: "UAMEnv | None" = None  # noqa: F821 (the one-env env the algorithm was built on)
+    # False where only the policy's weights fit (an evaluation on another map than the training's):
+    # the critic, which evaluation never uses, keeps its initial weights.
+    critic_loaded: bool = True
 
     @property
     def policy(self):
@@ -68,8 +71,15 @@ def checkpoint_path(source: str | Path, iteration: int | None = None) -> Path:
 
 def run_config(state: dict, overrides: dict | list[str] | None = None) -> RunConfig:
     """The run config of checkpoint ``state``: its saved config, with ``overrides`` (Hydra overrides
-    as on the command line, ["eval.episodes=100"], or a dict merged into it)."""
+    as on the command line, ["eval.episodes=100"], or a dict merged into it). ``env.map_file=<map>``
+    on a run trained over generated cities (env=cities) evaluates on that one map: its cities are
+    then off, unless the overrides set ``env.cities.enabled`` themselves."""
     if isinstance(overrides, (list, tuple)):
+        overrides = list(overrides)
+        trained_on_cities = bool(OmegaConf.select(OmegaConf.create(state["config"]), "env.cities.enabled"))
+        names = [item.split("=", 1)[0].lstrip("+~") for item in overrides]
+        if trained_on_cities and "env.map_file" in names and "env.cities.enabled" not in names:
+            overrides.append("env.cities.enabled=false")
         config = compose_on(state["config"], overrides)
     else:
         config = OmegaConf.merge(OmegaConf.create(state["config"]), OmegaConf.create(overrides or {}))
@@ -121,11 +131,17 @@ def built_policy(run: RunConfig, state: dict, path: Path) -> LoadedPolicy:
     with keys_as_typed("env"):  # the env's checks against its map, named as evaluate's overrides are
         env = UAMEnv(run.env, num_envs=1, device=run.device, seed=run.eval.seed)
     algo = build_algorithm(run, env)
+    mismatches = (RuntimeError, KeyError, ValueError, TypeError)  # torch's size and key mismatches
+    critic_loaded = True
     try:
         algo.load_state_dict(state["algo"])
-    except (RuntimeError, KeyError, ValueError, TypeError) as error:  # torch's size and key mismatches
-        reason = (str(error).strip().splitlines() or [type(error).__name__])[0]
-        raise CheckpointError(
-            f"{path}: its 'algo' weights do not fit the networks its config builds ({reason})"
-        ) from None
-    return LoadedPolicy(run=run, algo=algo, state=state, path=Path(path), env=env)
+    except mismatches as error:
+        try:  # on another map (a cities-trained policy on one map file) the critic's input has another size
+            algo.load_policy_state(state["algo"])
+            critic_loaded = False
+        except mismatches:
+            reason = (str(error).strip().splitlines() or [type(error).__name__])[0]
+            raise CheckpointError(
+                f"{path}: its 'algo' weights do not fit the networks its config builds ({reason})"
+            ) from None
+    return LoadedPolicy(run=run, algo=algo, state=state, path=Path(path), env=env, critic_loaded=critic_loaded)

@@ -2,13 +2,16 @@
 episode videos all use the functions here.
 
     python -m uam_torchrl.render checkpoint=<run dir or .pt> [episode=0] [fps=4] out=<file.gif|file.mp4>
+    python -m uam_torchrl.render city=<seed> out=<file.png>
 
 writes one evaluation episode of a saved policy as a video: the episode ``episode`` of the
 evaluation that ``eval.*`` of the checkpoint's config describes (same seed, same batching), so with
 deterministic exploration it is exactly the episode whose numbers ``eval_episodes.csv`` holds. A
 frame shows the pads with their queues, each aircraft coloured by state of charge with its seats
 taken, a red ring where separation was lost in that step, and lost aircraft as grey crosses.
-A GIF needs nothing beyond Pillow; an MP4 uses the ffmpeg that ``imageio-ffmpeg`` ships.
+A GIF needs nothing beyond Pillow; an MP4 uses the ffmpeg that ``imageio-ffmpeg`` ships. The
+second form draws generated city ``seed`` of env=cities (EnvConfig.cities: its pads and their
+arrival rates), the map an environment of that seed flies.
 
 The video's rule, so that it costs about the same at any fleet size (:class:`FrameRenderer`):
 every step is a frame (T + 1 of them), the aircraft are one scatter artist per kind moved each
@@ -118,6 +121,7 @@ class FrameRenderer:
     def __init__(self, env: UAMEnv, *, size_px: int = 480, dpi: int = 100, vertiport_map=None):
         self.env = env
         vmap = env.map_of(0) if vertiport_map is None else vertiport_map  # per-environment maps: the one drawn
+        self.vertiport_map = vmap
         self.labelled_aircraft = env.num_agents <= LABELLED_AIRCRAFT
         self.labelled_vertiports = vmap.num_vertiports <= LABELLED_VERTIPORTS
         scale = min(1.0, (LABELLED_AIRCRAFT / env.num_agents) ** 0.5)  # marker area ∝ 1/J beyond the labels
@@ -296,6 +300,9 @@ def main(argv: list[str]) -> None:
         "usage: python -m uam_torchrl.render checkpoint=<run dir or .pt file> [episode=0] [fps=4] "
         "[device=<the run's>] out=<file.gif|file.mp4>"
     )
+    if "city" in overrides:
+        _draw_city(overrides, usage="usage: python -m uam_torchrl.render city=<seed> out=<file.png>")
+        return
     unknown = sorted(set(overrides) - {"checkpoint", "episode", "out", "fps", "device"})
     if unknown or "checkpoint" not in overrides or "out" not in overrides:
         refuse(
@@ -315,6 +322,56 @@ def main(argv: list[str]) -> None:
     except (ValueError, OSError) as error:  # CheckpointError, a bad argument, a missing file: one line, exit 2
         refuse("python -m uam_torchrl.render", error)
     print(f"wrote {out} ({len(snapshots)} frames)")
+
+
+def draw_city(seed: int, out: str | Path) -> Path:
+    """Generated city ``seed`` of env=cities' distribution (EnvConfig.cities' defaults), its pads
+    labelled by id and arrival rate, as a PNG at ``out`` (never over an existing file)."""
+    from uam_torchrl.env.config import CitiesConfig
+    from uam_torchrl.env.world import city_map
+    from uam_torchrl.rundir import atomic_write
+
+    out = Path(out)
+    if out.exists():
+        raise FileExistsError(f"{out} exists already; choose another out=<file> (results are never overwritten)")
+    if out.suffix != ".png":
+        raise ValueError(f"out = {str(out)!r} is not allowed; expected a .png file")
+    vertiport_map = city_map(seed, CitiesConfig(enabled=True))
+    figure = Figure(figsize=(4.8, 4.8), dpi=100)
+    canvas = FigureCanvasAgg(figure)
+    ax = figure.add_axes((0.1, 0.08, 0.85, 0.84))
+    draw_map(ax, vertiport_map)
+    for v in vertiport_map.vertiports:
+        ax.annotate(
+            f"{v.arrivals_per_h:.0f}/h",
+            (v.x_m / 1000, v.y_m / 1000),
+            textcoords="offset points",
+            xytext=(4, -10),
+            fontsize=7,
+            color="dimgray",
+        )
+    ax.set_xlabel("km", fontsize=7)
+    ax.set_title(f"{vertiport_map.name}: {vertiport_map.num_vertiports} pads", fontsize=8)
+    atomic_write(out, canvas.print_png)
+    return out
+
+
+def _draw_city(overrides: dict, usage: str) -> None:
+    from uam_torchrl.errors import refuse
+
+    unknown = sorted(set(overrides) - {"city", "out"})
+    seed = overrides.get("city")
+    if unknown or "out" not in overrides:
+        refuse(
+            "python -m uam_torchrl.render", ValueError(f"unknown argument(s) {unknown}; {usage}" if unknown else usage)
+        )
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        refuse("python -m uam_torchrl.render", ValueError(f"city = {seed!r} is not allowed; expected a seed >= 0"))
+    try:
+        path = draw_city(seed, str(overrides["out"]))
+    except (ValueError, OSError) as error:
+        refuse("python -m uam_torchrl.render", error)
+    print(f"wrote {path}")
 
 
 if __name__ == "__main__":

@@ -110,6 +110,9 @@ class ActorCritic(Algorithm):
         self.actor_optimizer.load_state_dict(state["actor_optimizer"])
         self.critic_optimizer.load_state_dict(state["critic_optimizer"])
 
+    def load_policy_state(self, state: dict) -> None:
+        self._policy.load_state_dict(state["actor"])
+
 
 class TDActorCritic(ActorCritic):
     """The TD actor-critic, one gradient step per mini-batch.

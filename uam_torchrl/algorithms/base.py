@@ -99,6 +99,11 @@ class Algorithm(abc.ABC):
         if state:
             raise ValueError(f"{type(self).__name__} has no state to load, got keys {sorted(state)}")
 
+    def load_policy_state(self, state: dict) -> None:
+        """Only what ``policy`` acts with, from a ``state_dict``: an evaluation on another map, whose
+        global state (the critic's input) has another size, needs no more."""
+        self.load_state_dict(state)
+
     # The rule that keeps teaching during RL (imitation.Kickstart; actor-critics' set_kickstart).
     kickstart = None
 
