@@ -23,6 +23,7 @@ reset); now and then all are reset.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import platform
 import random
 import sys
@@ -36,7 +37,14 @@ import yaml
 
 from uam_torchrl.env import NUM_ACTIONS, EnvConfig, UAMEnv
 from uam_torchrl.env.actions import random_valid_action
-from uam_torchrl.env.config import CapacityConfig, DemandConfig, ObservationConfig, ReserveConfig, RewardWeights
+from uam_torchrl.env.config import (
+    CapacityConfig,
+    CitiesConfig,
+    DemandConfig,
+    ObservationConfig,
+    ReserveConfig,
+    RewardWeights,
+)
 from uam_torchrl.env.energy import AircraftParams, BatteryParams
 from uam_torchrl.env.invariants import InvariantChecker
 from uam_torchrl.env.map import load_map
@@ -132,6 +140,27 @@ def random_config(rng: random.Random, directory: Path, index: int) -> EnvConfig:
             nearest_vertiports=seen.nearest_vertiports or 6,
             vertiport_queues=seen.vertiport_queues,
         )
+        # Half of those: each environment its own generated city (per-environment maps), with what
+        # they allow (no capacity, the maps' rates) and a move and radius the generator's routes hold for.
+        if rng.random() < 0.5:
+            first = rng.randrange(0, 10_000)
+            fewest = rng.choice([2, 3, 4])
+            cities = CitiesConfig(
+                enabled=True,
+                train_seeds=[first, first + rng.choice([1, 5, 40])],
+                eval_seeds=[first + 100, first + 105],
+                vertiports=[fewest, fewest + rng.choice([0, 3, 6])],
+                mean_arrivals_per_h=[rng.choice([0.0, 10.0]), 40.0],
+                split=rng.choice(["train", "eval"]),
+            )
+            config = dataclasses.replace(
+                config,
+                cities=cities,
+                capacity=CapacityConfig(),
+                demand=dataclasses.replace(config.demand, arrivals_per_h=None),
+                landing_radius_m=4_000.0,
+                dt_s=min(dt_s, 30.0),
+            )
     return config
 
 
@@ -210,6 +239,8 @@ def soak(agent_steps: int, seed: int = 0, log=print, configs=random_config) -> d
                 violations["a valid config is accepted"] += 1
                 continue
             totals["configs"] += 1
+            if env.cities is not None:
+                totals["per_environment_map_configs"] += 1
             check = InvariantChecker(env)
             generator = torch.Generator().manual_seed(rng.randrange(2**31))
             context = f"config {index} (num_envs {num_envs}): {config}"
@@ -239,6 +270,8 @@ def soak(agent_steps: int, seed: int = 0, log=print, configs=random_config) -> d
                 record(check.transition(td, out["next"]))
                 totals["steps"] += 1
                 totals["agent_steps"] += num_envs * env.num_agents
+                if env.cities is not None:
+                    totals["per_environment_map_agent_steps"] += num_envs * env.num_agents
                 td = out["next"].exclude(("agents", "reward"))
                 done = td["done"][:, 0]
                 if done.any() and rng.random() < 0.05:  # a step past the end must be refused
@@ -274,6 +307,8 @@ def soak(agent_steps: int, seed: int = 0, log=print, configs=random_config) -> d
         "steps": totals["steps"],
         "resets": totals["resets"],
         "configs": totals["configs"],
+        "per_environment_map_configs": totals["per_environment_map_configs"],
+        "per_environment_map_agent_steps": totals["per_environment_map_agent_steps"],
         "refused_inputs": totals["refused_inputs"],
         "seed": seed,
         "violations": dict(violations),
@@ -303,7 +338,9 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"{report['agent_steps']:,} agent-steps ({report['steps']:,} steps, {report['resets']:,} sub-environment "
         f"resets, {report['configs']} configs, {report['refused_inputs']:,} refused inputs) in "
-        f"{report['seconds']} s: {report['violation_count']} invariant violations"
+        f"{report['seconds']} s: {report['violation_count']} invariant violations; "
+        f"{report['per_environment_map_agent_steps']:,} of the agent-steps with per-environment maps "
+        f"({report['per_environment_map_configs']} configs)"
     )
     for name, count in sorted(report["violations"].items()):
         print(f"  {count:8d}  {name}\n            first in {report['examples'].get(name, '-')}")
