@@ -67,9 +67,16 @@ def test_one_city_steps_exactly_as_a_one_map_env_of_that_city(tmp_path, rules):
     assert banked.cities is not None and single.cities is None
     assert torch.equal(banked.vertiport_xy[0], single.vertiport_xy)
     assert torch.equal(banked.takeoff_min_kwh[0], single.takeoff_min_kwh)
+    one_map_state = single.state_layout.size  # the per-environment state appends where the pads lie
+    pads = torch.cat([single.vertiport_xy.flatten() / single.half_width_m, torch.ones(single.num_vertiports)])
     for t, (a, b) in enumerate(zip(random_steps(banked, 250), random_steps(single, 250))):
+        assert set(a.keys(True, True)) == set(b.keys(True, True))
         for key in a.keys(True, True):
-            assert torch.equal(a.get(key), b.get(key)), f"step {t}: {key} differs"
+            if key in ("state", ("next", "state")):
+                assert torch.equal(a.get(key)[..., :one_map_state], b.get(key)), f"step {t}: {key} differs"
+                assert torch.equal(a.get(key)[..., one_map_state:], pads.expand(4, -1)), f"step {t}: {key}'s pads"
+            else:
+                assert torch.equal(a.get(key), b.get(key)), f"step {t}: {key} differs"
 
 
 def test_cities_are_drawn_per_environment_and_the_held_out_ones_never_in_training():
@@ -187,3 +194,32 @@ def test_a_cities_trained_policy_evaluates_on_held_out_cities_and_on_one_map_fil
     )
     assert where.name.endswith("_dallas") and metrics["episodes"] == 2
     assert "city_seed" not in (where / "eval_episodes.csv").read_text().splitlines()[0]
+
+
+def test_greedy_reads_each_city_s_pads_from_the_global_state(tmp_path):
+    """algo=greedy on cities: where the pads lie comes from the state (vertiport_position), which
+    on a bank of one city gives the actions the map's own table gives on the one-map env."""
+    from uam_torchrl.algorithms.greedy import EgocentricGlobalGreedyDispatcher
+    from uam_torchrl.env.maps import generate_city
+
+    seed = 1_000_001
+    config = cities_config(eval_seeds=[seed, seed + 1], split="eval")
+    num_pads, rate = city_draw(seed, config.cities)
+    path = write_map(
+        generate_city(num_pads, seed, mean_arrivals_per_h=rate, half_width_m=32_000.0), tmp_path / "c.yaml", command="t"
+    )
+    single = UAMEnv(
+        EnvConfig(**{**config.__dict__, "cities": CitiesConfig(), "map_file": str(path)}), num_envs=3, seed=2
+    )
+    banked = UAMEnv(config, num_envs=3, seed=2)
+    served = []
+    for env in (banked, single):
+        rule, td = EgocentricGlobalGreedyDispatcher(env), env.reset()
+        for _ in range(env.num_steps):
+            agents = td["agents"]
+            td["agents", "action"] = rule(
+                agents["observation"], td["state"], agents["action_mask"], agents["info", "position_m"]
+            )
+            td = env.step(td)["next"]
+        served.append(td["info", "passengers_served"])
+    assert torch.equal(*served) and served[0].sum() > 0

@@ -107,9 +107,17 @@ class GreedyDispatcher(torch.nn.Module):
 
 
 def greedy_policy(actor, env: UAMEnv) -> TensorDictModule:
-    """The dispatcher as a policy (the actor ``greedy``'s builder)."""
+    """The dispatcher as a policy (the actor ``greedy``'s builder); on the egocentric observation,
+    EgocentricGlobalGreedyDispatcher."""
+    egocentric = env.config.observation.frame == "egocentric"
+    if egocentric and env.capacity_on:
+        raise ValueError(
+            "actor greedy on env.observation.frame=egocentric does not carry vertiport capacity's stands; "
+            "expected env.capacity.fatos, .stands and .chargers null, or observation.frame=map"
+        )
+    dispatcher = EgocentricGlobalGreedyDispatcher if egocentric else GreedyDispatcher
     return TensorDictModule(
-        GreedyDispatcher(env, soc_threshold=actor.soc_threshold),
+        dispatcher(env, soc_threshold=actor.soc_threshold),
         in_keys=[(GROUP, "observation"), "state", (GROUP, "action_mask"), (GROUP, "info", "position_m")],
         out_keys=[env.action_key],
     )
@@ -156,21 +164,29 @@ class EgocentricGreedyDispatcher(GreedyDispatcher):
     def __init__(self, env: UAMEnv, soc_threshold: float = 0.5):
         super().__init__(env, soc_threshold)
         self.unit_m = env.config.observation_range_m
+        self.half_width_m = env.half_width_m
         self.num_pads_seen = env.config.observation.nearest_vertiports
         self.seen_queues = self.obs_layout.slices.get("vertiport_queue")
 
     def forward(self, observation, mask):
-        layout, far = self.obs_layout, 1e12
+        layout = self.obs_layout
         pad_offset_m = observation[..., layout["vertiport_offset"]].unflatten(-1, (self.num_pads_seen, 2)) * self.unit_m
-        pad_m = pad_offset_m.norm(dim=-1)  # horizontal, (..., J, k)
         present = observation[..., layout["vertiport_distance"]] >= 0
         airborne = observation[..., layout["airborne"]][..., 0] > 0
-        queue = torch.zeros_like(pad_m)
+        queue = torch.zeros_like(present, dtype=pad_offset_m.dtype)
         if self.seen_queues is not None:
             queue = observation[..., self.seen_queues].clamp_min(0)  # -1: not seen
         here = observation[..., layout["pad_queue"]][..., 0] * ~airborne  # on a pad, the nearest entry is its own
         queue = torch.cat([torch.maximum(queue[..., :1], here[..., None]), queue[..., 1:]], -1) * present
+        return self.dispatch_relative(observation, mask, pad_offset_m, present, queue)
 
+    def dispatch_relative(self, observation, mask, pad_offset_m, present, queue):
+        """The actions (..., J) from the egocentric observation and mask, and the candidate pads:
+        ``pad_offset_m`` (..., J, K, 2) where each lies from the aircraft, ``present`` (..., J, K)
+        which are pads at all, ``queue`` (..., J, K) the queue it knows of there (0: none or unknown)."""
+        layout, far = self.obs_layout, 1e12
+        pad_m = pad_offset_m.norm(dim=-1) + far * ~present  # horizontal, (..., J, K)
+        airborne = observation[..., layout["airborne"]][..., 0] > 0
         seat_offset_m = observation[..., layout["destination_offset"]].unflatten(-1, (self.num_seats, 2)) * self.unit_m
         occupied = observation[..., layout["destination_distance"]] >= 0
         # Seats bound for one pad share its offset (to float rounding): count each seat's fellow travellers.
@@ -180,7 +196,7 @@ class EgocentricGreedyDispatcher(GreedyDispatcher):
         chosen_seat = (fellows * 1e7 - seat_m).argmax(-1)  # most fellows, then the nearest (empty: 0 fellows)
         loaded = occupied.any(-1)
 
-        nearest = torch.zeros_like(chosen_seat)  # entries are sorted: 0 is the nearest pad
+        nearest = pad_m.argmin(-1)
         nearest_queue = (pad_m + far * (queue <= 0)).argmin(-1)
         any_queue = (queue > 0).any(-1)
         empty_target = torch.where(any_queue, nearest_queue, nearest)
@@ -198,6 +214,26 @@ class EgocentricGreedyDispatcher(GreedyDispatcher):
         at_goal = goal_m.norm(dim=-1) <= self.landing_radius_m
         full = occupied.sum(-1) >= self.num_seats
         return self._act(observation, mask, move_distance, at_goal, loaded, full, any_queue, target_m, low)
+
+
+class EgocentricGlobalGreedyDispatcher(EgocentricGreedyDispatcher):
+    """greedy's rules on the egocentric observation (``algo=greedy`` with
+    ``env.observation.frame=egocentric``): every pad and its queue from the global state, the seats
+    from the observation. With a city per environment (EnvConfig.cities) the state also says where
+    each environment's pads lie; on one map they are the map's. A centralized reference, as greedy is."""
+
+    def forward(self, observation, state, mask, position_m):
+        layout, n = self.state_layout, self.num_vertiports
+        agents = mask.shape[:-1]
+        if "vertiport_position" in layout.slices:
+            pads_xy_m = state[..., layout["vertiport_position"]].unflatten(-1, (n, 2)) * self.half_width_m
+            present = (state[..., layout["vertiport_present"]] > 0).unsqueeze(-2).expand(*agents, n)
+        else:
+            pads_xy_m = self.vertiport_xy.expand(*agents[:-1], n, 2)
+            present = torch.ones(*agents, n, dtype=torch.bool, device=mask.device)
+        pad_offset_m = pads_xy_m.unsqueeze(-3) - position_m[..., :2].unsqueeze(-2)  # (B, J, N, 2)
+        queue = state[..., layout["queue_length"]].unsqueeze(-2) * present
+        return self.dispatch_relative(observation, mask, pad_offset_m, present, queue)
 
 
 def greedy_local_policy(actor, env: UAMEnv) -> TensorDictModule:

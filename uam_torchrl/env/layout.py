@@ -148,21 +148,33 @@ def egocentric_layout(
     return VectorLayout(fields)
 
 
-def state_layout(num_agents: int, num_vertiports: int, num_seats: int) -> VectorLayout:
-    return VectorLayout(
-        [
-            Field("services", num_agents, "passengers delivered so far by each aircraft / seats"),
-            Field("visited", num_agents * num_vertiports, "1 if aircraft j has landed at vertiport n this episode"),
+def state_layout(
+    num_agents: int, num_vertiports: int, num_seats: int, *, per_environment_maps: bool = False
+) -> VectorLayout:
+    """The critic's global state; ``per_environment_maps`` (EnvConfig.cities) appends where each
+    environment's pads lie, which a map-order state otherwise leaves to the one map."""
+    fields = [
+        Field("services", num_agents, "passengers delivered so far by each aircraft / seats"),
+        Field("visited", num_agents * num_vertiports, "1 if aircraft j has landed at vertiport n this episode"),
+        Field(
+            "seat_distance",
+            num_agents * num_seats,
+            "3-D distance/Γ from each aircraft to each seated passenger's destination; −1 for an empty seat",
+        ),
+        Field("position", num_agents * 3, "each aircraft's x/Γ, y/Γ, z/cruise altitude"),
+        Field("energy", num_agents, "each aircraft's battery energy / capacity"),
+        Field("airborne", num_agents, "1 if the aircraft is in the air"),
+        Field("lost", num_agents, "1 if the aircraft ran out of energy in the air"),
+        Field("queue_length", num_vertiports, "passengers waiting at each vertiport / queue capacity"),
+        Field("time_left", 1, "remaining fraction of the episode"),
+    ]
+    if per_environment_maps:
+        fields += [
             Field(
-                "seat_distance",
-                num_agents * num_seats,
-                "3-D distance/Γ from each aircraft to each seated passenger's destination; −1 for an empty seat",
+                "vertiport_position",
+                2 * num_vertiports,
+                "each pad's x/Γ, y/Γ in this environment's city; 0 where it has none",
             ),
-            Field("position", num_agents * 3, "each aircraft's x/Γ, y/Γ, z/cruise altitude"),
-            Field("energy", num_agents, "each aircraft's battery energy / capacity"),
-            Field("airborne", num_agents, "1 if the aircraft is in the air"),
-            Field("lost", num_agents, "1 if the aircraft ran out of energy in the air"),
-            Field("queue_length", num_vertiports, "passengers waiting at each vertiport / queue capacity"),
-            Field("time_left", 1, "remaining fraction of the episode"),
+            Field("vertiport_present", num_vertiports, "1 for a pad this environment's city has, 0 for one it lacks"),
         ]
-    )
+    return VectorLayout(fields)

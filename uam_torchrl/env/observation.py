@@ -44,6 +44,8 @@ def field_bounds(env: EnvBase) -> dict[str, tuple[float, float]]:
         "seat_distance": (-1.0, farthest),
         "lost": unit,
         "queue_length": share,
+        "vertiport_position": (-1.0, 1.0),
+        "vertiport_present": unit,
     }
     if nearest.frame == "egocentric":  # lengths / D_th; pads charted whatever D_th, aircraft seen within it
         to_range = env.half_width_m / cfg.observation_range_m
@@ -241,6 +243,13 @@ def global_state(env: EnvBase, geometry: dict[str, torch.Tensor], shared: dict[s
     """(B, S): the centralized critic's input, every agent's situation side by side."""
     seat_distance = geometry["seat_m"]
     seat_distance = (seat_distance / env.half_width_m + 1.0) * (seat_distance >= 0) - 1.0  # d / Γ, −1: empty
+    per_environment_maps = []
+    if env.pad_present is not None:  # each environment's city: where its pads lie
+        present = env.pad_present[..., None]
+        per_environment_maps = [
+            (env.vertiport_xy * present / env.half_width_m).flatten(1),
+            env.pad_present.float(),
+        ]
     return torch.cat(
         [
             env.counters["services"] / env.num_seats,
@@ -252,6 +261,7 @@ def global_state(env: EnvBase, geometry: dict[str, torch.Tensor], shared: dict[s
             env.lost.float(),
             shared["queue_share"],
             shared["time_left"],
+            *per_environment_maps,
         ],
         -1,
     )

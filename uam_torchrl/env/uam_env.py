@@ -141,7 +141,9 @@ class UAMEnv(EnvBase):
                 vertiport_queues=seen.vertiport_queues,
             )
         self._setup_constants()
-        self.state_layout = state_layout(self.num_agents, self.num_vertiports, self.num_seats)
+        self.state_layout = state_layout(
+            self.num_agents, self.num_vertiports, self.num_seats, per_environment_maps=self.cities is not None
+        )
         self._make_specs()
         self._allocate_state()
         # Every passenger by id, with its fate (env/ledger.py); None: nothing recorded, nothing spent.
