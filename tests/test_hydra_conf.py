@@ -361,3 +361,39 @@ def test_the_learned_vs_rule_preset_starts_each_learner_from_greedy_local_and_ru
         if not queues:  # the reference rule and the other learners see the paper's observation
             assert run.env == default_env
     assert runs["greedy_local"].label is None and runs["greedy_local"].algo.name == "greedy_local"
+
+
+@pytest.mark.parametrize(
+    "name, algos, env_check",
+    [
+        # issue #46: the imitation presets under env=operations, beside greedy_local, 11 000 episodes
+        (
+            "operations_imitation",
+            ["greedy_local", "commnet_mappo_imitation", "commnet_mappo_imitation_queues"],
+            lambda env: env.reserve.enabled and env.capacity.stands == 4,
+        ),
+        # issue #47: every setting over generated cities, evaluated on the held-out ones
+        (
+            "cities",
+            ["greedy_local", "greedy", "monte_carlo", "commnet_mappo_cities", "commnet_ctde"],
+            lambda env: env.cities.enabled and env.observation.frame == "egocentric",
+        ),
+    ],
+)
+def test_the_beyond_the_paper_presets_sweep_their_settings(name, algos, env_check):
+    from hydra import compose, initialize_config_dir
+
+    from uam_torchrl.config import register_configs, to_run_config
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):
+        cfg = compose("config", overrides=[f"+experiment={name}"], return_hydra_config=True)
+        params = cfg.hydra.sweeper.params
+        assert params.algo.split(",") == algos and str(params.seeds) == "[0,1,2,3,4,5,6,7,8,9]"
+        for algo in algos:
+            run = to_run_config(compose("config", overrides=[f"+experiment={name}", f"algo={algo}"]))
+            assert env_check(run.env), algo
+            if name == "operations_imitation":
+                assert run.train.episodes == 11_000
+            if algo.endswith(("imitation", "imitation_queues", "cities")):
+                assert run.train.imitate == "greedy_local" and run.algo.name == "commnet_mappo"
