@@ -334,8 +334,8 @@ def test_the_bound_table_is_its_files(page):
     settings = {
         "the paper's": ("paper/oracle.json", "paper/bound.md", "learned_vs_rule/bound.md",
                         "CommNet + CTDE, PPO (imitation)"),
-        "`env=operations`": ("operations/oracle.json", "operations/bound.md", "operations/bound.md",
-                             "CommNet + CTDE, PPO"),
+        "`env=operations`": ("operations/oracle.json", "operations/bound.md", "operations_imitation/bound.md",
+                             "CommNet + CTDE, PPO (imitation)"),
         "scale:": ("../bench/results/oracle_scale/oracle.json", "scale_prior/bound.md", "scale_prior/bound.md",
                    "CommNet + CTDE, PPO (rule prior)"),
     }  # fmt: skip
