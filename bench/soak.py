@@ -13,7 +13,7 @@ step length, episode length, observability and range, landing radius, depletion,
 queues, patience, initial pads, battery charge, shaping, k-nearest observation, seen queues, the
 egocentric frame, demand by time of day, energy reserve, vertiport capacity). Per step, one of:
 a valid random action; any action (masked ones are executed as HOLD); a per-agent mix; each given as indices of a random
-integer dtype or as a one-hot of a random dtype. One step in 20 first submits an input the env must
+integer dtype or as a one-hot of a random dtype. Each config's first step and one step in 20 first submit an input the env must
 refuse (float or bool indices, NaN or two-hot one-hots, an index out of range, a wrong shape, no
 action key, a step past the end) and checks that it raised the documented error and changed nothing.
 Finished sub-environments are reset together with a random 3 % of the others (TorchRL's partial
@@ -254,8 +254,8 @@ def soak(agent_steps: int, seed: int = 0, log=print, configs=random_config) -> d
             record(check.observation(td))
             totals["resets"] += num_envs
             steps = min(3 * env.num_steps + 2, max(8, 40_000 // (num_envs * env.num_agents)))
-            for _ in range(steps):
-                if rng.random() < 0.05:
+            for step in range(steps):
+                if step == 0 or rng.random() < 0.05:  # each config's first step too: every config is tried
                     bad, error_type = refused_input(td, env, rng, generator)
                     before = _env_state(env)
                     try:

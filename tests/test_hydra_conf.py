@@ -397,3 +397,15 @@ def test_the_beyond_the_paper_presets_sweep_their_settings(name, algos, env_chec
                 assert run.train.episodes == 11_000
             if algo.endswith(("imitation", "imitation_queues", "cities")):
                 assert run.train.imitate == "greedy_local" and run.algo.name == "commnet_mappo"
+
+
+def test_the_cities_preset_alone_flies_what_env_cities_sets():
+    from hydra import compose, initialize_config_dir
+
+    from uam_torchrl.config import register_configs, to_run_config
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):
+        alone = to_run_config(compose("config", overrides=["algo=commnet_mappo_cities"])).env
+        with_group = to_run_config(compose("config", overrides=["env=cities", "algo=commnet_mappo_cities"])).env
+    assert alone == with_group and alone.cities.enabled
