@@ -13,8 +13,8 @@ step length, episode length, observability and range, landing radius, depletion,
 queues, patience, initial pads, battery charge, shaping, k-nearest observation, seen queues, the
 egocentric frame, demand by time of day, energy reserve, vertiport capacity). Per step, one of:
 a valid random action; any action (masked ones are executed as HOLD); a per-agent mix; each given as indices of a random
-integer dtype or as a one-hot of a random dtype. Each config's first step and one step in 20 first submit an input the env must
-refuse (float or bool indices, NaN or two-hot one-hots, an index out of range, a wrong shape, no
+integer dtype or as a one-hot of a random dtype. Each config's first step and one step in 20 first submit an input
+the env must refuse (float or bool indices, NaN or two-hot one-hots, an index out of range, a wrong shape, no
 action key, a step past the end) and checks that it raised the documented error and changed nothing.
 Finished sub-environments are reset together with a random 3 % of the others (TorchRL's partial
 reset); now and then all are reset.
