@@ -51,10 +51,11 @@ def field_bounds(env: EnvBase) -> dict[str, tuple[float, float]]:
         to_range = env.half_width_m / cfg.observation_range_m
         across = 2.0 * to_range  # two points of [-Γ, Γ]² differ by at most 2Γ on an axis
         aircraft = min(farthest * to_range, 1.0) if cfg.obs_mode == "pomdp" else farthest * to_range
+        rates_per_min = env.arrivals_per_min if env.cities is None else env.cities.arrivals_per_h / 60.0  # every city's
         bounds.update(
             vertiport_offset=(-across, across),
             vertiport_distance=(-1.0, farthest * to_range),
-            vertiport_rate=(0.0, float(env.max_arrivals_per_min)),
+            vertiport_rate=(0.0, float(rates_per_min.max())),
             destination_offset=(-across, across),
             destination_distance=(-1.0, farthest * to_range),
             aircraft_offset=(-across, across),

@@ -115,12 +115,13 @@ class UAMEnv(EnvBase):
             raise ValueError(f"num_envs = {num_envs!r} is not allowed; expected an integer >= 1")
         super().__init__(device=torch.device(device), batch_size=torch.Size([num_envs]))
         self.config = config
-        # One map for every environment, or (config.cities) each its own city, built in _setup_constants.
-        self.cities = True if config.cities.enabled else None
-        self.vertiport_map = None if self.cities else load_map(config.map_file)
+        # One map for every environment, or (config.cities) each its own city: the bank ``self.cities``,
+        # built in _setup_constants.
+        self.cities = None
+        self.vertiport_map = None if config.cities.enabled else load_map(config.map_file)
         self.num_envs = num_envs
         self.num_agents = config.num_agents
-        self.num_vertiports = None if self.cities else self.vertiport_map.num_vertiports
+        self.num_vertiports = None if config.cities.enabled else self.vertiport_map.num_vertiports
         self.num_seats = config.aircraft.seats
         self.num_steps = config.num_steps
         seen = config.observation
@@ -169,13 +170,13 @@ class UAMEnv(EnvBase):
     def _setup_constants(self) -> None:
         cfg, dev = self.config, self.device
         self.step_m = cfg.aircraft.cruise_speed_m_s * cfg.dt_s
-        self.half_width_m = self.vertiport_map.area_half_width_m if self.cities is None else cfg.cities.half_width_m
+        self.half_width_m = cfg.cities.half_width_m if cfg.cities.enabled else self.vertiport_map.area_half_width_m
         self.hover_step_kwh = energy_kwh(hover_power_w(cfg.aircraft), cfg.dt_s)
         self.cruise_step_kwh = energy_kwh(cruise_power_w(cfg.aircraft), cfg.dt_s)
 
         self._check_landing_radius_within_area()
         self._setup_energy_reserve()
-        if self.cities is None:
+        if not cfg.cities.enabled:
             # route_steps[i][j]: fewest moves from pad i to where LAND lands on pad j (within the landing
             # radius of j, and j the nearest pad: on a map whose discs overlap, not every point of j's disc).
             tables = world.map_tables(self, self.vertiport_map)
@@ -199,8 +200,6 @@ class UAMEnv(EnvBase):
         self._check_move_within_landing_disc()
         # What a pad's demand looks like, for the egocentric observation (its vertiport_rate).
         self.arrivals_per_min = torch.tensor(rates, dtype=torch.float32, device=dev) / 60.0
-        bank_rates = self.arrivals_per_min if self.cities is None else self.cities.arrivals_per_h / 60.0
-        self.max_arrivals_per_min = float(bank_rates.max())  # what the observation's bounds allow
         self.initial_queue_steps = round(cfg.demand.initial_queue_s / cfg.dt_s)
         profile = hourly_profile(cfg.demand.profile)
         self._hourly_demand = None if profile is None else torch.tensor(profile, dtype=torch.float32, device=dev)
@@ -272,7 +271,8 @@ class UAMEnv(EnvBase):
         return table.gather(1, pad.flatten(1)).view_as(pad)
 
     def _map_name(self) -> str:
-        return self.vertiport_map.source if self.cities is None else f"env.cities ({self.config.cities.split} seeds)"
+        cities = self.config.cities
+        return f"env.cities ({cities.split} seeds)" if cities.enabled else self.vertiport_map.source
 
     def _check_landing_radius_within_area(self) -> None:
         """A landing disc no wider than the area (docs/environment.md §4); checked before the routes,
